@@ -1,7 +1,22 @@
 //! chargedem-core: a discrete-element engine for charged granular matter.
 //!
 //! Pure Rust, no Python and no I/O. SI units throughout ([m], [kg], [s], [N], [C]).
+//! Modules follow the stages of a step: [`state`] (particles), [`domain`] (box and walls),
+//! [`neighbor`] (cell and Verlet lists), [`contact`] (one law per file), [`electrostatics`],
+//! [`integrate`], [`observe`]; [`system`] owns everything and advances it with `step(n)`.
 #![warn(missing_docs)]
 
+pub mod builder;
+pub mod contact;
+pub mod domain;
 pub mod electrostatics;
+pub mod error;
+pub mod integrate;
+pub mod neighbor;
+pub mod observe;
+pub mod state;
+pub mod system;
 pub mod units;
+
+pub use error::{Error, Result};
+pub use system::{System, SystemParams};

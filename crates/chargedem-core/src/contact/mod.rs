@@ -1,0 +1,189 @@
+//! Contact forces between touching grains: one law per file, one pair loop for all of them.
+//!
+//! For a listed pair (i, j) with separation r_ij = x_i − x_j (minimum image), unit normal
+//! n̂ = r_ij/|r_ij| and overlap δ = R_i + R_j − |r_ij| > 0:
+//!
+//! ```text
+//! F_i = F_n n̂ + F_t,        F_j = −F_i
+//! v_c = v_i − v_j − (l_i ω_i + l_j ω_j) × n̂,   v_t = v_c − (v_c·n̂) n̂
+//! τ_i = −l_i n̂ × F_t,        τ_j = −l_j n̂ × F_t
+//! ```
+//!
+//! F_n comes from the normal law ([`walton_braun`]); F_t from a tangential law ([`haff_werner`]
+//! by default, [`cundall_strack`] as an option). The lever arms l = R − δ/2 put the contact point
+//! at the centre of the overlap, so that l_i + l_j = |r_ij|: with this choice total angular
+//! momentum (orbital plus spin) is conserved exactly, where the common l = R leaves an O(δ/R)
+//! error. Wall grains enter with their prescribed velocity and no spin.
+//!
+//! Per-contact state (δ_max, and ξ for Cundall–Strack) is stored per listed pair and carried
+//! over neighbor-list rebuilds by the pair of stable ids ([`ContactHistory::carry_over`]).
+
+pub mod cundall_strack;
+pub mod haff_werner;
+pub mod walton_braun;
+
+pub use cundall_strack::CundallStrack;
+pub use haff_werner::HaffWerner;
+pub use walton_braun::WaltonBraun;
+
+use crate::neighbor::VerletList;
+use crate::state::ParticleState;
+
+/// A tangential force law. Implementations are small `Copy` structs; the pair loop is generic
+/// over them so the law inlines into the loop (no dynamic dispatch per pair).
+pub trait TangentialLaw: Copy + Send + Sync {
+    /// Tangential force on grain i [N] for tangential contact velocity `v_t` [m/s], normal force
+    /// `f_n` [N], unit normal `normal`, spring state `xi` [m], whether one partner is a wall
+    /// grain, and the time step `dt` [s].
+    fn force(&self, v_t: [f64; 3], f_n: f64, normal: [f64; 3], xi: &mut [f64; 3], wall_pair: bool, dt: f64) -> [f64; 3];
+}
+
+/// The tangential law in use.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Friction {
+    /// Haff–Werner kinetic friction (default).
+    HaffWerner(HaffWerner),
+    /// Cundall–Strack spring with a Coulomb limit.
+    CundallStrack(CundallStrack),
+}
+
+/// The full contact model: normal law plus tangential law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactModel {
+    /// Normal force law.
+    pub normal: WaltonBraun,
+    /// Tangential force law.
+    pub friction: Friction,
+}
+
+/// Per-pair contact state, aligned with the pairs of a [`VerletList`].
+#[derive(Debug, Clone, Default)]
+pub struct ContactHistory {
+    /// Largest overlap of the current contact [m]; zero when the pair is not in contact.
+    pub delta_max: Vec<f64>,
+    /// Tangential spring [m] (Cundall–Strack only; zero otherwise).
+    pub xi: Vec<[f64; 3]>,
+    carried: Vec<(u64, f64, [f64; 3])>,
+}
+
+/// Key of an unordered pair of stable ids.
+#[inline]
+pub fn pair_key(a: u32, b: u32) -> u64 {
+    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+    ((lo as u64) << 32) | hi as u64
+}
+
+impl ContactHistory {
+    /// Remember the active contacts of `list` (by stable `ids`) before the list is rebuilt.
+    pub fn stash(&mut self, list: &VerletList, ids: &[u32]) {
+        self.carried.clear();
+        for k in 0..list.len() {
+            if self.delta_max[k] > 0.0 {
+                let key = pair_key(ids[list.first[k] as usize], ids[list.second[k] as usize]);
+                self.carried.push((key, self.delta_max[k], self.xi[k]));
+            }
+        }
+        self.carried.sort_unstable_by_key(|c| c.0);
+    }
+
+    /// Align the state with the rebuilt `list`, restoring the contacts saved by [`stash`](Self::stash).
+    pub fn carry_over(&mut self, list: &VerletList, ids: &[u32]) {
+        self.delta_max.clear();
+        self.delta_max.resize(list.len(), 0.0);
+        self.xi.clear();
+        self.xi.resize(list.len(), [0.0; 3]);
+        if self.carried.is_empty() {
+            return;
+        }
+        for k in 0..list.len() {
+            let key = pair_key(ids[list.first[k] as usize], ids[list.second[k] as usize]);
+            if let Ok(p) = self.carried.binary_search_by_key(&key, |c| c.0) {
+                self.delta_max[k] = self.carried[p].1;
+                self.xi[k] = self.carried[p].2;
+            }
+        }
+    }
+
+    /// Active contacts as (id_a, id_b, δ_max [m], ξ [m]) in pair order.
+    pub fn active(&self, list: &VerletList, ids: &[u32]) -> Vec<(u32, u32, f64, [f64; 3])> {
+        (0..list.len())
+            .filter(|&k| self.delta_max[k] > 0.0)
+            .map(|k| (ids[list.first[k] as usize], ids[list.second[k] as usize], self.delta_max[k], self.xi[k]))
+            .collect()
+    }
+
+    /// Replace the state by explicit contacts (id_a, id_b, δ_max, ξ), e.g. from a checkpoint.
+    pub fn restore(&mut self, list: &VerletList, ids: &[u32], contacts: &[(u32, u32, f64, [f64; 3])]) {
+        self.carried.clear();
+        self.carried.extend(contacts.iter().map(|c| (pair_key(c.0, c.1), c.2, c.3)));
+        self.carried.sort_unstable_by_key(|c| c.0);
+        self.carry_over(list, ids);
+    }
+}
+
+/// Force on the first grain and the torques of one pair in contact.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PairForce {
+    /// Force on the first grain [N] (the second gets its negative).
+    pub force: [f64; 3],
+    /// Torque on the first grain [N m].
+    pub torque_first: [f64; 3],
+    /// Torque on the second grain [N m].
+    pub torque_second: [f64; 3],
+}
+
+#[inline(always)]
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+/// Evaluate pair `k` of `list`. Returns `None` (and clears the pair's state) when not touching.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_pair<T: TangentialLaw>(
+    k: usize,
+    list: &VerletList,
+    state: &ParticleState,
+    normal_law: &WaltonBraun,
+    law: &T,
+    dt: f64,
+    delta_max: &mut f64,
+    xi: &mut [f64; 3],
+) -> Option<PairForce> {
+    let i = list.first[k] as usize;
+    let j = list.second[k] as usize;
+    let s = list.shift[k];
+    let pi = state.position[i];
+    let pj = state.position[j];
+    let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
+    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let (ri, rj) = (state.radius[i], state.radius[j]);
+    let contact = ri + rj;
+    if r2 >= contact * contact {
+        *delta_max = 0.0;
+        *xi = [0.0; 3];
+        return None;
+    }
+    let r = r2.sqrt();
+    let inv_r = 1.0 / r;
+    let n = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
+    let delta = contact - r;
+    let f_n = normal_law.force(delta, delta_max);
+    let li = ri - 0.5 * delta;
+    let lj = rj - 0.5 * delta;
+    let (wi, wj) = (state.omega[i], state.omega[j]);
+    let w = [li * wi[0] + lj * wj[0], li * wi[1] + lj * wj[1], li * wi[2] + lj * wj[2]];
+    let wxn = cross(w, n);
+    let (vi, vj) = (state.velocity[i], state.velocity[j]);
+    let vc = [vi[0] - vj[0] - wxn[0], vi[1] - vj[1] - wxn[1], vi[2] - vj[2] - wxn[2]];
+    let vn = vc[0] * n[0] + vc[1] * n[1] + vc[2] * n[2];
+    let vt = [vc[0] - vn * n[0], vc[1] - vn * n[1], vc[2] - vn * n[2]];
+    let wall_pair = state.inv_mass[i] == 0.0 || state.inv_mass[j] == 0.0;
+    let ft = law.force(vt, f_n, n, xi, wall_pair, dt);
+    let nxf = cross(n, ft);
+    Some(PairForce {
+        force: [f_n * n[0] + ft[0], f_n * n[1] + ft[1], f_n * n[2] + ft[2]],
+        torque_first: [-li * nxf[0], -li * nxf[1], -li * nxf[2]],
+        torque_second: [-lj * nxf[0], -lj * nxf[1], -lj * nxf[2]],
+    })
+}

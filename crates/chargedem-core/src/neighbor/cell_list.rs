@@ -1,0 +1,178 @@
+//! A uniform cell grid over the particles, periodic along chosen axes.
+//!
+//! Cells have an edge of at least the requested cutoff, so every pair closer than the cutoff
+//! lies in the same or an adjacent cell (27-cell stencil). Along a periodic axis with fewer
+//! than three cells the stencil visits the same cell through different images; the pair is
+//! still found exactly once provided the cutoff is below half the period, which
+//! [`CellGrid::build`] checks.
+
+use crate::error::{Error, Result};
+
+/// Cell grid with CSR storage (allocation reused between builds).
+#[derive(Debug, Clone, Default)]
+pub struct CellGrid {
+    n: [usize; 3],
+    origin: [f64; 3],
+    inv_size: [f64; 3],
+    period: [Option<f64>; 3],
+    cell_start: Vec<u32>,
+    cell_particles: Vec<u32>,
+    particle_cell: Vec<[usize; 3]>,
+    counts: Vec<u32>,
+}
+
+impl CellGrid {
+    /// An empty grid.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Bin `positions` (n, 3) [m] into cells of edge ≥ `cutoff` [m].
+    ///
+    /// `period[d]` is the period [m] of axis d, or `None` for an open axis (the grid then spans
+    /// the particles' extent). Coordinates on periodic axes must lie in [0, period).
+    ///
+    /// # Errors
+    /// A cutoff that is not positive or not below half of a period.
+    pub fn build(&mut self, positions: &[[f64; 3]], period: [Option<f64>; 3], cutoff: f64) -> Result<()> {
+        if !(cutoff.is_finite() && cutoff > 0.0) {
+            return Err(Error::invalid("neighbor cutoff", cutoff, "must be a finite length > 0 m"));
+        }
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for p in positions {
+            for d in 0..3 {
+                lo[d] = lo[d].min(p[d]);
+                hi[d] = hi[d].max(p[d]);
+            }
+        }
+        for d in 0..3 {
+            match period[d] {
+                Some(l) => {
+                    if cutoff >= 0.5 * l {
+                        return Err(Error::invalid(
+                            "neighbor cutoff",
+                            format!("{cutoff:.6e} m"),
+                            &format!("must be below half the period {:.6e} m of axis {d}", l),
+                        ));
+                    }
+                    self.n[d] = ((l / cutoff).floor() as usize).max(1);
+                    self.origin[d] = 0.0;
+                    self.inv_size[d] = self.n[d] as f64 / l;
+                }
+                None => {
+                    let extent = if positions.is_empty() { 0.0 } else { hi[d] - lo[d] };
+                    self.n[d] = ((extent / cutoff).floor() as usize).clamp(1, 1 << 16);
+                    self.origin[d] = if positions.is_empty() { 0.0 } else { lo[d] };
+                    self.inv_size[d] = if extent > 0.0 { self.n[d] as f64 / extent } else { 0.0 };
+                }
+            }
+        }
+        self.period = period;
+        let n_cells = self.n[0] * self.n[1] * self.n[2];
+        self.counts.clear();
+        self.counts.resize(n_cells, 0);
+        self.particle_cell.clear();
+        for p in positions {
+            let mut c = [0usize; 3];
+            for d in 0..3 {
+                let f = ((p[d] - self.origin[d]) * self.inv_size[d]).floor();
+                c[d] = if f < 0.0 { 0 } else { (f as usize).min(self.n[d] - 1) };
+            }
+            let f = self.flat(c);
+            self.counts[f] += 1;
+            self.particle_cell.push(c);
+        }
+        self.cell_start.clear();
+        self.cell_start.reserve(n_cells + 1);
+        let mut acc = 0u32;
+        self.cell_start.push(0);
+        for c in 0..n_cells {
+            acc += self.counts[c];
+            self.cell_start.push(acc);
+        }
+        // Fill in particle order so that each cell lists its particles by increasing index.
+        self.cell_particles.clear();
+        self.cell_particles.resize(positions.len(), 0);
+        for c in 0..n_cells {
+            self.counts[c] = self.cell_start[c];
+        }
+        for (i, c) in self.particle_cell.iter().enumerate() {
+            let f = self.n[1] * self.n[2] * c[0] + self.n[2] * c[1] + c[2];
+            self.cell_particles[self.counts[f] as usize] = i as u32;
+            self.counts[f] += 1;
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn flat(&self, c: [usize; 3]) -> usize {
+        self.n[1] * self.n[2] * c[0] + self.n[2] * c[1] + c[2]
+    }
+
+    /// Number of cells along each axis.
+    pub fn shape(&self) -> [usize; 3] {
+        self.n
+    }
+
+    /// Call `f(j, shift)` for every particle `j` in the 27 cells around particle `i`'s cell,
+    /// where `shift` [m] is the image offset such that `d = x_i − x_j + shift` is the candidate
+    /// separation vector. Includes `i` itself (with zero shift) and may visit a particle more
+    /// than once through distinct images on short periodic axes.
+    #[inline]
+    pub fn for_each_candidate<F: FnMut(usize, [f64; 3])>(&self, i: usize, mut f: F) {
+        let c = self.particle_cell[i];
+        let mut cell = [0usize; 3];
+        let mut shift = [0.0f64; 3];
+        for ox in -1i64..=1 {
+            if !self.axis_cell(0, c[0], ox, &mut cell, &mut shift) {
+                continue;
+            }
+            for oy in -1i64..=1 {
+                if !self.axis_cell(1, c[1], oy, &mut cell, &mut shift) {
+                    continue;
+                }
+                for oz in -1i64..=1 {
+                    if !self.axis_cell(2, c[2], oz, &mut cell, &mut shift) {
+                        continue;
+                    }
+                    let fl = self.flat(cell);
+                    let (a, b) = (self.cell_start[fl] as usize, self.cell_start[fl + 1] as usize);
+                    for &j in &self.cell_particles[a..b] {
+                        f(j as usize, shift);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Resolve the neighbouring cell along axis `d` at offset `o`; false if it does not exist.
+    #[inline]
+    fn axis_cell(&self, d: usize, c: usize, o: i64, cell: &mut [usize; 3], shift: &mut [f64; 3]) -> bool {
+        let n = self.n[d] as i64;
+        let t = c as i64 + o;
+        match self.period[d] {
+            Some(l) => {
+                // The image of cell t is seen at offset +l (t >= n) or −l (t < 0); d = x_i − (x_j ± l).
+                let (wrapped, s) = if t < 0 {
+                    (t + n, l)
+                } else if t >= n {
+                    (t - n, -l)
+                } else {
+                    (t, 0.0)
+                };
+                cell[d] = wrapped as usize;
+                shift[d] = s;
+                true
+            }
+            None => {
+                if t < 0 || t >= n || (o != 0 && n == 1) {
+                    return false;
+                }
+                cell[d] = t as usize;
+                shift[d] = 0.0;
+                true
+            }
+        }
+    }
+}

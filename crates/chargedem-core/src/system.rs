@@ -1,0 +1,475 @@
+//! The [`System`]: particles, domain, neighbor list, contact model and integrator; `step(n)`.
+//!
+//! One step (velocity Verlet, see [`crate::integrate`]):
+//! 1. half kick; 2. drift (walls move with their prescribed velocity);
+//! 3. rebuild the Verlet list if some particle moved more than skin/2 (wrapping positions and
+//!    carrying contact history over by id pair); 4. forces: contacts, body forces (gravity,
+//!    preparation drag, constant external forces), then any cached long-range forces;
+//! 5. half kick.
+//!
+//! Forces are accumulated in pair order, so the result is bit-identical whatever the number
+//! of threads: with several threads the pair kernels run in parallel into a per-pair buffer
+//! and are then summed in the same order as the serial loop.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::contact::{evaluate_pair, ContactHistory, ContactModel, Friction, PairForce, TangentialLaw};
+use crate::domain::Domain;
+use crate::error::{Error, Result};
+use crate::integrate;
+use crate::neighbor::VerletList;
+use crate::state::{Kind, ParticleState};
+
+/// Run parameters of a [`System`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SystemParams {
+    /// Time step [s].
+    pub dt: f64,
+    /// Verlet skin [m].
+    pub skin: f64,
+    /// Contact model.
+    pub contact: ContactModel,
+    /// Gravitational acceleration applied to free grains (3,) [m/s²].
+    pub gravity: [f64; 3],
+    /// Relaxation time τ_d [s] of the preparation drag F = −m v/τ_d; `None` for no drag.
+    pub drag_time: Option<f64>,
+    /// Worker threads for the pair loop (1 = serial).
+    pub threads: usize,
+}
+
+/// Seconds spent per stage of the step since the last reset.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    /// Neighbor-list checks and rebuilds [s].
+    pub neighbors: f64,
+    /// Contact forces [s].
+    pub contacts: f64,
+    /// Electrostatic forces [s].
+    pub electrostatics: f64,
+    /// Kicks and drifts [s].
+    pub integration: f64,
+    /// Everything else (body forces, bookkeeping) [s].
+    pub other: f64,
+}
+
+/// Saved dynamic state sufficient for a bit-identical continuation.
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    /// Particle arrays, including the forces and torques of the last evaluation.
+    pub state: ParticleState,
+    /// Domain, including the wall positions and velocities.
+    pub domain: Domain,
+    /// Simulated time [s].
+    pub time: f64,
+    /// Steps taken.
+    pub step: u64,
+    /// Positions at the last neighbor-list build (n, 3) [m].
+    pub reference: Vec<[f64; 3]>,
+    /// Active contacts: (id_a, id_b, δ_max [m], ξ [m]).
+    pub contacts: Vec<(u32, u32, f64, [f64; 3])>,
+}
+
+/// A simulation: it owns everything it uses.
+pub struct System {
+    /// Particle arrays.
+    pub state: ParticleState,
+    /// Box and walls.
+    pub domain: Domain,
+    params: SystemParams,
+    list: VerletList,
+    history: ContactHistory,
+    pair_buffer: Vec<Option<PairForce>>,
+    pool: Option<rayon::ThreadPool>,
+    /// Simulated time [s].
+    pub time: f64,
+    /// Steps taken.
+    pub step_count: u64,
+    /// Time per stage.
+    pub timers: StageTimes,
+}
+
+/// Shortest binary contact time [s] of the model for free grains of mass `mass` [kg]
+/// (grain–grain, reduced mass m/2).
+pub fn shortest_contact_time(contact: &ContactModel, mass: f64) -> f64 {
+    contact.normal.contact_time(0.5 * mass)
+}
+
+impl System {
+    /// Build a system and evaluate the initial forces.
+    ///
+    /// # Errors
+    /// Invalid parameters (time step above t_c/20, skin, thread count), inconsistent arrays.
+    pub fn new(state: ParticleState, domain: Domain, params: SystemParams) -> Result<Self> {
+        let mut sys = Self::assemble(state, domain, params)?;
+        for p in sys.state.position.iter_mut() {
+            sys.domain.wrap(p);
+        }
+        sys.list.build(&sys.state.position, &sys.state.radius, &sys.state.kind, &sys.domain)?;
+        sys.history.carry_over(&sys.list, &sys.state.id);
+        sys.compute_forces();
+        Ok(sys)
+    }
+
+    /// Rebuild a system from a [`Snapshot`] without re-evaluating forces, so that stepping
+    /// continues bit for bit as if it had never stopped.
+    ///
+    /// # Errors
+    /// As [`System::new`], or a snapshot whose arrays disagree in length.
+    pub fn restore(snapshot: Snapshot, params: SystemParams) -> Result<Self> {
+        if snapshot.reference.len() != snapshot.state.len() {
+            return Err(Error::Shape(format!(
+                "snapshot has {} reference positions for {} particles",
+                snapshot.reference.len(),
+                snapshot.state.len()
+            )));
+        }
+        let mut sys = Self::assemble(snapshot.state, snapshot.domain, params)?;
+        sys.time = snapshot.time;
+        sys.step_count = snapshot.step;
+        sys.list.build(&snapshot.reference, &sys.state.radius, &sys.state.kind, &sys.domain)?;
+        sys.history.restore(&sys.list, &sys.state.id, &snapshot.contacts);
+        Ok(sys)
+    }
+
+    fn assemble(state: ParticleState, domain: Domain, params: SystemParams) -> Result<Self> {
+        validate_state(&state)?;
+        validate_params(&params, &state)?;
+        let pool = if params.threads > 1 {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(params.threads)
+                    .build()
+                    .map_err(|e| Error::Setup(format!("cannot start {} threads: {e}", params.threads)))?,
+            )
+        } else {
+            None
+        };
+        let list = VerletList::new(params.skin);
+        Ok(System {
+            state,
+            domain,
+            params,
+            list,
+            history: ContactHistory::default(),
+            pair_buffer: Vec::new(),
+            pool,
+            time: 0.0,
+            step_count: 0,
+            timers: StageTimes::default(),
+        })
+    }
+
+    /// The run parameters.
+    pub fn params(&self) -> &SystemParams {
+        &self.params
+    }
+
+    /// Change the gravity (3,) [m/s²] (used by preparation protocols).
+    pub fn set_gravity(&mut self, g: [f64; 3]) {
+        self.params.gravity = g;
+    }
+
+    /// Change the preparation drag time [s] (`None` switches drag off).
+    ///
+    /// # Errors
+    /// A non-positive drag time.
+    pub fn set_drag_time(&mut self, tau: Option<f64>) -> Result<()> {
+        if let Some(t) = tau {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(Error::invalid("drag_time", t, "must be a finite time > 0 s, or none"));
+            }
+        }
+        self.params.drag_time = tau;
+        Ok(())
+    }
+
+    /// Set the prescribed velocity (3,) [m/s] of wall `wall` (0 bottom, 1 top).
+    pub fn set_wall_velocity(&mut self, wall: usize, v: [f64; 3]) {
+        self.domain.wall_velocity[wall] = v;
+        let kind = if wall == 0 { Kind::WallBottom } else { Kind::WallTop };
+        for i in 0..self.state.len() {
+            if self.state.kind[i] == kind {
+                self.state.velocity[i] = v;
+            }
+        }
+    }
+
+    /// The Verlet list.
+    pub fn neighbor_list(&self) -> &VerletList {
+        &self.list
+    }
+
+    /// Per-pair contact state, aligned with [`System::neighbor_list`].
+    pub fn contact_history(&self) -> &ContactHistory {
+        &self.history
+    }
+
+    /// Advance `n` steps.
+    ///
+    /// # Errors
+    /// [`Error::Unstable`] if a grain leaves the domain or a coordinate becomes non-finite;
+    /// the state is then that of the failing step.
+    pub fn step(&mut self, n: u64) -> Result<()> {
+        let dt = self.params.dt;
+        for _ in 0..n {
+            let t0 = Instant::now();
+            integrate::kick(&mut self.state, 0.5 * dt);
+            integrate::drift(&mut self.state, &mut self.domain, dt);
+            let t1 = Instant::now();
+            if self.list.needs_rebuild(&self.state.position) {
+                self.rebuild()?;
+            }
+            let t2 = Instant::now();
+            self.compute_forces();
+            let t3 = Instant::now();
+            integrate::kick(&mut self.state, 0.5 * dt);
+            self.step_count += 1;
+            self.time = self.step_count as f64 * dt;
+            let t4 = Instant::now();
+            self.timers.integration += (t1 - t0).as_secs_f64() + (t4 - t3).as_secs_f64();
+            self.timers.neighbors += (t2 - t1).as_secs_f64();
+        }
+        Ok(())
+    }
+
+    /// Wrap positions, check that every grain is inside, rebuild the list, carry history over.
+    fn rebuild(&mut self) -> Result<()> {
+        self.check_inside()?;
+        self.history.stash(&self.list, &self.state.id);
+        for p in self.state.position.iter_mut() {
+            self.domain.wrap(p);
+        }
+        self.list.build(&self.state.position, &self.state.radius, &self.state.kind, &self.domain)?;
+        self.history.carry_over(&self.list, &self.state.id);
+        Ok(())
+    }
+
+    fn check_inside(&self) -> Result<()> {
+        for i in 0..self.state.len() {
+            let p = self.state.position[i];
+            if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) {
+                return Err(Error::Unstable(format!(
+                    "grain id {} has a non-finite position {:?} at t = {:.6e} s (step {})",
+                    self.state.id[i], p, self.time, self.step_count
+                )));
+            }
+            if self.domain.lz.is_none() && self.state.kind[i] == Kind::Free {
+                let (lo, hi) = (self.domain.wall_z[0], self.domain.wall_z[1]);
+                if p[2] < lo || p[2] > hi {
+                    return Err(Error::Unstable(format!(
+                        "grain id {} escaped through a wall: z = {:.6e} m outside the wall planes [{:.6e}, {:.6e}] m at t = {:.6e} s; \
+                         the contacts are too soft for the load (reduce gravity or compression speed)",
+                        self.state.id[i], p[2], lo, hi, self.time
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Evaluate all forces and torques at the current positions and velocities.
+    pub fn compute_forces(&mut self) {
+        let t0 = Instant::now();
+        for f in self.state.force.iter_mut() {
+            *f = [0.0; 3];
+        }
+        for t in self.state.torque.iter_mut() {
+            *t = [0.0; 3];
+        }
+        match self.params.contact.friction {
+            Friction::HaffWerner(law) => self.contact_forces(law),
+            Friction::CundallStrack(law) => self.contact_forces(law),
+        }
+        let t1 = Instant::now();
+        self.body_forces();
+        let t2 = Instant::now();
+        self.timers.contacts += (t1 - t0).as_secs_f64();
+        self.timers.other += (t2 - t1).as_secs_f64();
+    }
+
+    fn contact_forces<T: TangentialLaw>(&mut self, law: T) {
+        let normal = self.params.contact.normal;
+        let dt = self.params.dt;
+        let list = &self.list;
+        let state = &mut self.state;
+        let history = &mut self.history;
+        match &self.pool {
+            None => {
+                for k in 0..list.len() {
+                    let out = evaluate_pair(k, list, state, &normal, &law, dt, &mut history.delta_max[k], &mut history.xi[k]);
+                    if let Some(p) = out {
+                        scatter(state, list.first[k] as usize, list.second[k] as usize, &p);
+                    }
+                }
+            }
+            Some(pool) => {
+                let buffer = &mut self.pair_buffer;
+                buffer.resize(list.len(), None);
+                let shared: &ParticleState = state;
+                pool.install(|| {
+                    buffer
+                        .par_iter_mut()
+                        .zip(history.delta_max.par_iter_mut())
+                        .zip(history.xi.par_iter_mut())
+                        .enumerate()
+                        .with_min_len(256)
+                        .for_each(|(k, ((out, dm), xi))| {
+                            *out = evaluate_pair(k, list, shared, &normal, &law, dt, dm, xi);
+                        });
+                });
+                for k in 0..list.len() {
+                    if let Some(p) = &buffer[k] {
+                        scatter(state, list.first[k] as usize, list.second[k] as usize, p);
+                    }
+                }
+            }
+        }
+    }
+
+    fn body_forces(&mut self) {
+        let g = self.params.gravity;
+        let inv_tau = self.params.drag_time.map(|t| 1.0 / t);
+        let s = &mut self.state;
+        for i in 0..s.len() {
+            if s.kind[i] != Kind::Free {
+                continue;
+            }
+            let m = s.mass[i];
+            let e = s.external_force[i];
+            let f = &mut s.force[i];
+            for a in 0..3 {
+                f[a] += m * g[a] + e[a];
+            }
+            if let Some(r) = inv_tau {
+                let v = s.velocity[i];
+                for a in 0..3 {
+                    f[a] -= m * r * v[a];
+                }
+            }
+        }
+    }
+
+    /// Save the dynamic state for [`System::restore`].
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            state: self.state.clone(),
+            domain: self.domain.clone(),
+            time: self.time,
+            step: self.step_count,
+            reference: self.list.reference.clone(),
+            contacts: self.history.active(&self.list, &self.state.id),
+        }
+    }
+
+    /// Number of pairs in contact (δ > 0), grain–grain and grain–wall.
+    pub fn contact_count(&self) -> usize {
+        self.history.delta_max.iter().filter(|d| **d > 0.0).count()
+    }
+}
+
+#[inline(always)]
+fn scatter(state: &mut ParticleState, i: usize, j: usize, p: &PairForce) {
+    let fi = &mut state.force[i];
+    fi[0] += p.force[0];
+    fi[1] += p.force[1];
+    fi[2] += p.force[2];
+    let fj = &mut state.force[j];
+    fj[0] -= p.force[0];
+    fj[1] -= p.force[1];
+    fj[2] -= p.force[2];
+    let ti = &mut state.torque[i];
+    ti[0] += p.torque_first[0];
+    ti[1] += p.torque_first[1];
+    ti[2] += p.torque_first[2];
+    let tj = &mut state.torque[j];
+    tj[0] += p.torque_second[0];
+    tj[1] += p.torque_second[1];
+    tj[2] += p.torque_second[2];
+}
+
+fn validate_state(s: &ParticleState) -> Result<()> {
+    let n = s.len();
+    let lens = [
+        ("kind", s.kind.len()),
+        ("position", s.position.len()),
+        ("velocity", s.velocity.len()),
+        ("omega", s.omega.len()),
+        ("force", s.force.len()),
+        ("torque", s.torque.len()),
+        ("external_force", s.external_force.len()),
+        ("radius", s.radius.len()),
+        ("mass", s.mass.len()),
+        ("inv_mass", s.inv_mass.len()),
+        ("inv_inertia", s.inv_inertia.len()),
+        ("charge", s.charge.len()),
+    ];
+    for (name, l) in lens {
+        if l != n {
+            return Err(Error::Shape(format!("particle array {name} has length {l}, expected {n} (the number of ids)")));
+        }
+    }
+    for i in 0..n {
+        let r = s.radius[i];
+        if !(r.is_finite() && r > 0.0) {
+            return Err(Error::invalid(&format!("radius of grain id {}", s.id[i]), r, "must be a finite length > 0 m"));
+        }
+        if s.kind[i] == Kind::Free && !(s.mass[i].is_finite() && s.mass[i] > 0.0) {
+            return Err(Error::invalid(&format!("mass of grain id {}", s.id[i]), s.mass[i], "must be a finite mass > 0 kg"));
+        }
+    }
+    let mut ids = s.id.clone();
+    ids.sort_unstable();
+    if ids.windows(2).any(|w| w[0] == w[1]) {
+        return Err(Error::Shape("particle ids must be unique".into()));
+    }
+    Ok(())
+}
+
+fn validate_params(p: &SystemParams, s: &ParticleState) -> Result<()> {
+    if !(p.skin.is_finite() && p.skin > 0.0) {
+        return Err(Error::invalid("neighbor.skin", p.skin, "must be a finite length > 0 m"));
+    }
+    if p.threads == 0 {
+        return Err(Error::invalid("threads", 0, "must be at least 1"));
+    }
+    if !(p.dt.is_finite() && p.dt > 0.0) {
+        return Err(Error::invalid("dt", p.dt, "must be a finite time > 0 s"));
+    }
+    let m_min = (0..s.len()).filter(|&i| s.kind[i] == Kind::Free).map(|i| s.mass[i]).fold(f64::INFINITY, f64::min);
+    if m_min.is_finite() {
+        let tc = shortest_contact_time(&p.contact, m_min);
+        if p.dt > tc / 20.0 {
+            return Err(Error::invalid(
+                "dt",
+                format!("{:.4e} s", p.dt),
+                &format!("must be at most t_c/20 = {:.4e} s (binary contact time t_c = {:.4e} s from k_l, k_u and m)", tc / 20.0, tc),
+            ));
+        }
+    }
+    match p.contact.friction {
+        Friction::HaffWerner(h) => {
+            if !(h.mu.is_finite() && h.mu >= 0.0) {
+                return Err(Error::invalid("friction.mu", h.mu, "must be finite and >= 0"));
+            }
+            if !(h.gamma_grain.is_finite() && h.gamma_grain >= 0.0 && h.gamma_wall.is_finite() && h.gamma_wall >= 0.0) {
+                return Err(Error::invalid("friction.gamma_t", h.gamma_grain, "must be finite and >= 0 kg/s"));
+            }
+        }
+        Friction::CundallStrack(c) => {
+            if !(c.mu.is_finite() && c.mu >= 0.0) {
+                return Err(Error::invalid("friction.mu", c.mu, "must be finite and >= 0"));
+            }
+            if !(c.k_tangential.is_finite() && c.k_tangential > 0.0) {
+                return Err(Error::invalid("friction.k_tangential", c.k_tangential, "must be a finite stiffness > 0 N/m"));
+            }
+        }
+    }
+    if let Some(t) = p.drag_time {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(Error::invalid("drag_time", t, "must be a finite time > 0 s, or none"));
+        }
+    }
+    Ok(())
+}

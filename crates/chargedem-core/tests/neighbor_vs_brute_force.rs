@@ -1,0 +1,85 @@
+//! The Verlet list finds exactly the pairs that a brute-force search finds.
+
+mod common;
+use common::*;
+
+use chargedem_core::builder::draw_radii;
+use chargedem_core::domain::Domain;
+use chargedem_core::neighbor::verlet_list::brute_force_pairs;
+use chargedem_core::neighbor::VerletList;
+use chargedem_core::state::Kind;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn random_config(seed: u64, n: usize, lx: f64, ly: f64, z: (f64, f64), walls: usize) -> (Vec<[f64; 3]>, Vec<f64>, Vec<Kind>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut radius = draw_radii(&mut rng, n, RBAR, 0.05);
+    let mut pos: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen::<f64>() * lx, rng.gen::<f64>() * ly, z.0 + rng.gen::<f64>() * (z.1 - z.0)]).collect();
+    let mut kind = vec![Kind::Free; n];
+    // Put some grains right at the periodic faces and corners.
+    for k in 0..n.min(8) {
+        pos[k][0] = if k % 2 == 0 { 1e-9 } else { lx - 1e-9 };
+        pos[k][1] = if (k / 2) % 2 == 0 { 1e-9 } else { ly - 1e-9 };
+    }
+    for w in 0..walls {
+        pos.push([rng.gen::<f64>() * lx, rng.gen::<f64>() * ly, if w % 2 == 0 { z.0 } else { z.1 }]);
+        radius.push(RBAR);
+        kind.push(if w % 2 == 0 { Kind::WallBottom } else { Kind::WallTop });
+    }
+    (pos, radius, kind)
+}
+
+fn sorted_pairs(list: &VerletList) -> Vec<(u32, u32)> {
+    let mut v: Vec<(u32, u32)> = list.first.iter().zip(&list.second).map(|(a, b)| (*a, *b)).collect();
+    v.sort_unstable();
+    v
+}
+
+#[test]
+fn verlet_list_equals_brute_force_slab_and_periodic() {
+    for seed in 0..4u64 {
+        for &skin in &[0.05 * RBAR, 0.2 * RBAR, 0.6 * RBAR] {
+            for &(lx, ly) in &[(20.0 * RBAR, 20.0 * RBAR), (13.0 * RBAR, 9.0 * RBAR), (7.0 * RBAR, 25.0 * RBAR)] {
+                // Walled slab.
+                let (pos, radius, kind) = random_config(seed, 400, lx, ly, (0.0, 15.0 * RBAR), 40);
+                let domain = Domain::slab(lx, ly, [0.0, 15.0 * RBAR]).unwrap();
+                let mut list = VerletList::new(skin);
+                list.build(&pos, &radius, &kind, &domain).unwrap();
+                let brute = brute_force_pairs(&pos, &radius, &kind, &domain, skin);
+                assert!(!brute.is_empty());
+                assert_eq!(sorted_pairs(&list), brute, "slab seed={seed} skin={skin} box=({lx},{ly})");
+                // Fully periodic.
+                let lz = 11.0 * RBAR;
+                let (pos, radius, kind) = random_config(seed + 100, 300, lx, ly, (0.0, lz - 1e-12), 0);
+                let domain = Domain::periodic(lx, ly, lz).unwrap();
+                let mut list = VerletList::new(skin);
+                list.build(&pos, &radius, &kind, &domain).unwrap();
+                let brute = brute_force_pairs(&pos, &radius, &kind, &domain, skin);
+                assert_eq!(sorted_pairs(&list), brute, "periodic seed={seed} skin={skin} box=({lx},{ly},{lz})");
+            }
+        }
+    }
+}
+
+#[test]
+fn stored_shift_is_the_minimum_image() {
+    let (lx, ly) = (12.0 * RBAR, 12.0 * RBAR);
+    let (pos, radius, kind) = random_config(7, 300, lx, ly, (0.0, 12.0 * RBAR), 0);
+    let domain = Domain::slab(lx, ly, [0.0, 12.0 * RBAR]).unwrap();
+    let mut list = VerletList::new(0.3 * RBAR);
+    list.build(&pos, &radius, &kind, &domain).unwrap();
+    for k in 0..list.len() {
+        let (i, j) = (list.first[k] as usize, list.second[k] as usize);
+        let d = [pos[i][0] - pos[j][0], pos[i][1] - pos[j][1], pos[i][2] - pos[j][2]];
+        let s = domain.minimum_image_shift(d);
+        assert_eq!(s, list.shift[k]);
+    }
+}
+
+#[test]
+fn cutoff_above_half_box_is_refused() {
+    let domain = Domain::slab(3.0 * RBAR, 20.0 * RBAR, [0.0, 10.0 * RBAR]).unwrap();
+    let mut list = VerletList::new(0.2 * RBAR);
+    let err = list.build(&[[0.0, 0.0, 1e-3]], &[RBAR], &[Kind::Free], &domain).unwrap_err();
+    assert!(err.to_string().contains("half the period"), "{err}");
+}
