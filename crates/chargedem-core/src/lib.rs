@@ -17,6 +17,7 @@ pub mod observe;
 pub mod state;
 pub mod system;
 pub mod units;
+pub mod validation;
 
 pub use error::{Error, Result};
 pub use system::{System, SystemParams};

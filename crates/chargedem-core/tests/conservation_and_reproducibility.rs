@@ -6,56 +6,14 @@ use common::*;
 
 use chargedem_core::builder::{build_walled_bed, BedParams};
 use chargedem_core::domain::Domain;
-use chargedem_core::state::{Kind, ParticleState};
+use chargedem_core::state::Kind;
 use chargedem_core::system::System;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-
-fn periodic_gas(n: usize, seed: u64) -> (ParticleState, Domain) {
-    let l = 14.0 * RBAR;
-    let domain = Domain::periodic(l, l, l).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut grains: Vec<(Kind, [f64; 3], [f64; 3], f64)> = Vec::new();
-    // Simple cubic start, random velocities with a net drift so that P is not zero.
-    let per = (n as f64).cbrt().ceil() as usize;
-    let a = l / per as f64;
-    'outer: for ix in 0..per {
-        for iy in 0..per {
-            for iz in 0..per {
-                if grains.len() == n {
-                    break 'outer;
-                }
-                let v = [0.02 * (rng.gen::<f64>() - 0.5) + 3e-3, 0.02 * (rng.gen::<f64>() - 0.5), 0.02 * (rng.gen::<f64>() - 0.5) - 1e-3];
-                grains.push((Kind::Free, [(ix as f64 + 0.5) * a, (iy as f64 + 0.5) * a, (iz as f64 + 0.5) * a], v, RBAR * (0.9 + 0.2 * rng.gen::<f64>())));
-            }
-        }
-    }
-    (state(&grains), domain)
-}
+use chargedem_core::validation::{periodic_momentum_drift, CaseParams};
 
 #[test]
 fn periodic_box_conserves_linear_momentum() {
-    let (s, d) = periodic_gas(125, 3);
-    let mut sys = System::new(s, d, params(1)).unwrap();
-    let momentum = |s: &System| -> [f64; 3] {
-        let mut p = [0.0; 3];
-        for i in 0..s.state.len() {
-            for a in 0..3 {
-                p[a] += s.state.mass[i] * s.state.velocity[i][a];
-            }
-        }
-        p
-    };
-    let p0 = momentum(&sys);
-    let mut collisions = 0usize;
-    for _ in 0..100 {
-        sys.step(1000).unwrap();
-        collisions += sys.contact_count();
-    }
-    assert!(collisions > 100, "the gas must collide ({collisions} contacts sampled)");
-    assert!(sys.neighbor_list().builds > 5);
-    let p1 = momentum(&sys);
-    let dp = norm([p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]]) / norm(p0);
+    let (dp, contacts) = periodic_momentum_drift(&CaseParams::paper(), 125, 100_000, 3).unwrap();
+    assert!(contacts > 100, "the gas must collide ({contacts} contacts sampled)");
     assert!(dp < 1e-12, "relative momentum drift {dp}");
 }
 
@@ -101,7 +59,9 @@ fn same_trajectory_with_one_and_two_threads_and_after_snapshot() {
 
 #[test]
 fn time_step_above_tc_over_20_is_refused() {
-    let (s, d) = periodic_gas(8, 1);
+    let r = RBAR;
+    let s = state(&[(Kind::Free, [5.0 * r, 5.0 * r, 5.0 * r], [0.0; 3], r)]);
+    let d = Domain::periodic(10.0 * r, 10.0 * r, 10.0 * r).unwrap();
     let mut p = params(1);
     p.dt = 1e-3;
     let err = System::new(s, d, p).err().expect("must refuse").to_string();

@@ -1,3 +1,21 @@
+//! `chargedem._core`: the PyO3 binding of chargedem-core. It converts types only; the physics
+//! lives in the core crate and the user-facing API in the Python package.
+
+mod conv;
+mod system;
+mod validation;
+
 use pyo3::prelude::*;
+
 #[pymodule]
-fn _core(_m: &Bound<'_, PyModule>) -> PyResult<()> { Ok(()) }
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<system::PySystem>()?;
+    m.add_function(wrap_pyfunction!(system::build_walled_bed, m)?)?;
+    m.add_function(wrap_pyfunction!(system::contact_time, m)?)?;
+    m.add_function(wrap_pyfunction!(validation::validation_head_on, m)?)?;
+    m.add_function(wrap_pyfunction!(validation::validation_sliding, m)?)?;
+    m.add_function(wrap_pyfunction!(validation::validation_oblique_impact, m)?)?;
+    m.add_function(wrap_pyfunction!(validation::validation_periodic_momentum, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,43 @@
+# chargedem: one Makefile. Every target does its own set-up on a fresh machine.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.deps-stamp
+DEMO_OUT ?= demo-output
+
+.PHONY: all build demo test test-rust test-python validate bench clean
+
+all: build
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "maturin>=1.5,<2" numpy scipy matplotlib "pydantic>=2.5" tomli-w "dask[distributed]" gsd h5py typer rich pytest pytest-timeout
+	touch $(STAMP)
+
+# Build the Rust extension in release mode and install the package (editable) into the venv.
+build: $(STAMP)
+	$(VENV)/bin/maturin develop --release --quiet
+
+demo: build
+	$(PY) -m chargedem demo --out $(DEMO_OUT)
+
+test: build test-rust test-python
+
+test-rust:
+	cargo test --release --workspace --exclude chargedem-py
+
+test-python: build
+	$(PY) -m pytest
+
+validate: build
+	cargo test --release --workspace --exclude chargedem-py -- --ignored
+	$(PY) -m pytest -m validation
+	$(PY) -m chargedem validate
+
+bench: build
+	$(PY) -m chargedem bench
+
+clean:
+	cargo clean
+	rm -rf $(VENV) $(DEMO_OUT)

@@ -1,0 +1,3 @@
+from chargedem.cli import main
+
+main()

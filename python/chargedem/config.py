@@ -1,0 +1,233 @@
+"""Run configuration: pydantic models, validated once at the edge, TOML in and out.
+
+Every quantity is SI unless its name says otherwise (``v_s`` is the paper's shear velocity in
+units of 2R̄ per second). Defaults are the paper's reference case with the model decisions of
+``physics.md`` (k in N/m, dt = 50 µs, g_prep = 0.1 m/s²).
+
+Definition of the solid fraction used throughout: φ = Σ V_i / (A H_eff), where A = L_x L_y and
+H_eff = z_top − z_bot − 2R̄ is the distance between the inner tangent planes of the two layers
+of wall grains (z_top, z_bot are the centre planes of the wall grains).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Literal, Optional
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown or out of range. The message is one line."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+class ParticlesConfig(_Section):
+    """Free grains."""
+
+    n: int = Field(1000, ge=1, le=10_000_000, description="number of free grains")
+    radius_mean: float = Field(5e-4, gt=0, le=1.0, description="mean radius R̄ [m]")
+    radius_rel_sd: float = Field(0.05, ge=0, lt=0.3, description="relative standard deviation of the radii (truncated at ±3σ) [1]")
+    density: float = Field(2400.0, gt=0, description="grain density ρ [kg/m³]; every grain has mass (4/3)π R̄³ ρ")
+
+
+class DomainConfig(_Section):
+    """Box periodic in x and y, bounded in z by two walls of embedded grains."""
+
+    lx: float = Field(0.01, gt=0, description="box length along x [m] (paper: 20R̄)")
+    ly: float = Field(0.01, gt=0, description="box length along y [m] (paper: 20R̄)")
+    wall_nx: int = Field(10, ge=1, description="wall grains per wall along x (square grid, radius R̄)")
+    wall_ny: int = Field(10, ge=1, description="wall grains per wall along y")
+
+
+class ContactConfig(_Section):
+    """Walton–Braun normal force and a kinetic friction law."""
+
+    k_load: float = Field(0.07, gt=0, description="loading stiffness k_l [N/m]")
+    k_unload: float = Field(0.08, gt=0, description="unloading stiffness k_u [N/m]; restitution sqrt(k_l/k_u)")
+    friction: Literal["haff-werner", "cundall-strack"] = Field("haff-werner", description="tangential law")
+    mu: float = Field(0.4, ge=0, le=10, description="friction coefficient μ [1]")
+    gamma_t: Optional[float] = Field(None, ge=0, description="Haff–Werner damping γ_t [kg/s]; none: 0.2 m_t/dt per pair type, m_t = (2/7) m*")
+    k_tangential: Optional[float] = Field(None, gt=0, description="Cundall–Strack stiffness k_t [N/m]; none: (2/7) k_l")
+
+    @model_validator(mode="after")
+    def _restitution(self) -> "ContactConfig":
+        if self.k_unload < self.k_load:
+            raise ValueError(f"contact.k_unload = {self.k_unload} must be >= contact.k_load = {self.k_load} (restitution sqrt(k_l/k_u) <= 1)")
+        return self
+
+
+class IntegratorConfig(_Section):
+    """Velocity Verlet and neighbor list."""
+
+    dt: float = Field(5e-5, gt=0, description="time step [s]; refused above t_c/20")
+    skin: Optional[float] = Field(None, gt=0, description="Verlet skin [m]; none: 0.2 R̄")
+    threads: int = Field(1, ge=1, le=512, description="threads for the pair loop (results are identical for any count)")
+
+
+class PreparationConfig(_Section):
+    """Insertion, settling, compression to φ, hold (physics.md §6.1–6.3)."""
+
+    phi: float = Field(0.55, gt=0, lt=0.64, description="target solid fraction φ = ΣV/(A H_eff) [1]")
+    phi_insert: float = Field(0.25, gt=0, lt=0.35, description="solid fraction at random insertion [1]")
+    g_prep: float = Field(0.1, ge=0, description="gravity during settling [m/s²] (physics.md §1: g would crush these soft grains)")
+    drag_time: float = Field(0.05, gt=0, description="preparation drag time τ_d [s], F = −m v/τ_d")
+    settle_speed: float = Field(1e-4, gt=0, description="settling ends when the mean speed falls below this [m/s]")
+    settle_max_time: float = Field(60.0, gt=0, description="settling fails if not done after this [s]")
+    compress_speed: float = Field(1e-3, gt=0, description="speed of the top wall during compression [m/s]")
+    hold_time: float = Field(1.0, ge=0, description="hold at φ after compression [s]")
+
+
+class ShearConfig(_Section):
+    """Shear by the walls moving along ±x."""
+
+    v_s: float = Field(10.0, ge=0, le=1000, description="wall speed in units of 2R̄ per second (paper: 1–60); v_w = v_s·2R̄/s")
+
+
+class Config(_Section):
+    """A whole run. Build with ``Config()`` (defaults), ``Config.from_toml(path)`` or keywords."""
+
+    seed: int = Field(0, ge=0, lt=2**63, description="seed of every random choice (radii, insertion, charges)")
+    particles: ParticlesConfig = Field(default_factory=ParticlesConfig)
+    domain: DomainConfig = Field(default_factory=DomainConfig)
+    contact: ContactConfig = Field(default_factory=ContactConfig)
+    integrator: IntegratorConfig = Field(default_factory=IntegratorConfig)
+    preparation: PreparationConfig = Field(default_factory=PreparationConfig)
+    shear: ShearConfig = Field(default_factory=ShearConfig)
+
+    # -- construction -------------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "config") -> "Config":
+        """Validate a nested dict; raise :class:`ConfigError` with one line per problem."""
+        try:
+            return cls.model_validate(data)
+        except ValidationError as e:
+            raise ConfigError(format_validation_error(e, source)) from None
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Config":
+        """Read and validate a TOML file."""
+        p = Path(path)
+        if not p.is_file():
+            raise ConfigError(f"{p}: config file does not exist")
+        try:
+            data = tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{p}: not valid TOML: {e}") from None
+        return cls.from_dict(data, source=str(p))
+
+    @classmethod
+    def from_toml_string(cls, text: str, source: str = "config") -> "Config":
+        """Validate TOML text."""
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{source}: not valid TOML: {e}") from None
+        return cls.from_dict(data, source=source)
+
+    def to_toml(self) -> str:
+        """The resolved config (every default filled in) as TOML."""
+        return tomli_w.dumps(_drop_none(self.model_dump()))
+
+    def write_toml(self, path: str | Path) -> None:
+        """Write :meth:`to_toml` atomically."""
+        from chargedem.io import atomic_write_text
+
+        atomic_write_text(Path(path), self.to_toml())
+
+    def with_updates(self, **dotted: Any) -> "Config":
+        """A copy with dotted keys replaced, e.g. ``with_updates(**{"shear.v_s": 20})``."""
+        data = self.model_dump()
+        for key, value in dotted.items():
+            node = data
+            parts = key.split(".")
+            for part in parts[:-1]:
+                if part not in node or not isinstance(node[part], dict):
+                    raise ConfigError(f"config: unknown section '{part}' in key '{key}'")
+                node = node[part]
+            node[parts[-1]] = value
+        return Config.from_dict(data)
+
+    # -- derived quantities ---------------------------------------------------------------------
+    @property
+    def grain_mass(self) -> float:
+        """m = (4/3)π R̄³ ρ [kg]."""
+        return 4.0 / 3.0 * math.pi * self.particles.radius_mean**3 * self.particles.density
+
+    @property
+    def wall_speed(self) -> float:
+        """v_w = v_s · 2R̄ per second [m/s]."""
+        return self.shear.v_s * 2.0 * self.particles.radius_mean
+
+    @property
+    def skin(self) -> float:
+        """Verlet skin [m]."""
+        return self.integrator.skin if self.integrator.skin is not None else 0.2 * self.particles.radius_mean
+
+    def core_params(self) -> dict[str, Any]:
+        """Run parameters in the form the compiled core takes."""
+        m = self.grain_mass
+        dt = self.integrator.dt
+        c = self.contact
+
+        def gamma(reduced_mass: float) -> float:
+            return c.gamma_t if c.gamma_t is not None else 0.2 * (2.0 / 7.0) * reduced_mass / dt
+
+        return {
+            "dt": dt,
+            "skin": self.skin,
+            "k_load": c.k_load,
+            "k_unload": c.k_unload,
+            "friction": c.friction,
+            "mu": c.mu,
+            "gamma_grain": gamma(0.5 * m),
+            "gamma_wall": gamma(m),
+            "k_tangential": c.k_tangential if c.k_tangential is not None else 2.0 / 7.0 * c.k_load,
+            "gravity": [0.0, 0.0, 0.0],
+            "drag_time": None,
+            "threads": self.integrator.threads,
+        }
+
+
+def _drop_none(d: Any) -> Any:
+    """TOML has no null: an unset optional is written as absent (and reads back as None)."""
+    if isinstance(d, dict):
+        return {k: _drop_none(v) for k, v in d.items() if v is not None}
+    return d
+
+
+def format_validation_error(e: ValidationError, source: str) -> str:
+    """One line per problem: ``source: key = value: what is allowed``."""
+    lines = []
+    for err in e.errors():
+        loc = ".".join(str(p) for p in err["loc"])
+        if err["type"] == "extra_forbidden":
+            section = _section_for(err["loc"][:-1])
+            allowed = ", ".join(sorted(section.model_fields)) if section else "?"
+            lines.append(f"{source}: unknown key '{loc}' (allowed here: {allowed})")
+        else:
+            value = err.get("input")
+            msg = err["msg"]
+            if msg.startswith("Value error, "):
+                msg = msg[len("Value error, "):]
+            if isinstance(value, dict):
+                lines.append(f"{source}: {loc}: {msg}" if loc else f"{source}: {msg}")
+            else:
+                lines.append(f"{source}: {loc} = {value!r}: {msg}")
+    return "; ".join(lines)
+
+
+def _section_for(loc: tuple) -> type[BaseModel] | None:
+    model: type[BaseModel] = Config
+    for part in loc:
+        field = model.model_fields.get(str(part))
+        if field is None or not (isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)):
+            return None
+        model = field.annotation
+    return model
