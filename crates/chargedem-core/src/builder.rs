@@ -78,7 +78,9 @@ pub fn build_walled_bed(p: &BedParams, seed: u64) -> Result<(ParticleState, Doma
     let rbar = p.radius_mean;
     let radii = draw_radii(&mut rng, p.n_free, rbar, p.radius_rel_sd);
     let mass = grain_mass(rbar, p.density);
-    let h0 = height_for_phi(&radii, p.lx * p.ly, p.phi_insert);
+    let r_max = radii.iter().cloned().fold(rbar, f64::max);
+    // A few grains at low phi would give a gap thinner than a grain: keep room for one layer.
+    let h0 = height_for_phi(&radii, p.lx * p.ly, p.phi_insert).max(3.0 * r_max);
     let z_bot = rbar;
     let z_top = z_bot + h0 + 2.0 * rbar;
     let domain = Domain::slab(p.lx, p.ly, [z_bot, z_top])?;
@@ -93,7 +95,6 @@ pub fn build_walled_bed(p: &BedParams, seed: u64) -> Result<(ParticleState, Doma
     }
 
     // Random sequential insertion on a coarse grid of buckets for the overlap checks.
-    let r_max = radii.iter().cloned().fold(rbar, f64::max);
     let bucket = 2.0 * r_max;
     let nb = [((p.lx / bucket).floor() as usize).max(1), ((p.ly / bucket).floor() as usize).max(1), (((z_top - z_bot) / bucket).ceil() as usize + 3).max(1)];
     let mut buckets: Vec<Vec<usize>> = vec![Vec::new(); nb[0] * nb[1] * nb[2]];

@@ -59,8 +59,11 @@ pub fn get_rows_or_zero(d: &Bound<'_, PyDict>, key: &str, n: usize) -> PyResult<
 
 /// A 1-D float array of length n.
 pub fn get_vec(d: &Bound<'_, PyDict>, key: &str, n: Option<usize>) -> PyResult<Vec<f64>> {
-    let a: PyReadonlyArray1<f64> = item(d, key)?.extract().map_err(|_| PyValueError::new_err(format!("'{key}' must be a 1-D float array")))?;
-    let v = a.as_array().to_vec();
+    let obj = item(d, key)?;
+    let v = match obj.extract::<PyReadonlyArray1<f64>>() {
+        Ok(a) => a.as_array().to_vec(),
+        Err(_) => obj.extract::<Vec<f64>>().map_err(|_| PyValueError::new_err(format!("'{key}' must be a 1-D float array")))?,
+    };
     if let Some(n) = n {
         if v.len() != n {
             return Err(PyValueError::new_err(format!("'{key}' has length {}, expected {n}", v.len())));

@@ -253,6 +253,9 @@ impl PySystem {
     fn contact_count(&self) -> usize {
         self.inner.contact_count()
     }
+    fn neighbor_pairs(&self) -> usize {
+        self.inner.neighbor_list().len()
+    }
     fn neighbor_builds(&self) -> u64 {
         self.inner.neighbor_list().builds
     }

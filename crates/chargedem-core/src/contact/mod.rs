@@ -160,8 +160,11 @@ pub fn evaluate_pair<T: TangentialLaw>(
     let (ri, rj) = (state.radius[i], state.radius[j]);
     let contact = ri + rj;
     if r2 >= contact * contact {
-        *delta_max = 0.0;
-        *xi = [0.0; 3];
+        // Most listed pairs are apart; write the state only when a contact has just ended.
+        if *delta_max != 0.0 {
+            *delta_max = 0.0;
+            *xi = [0.0; 3];
+        }
         return None;
     }
     let r = r2.sqrt();

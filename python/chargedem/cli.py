@@ -1,0 +1,93 @@
+"""The ``chargedem`` command line (typer)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="chargedem: discrete-element simulation of charged granular matter (SI units).")
+console = Console()
+err_console = Console(stderr=True)
+
+
+def _fail(message: str) -> None:
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False)
+    raise typer.Exit(code=2)
+
+
+@app.command()
+def validate(json_output: bool = typer.Option(False, "--json", help="print a JSON list instead of a table")) -> None:
+    """Run the physical validation cases; exit status 1 if any fails."""
+    from chargedem.validate import run_all
+
+    results = run_all()
+    if json_output:
+        print(json.dumps([r.to_dict() for r in results], indent=2))
+    else:
+        table = Table(title="chargedem validate")
+        for col in ("case", "measured", "expected", "tolerance", "pass"):
+            table.add_column(col)
+        for r in results:
+            unit = f" {r.unit}" if r.unit else ""
+            table.add_row(r.name, f"{r.measured:.6g}{unit}", f"{r.expected:.6g}{unit}", f"{r.tolerance:.3g}{unit}", "[green]yes[/]" if r.passed else "[red]NO[/]")
+        console.print(table)
+    if not all(r.passed for r in results):
+        raise typer.Exit(code=1)
+
+
+@app.command()
+def bench(
+    json_output: bool = typer.Option(False, "--json", help="print a JSON object"),
+    n: int = typer.Option(1000, "--n", min=1, help="free grains (box widened in x, y at fixed phi)"),
+    steps: int = typer.Option(20_000, "--steps", min=1, help="timed steps per repeat"),
+    repeats: int = typer.Option(5, "--repeats", min=1, help="repeats (median reported, min-max as noise)"),
+    threads: int = typer.Option(1, "--threads", min=1, help="threads of the pair loop"),
+) -> None:
+    """Steps per second of the production loop of the reference bed, with a per-stage breakdown."""
+    from chargedem.bench import run_bench
+
+    result = run_bench(n=n, steps=steps, repeats=repeats, threads=threads, quiet=json_output)
+    if json_output:
+        print(json.dumps(result, indent=2))
+        return
+    console.print(
+        f"[bold]{result['model']}[/], N = {result['n_particles']} free grains + {result['n_wall_grains']} wall grains, "
+        f"{threads} thread(s), {steps} steps x {repeats}"
+    )
+    console.print(
+        f"steps/s: [bold]{result['steps_per_second']:.0f}[/] (min {result['steps_per_second_min']:.0f}, max {result['steps_per_second_max']:.0f}); "
+        f"{result['ns_per_particle_step']:.1f} ns per particle-step"
+    )
+    table = Table(title="time per stage (median repeat)")
+    table.add_column("stage")
+    table.add_column("seconds")
+    table.add_column("share")
+    total = sum(result["stages"].values()) or 1.0
+    for k, v in result["stages"].items():
+        table.add_row(k, f"{v:.3f}", f"{100 * v / total:.1f} %")
+    console.print(table)
+
+
+@app.command()
+def demo(out: Path = typer.Option(Path("demo-output"), "--out", help="output directory"), quiet: bool = typer.Option(False, "--quiet")) -> None:
+    """The reference sheared bed on embedded defaults (shortened): prepare, shear, report."""
+    from chargedem.demo import run_demo
+
+    try:
+        run_demo(out, quiet=quiet)
+    except (ValueError, RuntimeError) as e:
+        _fail(str(e))
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        err_console.print("interrupted")
+        sys.exit(130)

@@ -1,0 +1,428 @@
+"""The user's handle on a run: :class:`Simulation` wraps the compiled core.
+
+A simulation is built from a :class:`~chargedem.config.Config`; ``prepare()`` runs the
+preparation protocol (insertion, settling, compression to φ, hold), ``start_shear()`` sets the
+walls moving, ``step(n)`` advances. State is read as numpy arrays (copies). Checkpoints are
+HDF5 files that hold everything needed for a bit-identical continuation; they contain only
+arrays and attributes (no pickled code) and state their format version.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from chargedem import _core
+from chargedem.config import Config, ConfigError
+
+KIND_FREE = 0
+KIND_WALL_BOTTOM = 1
+KIND_WALL_TOP = 2
+
+CHECKPOINT_FORMAT = "chargedem-checkpoint"
+CHECKPOINT_VERSION = 1
+
+ProgressFn = Callable[[str, float, float], None]
+"""Called as ``progress(phase, done, total)`` during long protocol steps."""
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, truncated, corrupt or of another format version."""
+
+
+class Simulation:
+    """A discrete-element run of the walled, sheared bed.
+
+    Parameters
+    ----------
+    config
+        The run configuration (defaults: the paper's reference case).
+    threads
+        Override ``config.integrator.threads``; trajectories do not depend on it.
+    """
+
+    def __init__(self, config: Optional[Config] = None, *, threads: Optional[int] = None, _system: Optional[_core.System] = None):
+        cfg = config if config is not None else Config()
+        if threads is not None:
+            cfg = cfg.with_updates(**{"integrator.threads": threads})
+        self.config: Config = cfg
+        self.phase: str = "built"
+        self._gravity = [0.0, 0.0, 0.0]
+        self._drag_time: Optional[float] = None
+        if _system is not None:
+            self._system = _system
+            return
+        p, d = _core.build_walled_bed(
+            n_free=cfg.particles.n,
+            radius_mean=cfg.particles.radius_mean,
+            radius_rel_sd=cfg.particles.radius_rel_sd,
+            density=cfg.particles.density,
+            lx=cfg.domain.lx,
+            ly=cfg.domain.ly,
+            wall_nx=cfg.domain.wall_nx,
+            wall_ny=cfg.domain.wall_ny,
+            phi_insert=cfg.preparation.phi_insert,
+            seed=cfg.seed,
+        )
+        p["inertia_factor"] = 0.4
+        try:
+            self._system = _core.System(p, d, cfg.core_params())
+        except ValueError as e:
+            raise ConfigError(f"config: {e}") from None
+
+    # -- state (copies, SI units) -----------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated time since the system was built [s]."""
+        return self._system.time
+
+    @property
+    def step_count(self) -> int:
+        """Steps taken since the system was built."""
+        return self._system.step_count
+
+    @property
+    def dt(self) -> float:
+        """Time step [s]."""
+        return self._system.dt
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Centres (n, 3) [m], free grains and wall grains (see :attr:`kinds`)."""
+        return self._system.position
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """Velocities (n, 3) [m/s]."""
+        return self._system.velocity
+
+    @property
+    def angular_velocities(self) -> np.ndarray:
+        """Angular velocities (n, 3) [rad/s]."""
+        return self._system.omega
+
+    @property
+    def forces(self) -> np.ndarray:
+        """Total forces of the last evaluation (n, 3) [N]."""
+        return self._system.force
+
+    @property
+    def torques(self) -> np.ndarray:
+        """Total torques of the last evaluation (n, 3) [N m]."""
+        return self._system.torque
+
+    @property
+    def radii(self) -> np.ndarray:
+        """Radii (n,) [m]."""
+        return self._system.radius
+
+    @property
+    def masses(self) -> np.ndarray:
+        """Masses (n,) [kg] (wall grains: nominal, they move as if infinitely heavy)."""
+        return self._system.mass
+
+    @property
+    def charges(self) -> np.ndarray:
+        """Charges (n,) [C]."""
+        return self._system.charge
+
+    @property
+    def ids(self) -> np.ndarray:
+        """Stable ids (n,)."""
+        return self._system.id
+
+    @property
+    def kinds(self) -> np.ndarray:
+        """0 free grain, 1 bottom-wall grain, 2 top-wall grain (n,)."""
+        return self._system.kind
+
+    @property
+    def free(self) -> np.ndarray:
+        """Boolean mask of free grains (n,)."""
+        return self.kinds == KIND_FREE
+
+    @property
+    def box(self) -> tuple[float, float]:
+        """Periodic lengths (L_x, L_y) [m]."""
+        lx, ly, _ = self._system.box_lengths
+        return lx, ly
+
+    @property
+    def wall_z(self) -> np.ndarray:
+        """Centre planes of the bottom and top wall grains (2,) [m]."""
+        return self._system.wall_z
+
+    @property
+    def effective_height(self) -> float:
+        """H_eff = z_top − z_bot − 2R̄ between the inner tangent planes [m]."""
+        z = self.wall_z
+        return float(z[1] - z[0] - 2.0 * self.config.particles.radius_mean)
+
+    @property
+    def solid_fraction(self) -> float:
+        """φ = Σ V_i / (A H_eff) of the free grains [1]."""
+        r = self.radii[self.free]
+        lx, ly = self.box
+        return float(np.sum(4.0 / 3.0 * np.pi * r**3) / (lx * ly * self.effective_height))
+
+    def contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs in contact: ids (k, 2) and their largest overlap δ_max (k,) [m]."""
+        return self._system.contacts()
+
+    def mean_speed(self) -> float:
+        """⟨|v|⟩ of the free grains [m/s]."""
+        return self._system.mean_speed()
+
+    def kinetic_energy_z(self) -> float:
+        """T = Σ ½ m v_z² over free grains [J]."""
+        return self._system.kinetic_energy_z()
+
+    def max_overlap(self) -> float:
+        """Largest overlap of any pair [m]."""
+        return self._system.max_overlap()
+
+    def contact_count(self) -> int:
+        """Number of pairs in contact."""
+        return self._system.contact_count()
+
+    def timers(self) -> dict[str, float]:
+        """Seconds per stage since the last :meth:`reset_timers`."""
+        return dict(self._system.timers())
+
+    def reset_timers(self) -> None:
+        self._system.reset_timers()
+
+    # -- driving ------------------------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` steps."""
+        if n < 0:
+            raise ValueError(f"n = {n} is not allowed: the number of steps must be >= 0")
+        self._system.step(int(n))
+
+    def run_for(self, duration: float, chunk: int = 1000, progress: Optional[ProgressFn] = None, phase: str = "run") -> None:
+        """Advance by ``duration`` [s] (rounded to whole steps)."""
+        total = int(round(duration / self.dt))
+        done = 0
+        while done < total:
+            k = min(chunk, total - done)
+            self.step(k)
+            done += k
+            if progress:
+                progress(phase, done * self.dt, total * self.dt)
+
+    def set_gravity(self, g: tuple[float, float, float]) -> None:
+        """Gravity on free grains (3,) [m/s²]."""
+        self._gravity = [float(x) for x in g]
+        self._system.set_gravity(self._gravity)
+
+    def set_drag_time(self, tau: Optional[float]) -> None:
+        """Preparation drag F = −m v/τ [s]; ``None`` switches it off."""
+        self._drag_time = tau
+        self._system.set_drag_time(tau)
+
+    def set_wall_velocity(self, wall: int, v: tuple[float, float, float]) -> None:
+        """Prescribed velocity (3,) [m/s] of wall 0 (bottom) or 1 (top)."""
+        self._system.set_wall_velocity(int(wall), [float(x) for x in v])
+
+    def set_external_force(self, f: np.ndarray) -> None:
+        """Constant external force per particle (n, 3) [N]."""
+        self._system.set_external_force(np.ascontiguousarray(f, dtype=float))
+
+    # -- protocol ---------------------------------------------------------------------------------------
+    def prepare(self, phi: Optional[float] = None, progress: Optional[ProgressFn] = None) -> None:
+        """Settle under g_prep with drag, compress to solid fraction ``phi``, hold (physics.md §6.1–6.3).
+
+        ``phi`` defaults to ``config.preparation.phi``. Raises ``RuntimeError`` if settling does
+        not finish within ``preparation.settle_max_time``.
+        """
+        prep = self.config.preparation
+        target = prep.phi if phi is None else phi
+        if not (0.0 < target < 0.64):
+            raise ConfigError(f"phi = {target} is not allowed: the solid fraction must lie in (0, 0.64)")
+        self.settle(progress=progress)
+        self.compress(target, progress=progress)
+        self.set_drag_time(prep.drag_time)
+        self.run_for(prep.hold_time, progress=progress, phase="hold")
+        self.set_drag_time(None)
+        self.phase = "prepared"
+
+    def settle(self, progress: Optional[ProgressFn] = None, chunk: int = 200) -> None:
+        """Fall under g_prep with drag until the mean speed, having risen, drops below the threshold."""
+        prep = self.config.preparation
+        self.set_gravity((0.0, 0.0, -prep.g_prep))
+        self.set_drag_time(prep.drag_time)
+        t0 = self.time
+        moved = prep.g_prep == 0.0
+        while True:
+            self.step(chunk)
+            speed = self.mean_speed()
+            moved = moved or speed > prep.settle_speed
+            if progress:
+                progress("settle", self.time - t0, prep.settle_max_time)
+            if moved and speed < prep.settle_speed:
+                break
+            if self.time - t0 > prep.settle_max_time:
+                raise RuntimeError(
+                    f"settling did not finish: mean speed {speed:.3e} m/s is still above preparation.settle_speed = "
+                    f"{prep.settle_speed:.3e} m/s after preparation.settle_max_time = {prep.settle_max_time} s"
+                )
+        self.set_gravity((0.0, 0.0, 0.0))
+        self.phase = "settled"
+
+    def compress(self, phi: float, progress: Optional[ProgressFn] = None, chunk: int = 500) -> None:
+        """Lower the top wall at ``preparation.compress_speed`` (with drag) until φ is reached.
+
+        The speed is adjusted by less than one step's travel so that the wall lands exactly on
+        H_eff = ΣV/(φA).
+        """
+        prep = self.config.preparation
+        lx, ly = self.box
+        volume = float(np.sum(4.0 / 3.0 * np.pi * self.radii[self.free] ** 3))
+        target_height = volume / (phi * lx * ly)
+        travel = self.effective_height - target_height
+        self.set_drag_time(prep.drag_time)
+        if travel <= 0:
+            raise ConfigError(
+                f"phi = {phi} is not allowed: it is below the current solid fraction {self.solid_fraction:.4f}; compression only lowers the wall"
+            )
+        steps = max(1, math.ceil(travel / (prep.compress_speed * self.dt)))
+        speed = travel / (steps * self.dt)
+        self.set_wall_velocity(1, (0.0, 0.0, -speed))
+        done = 0
+        while done < steps:
+            k = min(chunk, steps - done)
+            self.step(k)
+            done += k
+            if progress:
+                progress("compress", done, steps)
+        self.set_wall_velocity(1, (0.0, 0.0, 0.0))
+        self.phase = "compressed"
+
+    def start_shear(self, v_s: Optional[float] = None) -> None:
+        """Move the walls along ±x at v_w = v_s·2R̄/s (top +x, bottom −x); gravity and drag off."""
+        v = self.config.shear.v_s if v_s is None else v_s
+        vw = v * 2.0 * self.config.particles.radius_mean
+        self.set_gravity((0.0, 0.0, 0.0))
+        self.set_drag_time(None)
+        self.set_wall_velocity(0, (-vw, 0.0, 0.0))
+        self.set_wall_velocity(1, (vw, 0.0, 0.0))
+        self.phase = "shear"
+
+    def velocity_profile(self, n_slices: int = 10) -> tuple[np.ndarray, np.ndarray]:
+        """Mean u_x of free grains in ``n_slices`` equal slices between the inner tangent planes.
+
+        Returns slice centres (n_slices,) [m] and u_x (n_slices,) [m/s] (NaN for an empty slice).
+        """
+        rbar = self.config.particles.radius_mean
+        z_lo, z_hi = self.wall_z[0] + rbar, self.wall_z[1] - rbar
+        free = self.free
+        z = self.positions[free, 2]
+        vx = self.velocities[free, 0]
+        edges = np.linspace(z_lo, z_hi, n_slices + 1)
+        idx = np.clip(np.searchsorted(edges, z, side="right") - 1, 0, n_slices - 1)
+        counts = np.bincount(idx, minlength=n_slices)
+        sums = np.bincount(idx, weights=vx, minlength=n_slices)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ux = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+        return 0.5 * (edges[1:] + edges[:-1]), ux
+
+    # -- checkpoints ----------------------------------------------------------------------------------------
+    def save_checkpoint(self, path: str | Path) -> Path:
+        """Write everything needed for a bit-identical continuation to an HDF5 file, atomically."""
+        import h5py
+
+        from chargedem.io import atomic_path
+
+        path = Path(path)
+        snap = self._system.snapshot()
+        with atomic_path(path) as tmp:
+            with h5py.File(tmp, "w") as f:
+                f.attrs["format"] = CHECKPOINT_FORMAT
+                f.attrs["format_version"] = CHECKPOINT_VERSION
+                f.attrs["chargedem_version"] = _core.__version__
+                f.attrs["config_toml"] = self.config.to_toml()
+                f.attrs["phase"] = self.phase
+                f.attrs["time"] = snap["time"]
+                f.attrs["step"] = snap["step"]
+                f.attrs["gravity"] = np.asarray(self._gravity, dtype=float)
+                f.attrs["drag_time"] = np.nan if self._drag_time is None else self._drag_time
+                g = f.create_group("particles")
+                for key, value in snap["particles"].items():
+                    g.create_dataset(key, data=value)
+                d = f.create_group("domain")
+                dom = snap["domain"]
+                d.attrs["lx"] = dom["lx"]
+                d.attrs["ly"] = dom["ly"]
+                d.attrs["lz"] = np.nan if dom["lz"] is None else dom["lz"]
+                d.create_dataset("wall_z", data=dom["wall_z"])
+                d.create_dataset("wall_velocity", data=dom["wall_velocity"])
+                for key in ("reference", "contact_ids", "contact_delta_max", "contact_xi"):
+                    f.create_dataset(key, data=snap[key])
+        return path
+
+    @classmethod
+    def load_checkpoint(cls, path: str | Path, *, threads: Optional[int] = None) -> "Simulation":
+        """Continue from a checkpoint written by :meth:`save_checkpoint`.
+
+        Raises :class:`CheckpointError` naming the file and the problem if it is missing,
+        truncated, corrupt or of another format version.
+        """
+        import h5py
+
+        path = Path(path)
+        if not path.is_file():
+            raise CheckpointError(f"checkpoint {path} does not exist")
+        try:
+            f = h5py.File(path, "r")
+        except OSError as e:
+            raise CheckpointError(f"checkpoint {path} is corrupt or truncated (HDF5 could not open it: {e})") from None
+        try:
+            with f:
+                fmt = f.attrs.get("format")
+                if fmt != CHECKPOINT_FORMAT:
+                    raise CheckpointError(f"checkpoint {path} is not a chargedem checkpoint (format attribute {fmt!r})")
+                version = int(f.attrs.get("format_version", -1))
+                if version != CHECKPOINT_VERSION:
+                    raise CheckpointError(f"checkpoint {path} has format version {version}; this chargedem reads version {CHECKPOINT_VERSION}")
+                config = Config.from_toml_string(str(f.attrs["config_toml"]), source=f"{path}:config_toml")
+                particles = {key: f["particles"][key][()] for key in f["particles"]}
+                dom = f["domain"]
+                lz = float(dom.attrs["lz"])
+                domain = {
+                    "lx": float(dom.attrs["lx"]),
+                    "ly": float(dom.attrs["ly"]),
+                    "lz": None if math.isnan(lz) else lz,
+                    "wall_z": dom["wall_z"][()],
+                    "wall_velocity": dom["wall_velocity"][()],
+                }
+                snap = {
+                    "particles": particles,
+                    "domain": domain,
+                    "time": float(f.attrs["time"]),
+                    "step": int(f.attrs["step"]),
+                    **{key: f[key][()] for key in ("reference", "contact_ids", "contact_delta_max", "contact_xi")},
+                }
+                gravity = [float(x) for x in f.attrs["gravity"]]
+                drag = float(f.attrs["drag_time"])
+                phase = str(f.attrs["phase"])
+        except CheckpointError:
+            raise
+        except (KeyError, OSError, ValueError, TypeError) as e:
+            raise CheckpointError(f"checkpoint {path} is corrupt or incomplete: {e}") from None
+        if threads is not None:
+            config = config.with_updates(**{"integrator.threads": threads})
+        params = config.core_params()
+        params["gravity"] = gravity
+        params["drag_time"] = None if math.isnan(drag) else drag
+        try:
+            system = _core.System.restore(snap, params)
+        except (ValueError, KeyError, TypeError) as e:
+            raise CheckpointError(f"checkpoint {path} is inconsistent: {e}") from None
+        sim = cls(config, _system=system)
+        sim._gravity = gravity
+        sim._drag_time = params["drag_time"]
+        sim.phase = phase
+        return sim

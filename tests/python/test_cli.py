@@ -1,0 +1,42 @@
+"""The command line: validate and bench."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from chargedem.bench import run_bench
+from conftest import small_config
+
+
+def chargedem(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "chargedem", *args], capture_output=True, text=True, timeout=600)
+
+
+def test_validate_json_lists_passing_cases():
+    p = chargedem("validate", "--json")
+    assert p.returncode == 0, p.stderr
+    cases = json.loads(p.stdout)
+    assert len(cases) >= 15
+    for c in cases:
+        assert set(c) >= {"name", "measured", "expected", "tolerance", "passed"}
+        assert c["passed"] is True, c
+    names = " ".join(c["name"] for c in cases)
+    assert "restitution" in names and "angular momentum" in names and "mu F_n" in names
+
+
+def test_bench_reports_rate_and_stages(tmp_path, monkeypatch):
+    monkeypatch.setenv("CHARGEDEM_CACHE", str(tmp_path))
+    r = run_bench(steps=200, repeats=2, config=small_config())
+    assert r["model"] == "mechanics" and r["n_particles"] == 150
+    assert r["steps_per_second"] > 0
+    assert r["ns_per_particle_step"] == 1e9 / (r["steps_per_second"] * 150)
+    assert set(r["stages"]) == {"neighbors", "contacts", "electrostatics", "integration", "other"}
+    assert r["stages"]["contacts"] > 0
+    # The prepared state is cached: a second bench does not prepare again.
+    cached = list(tmp_path.glob("bench-*.h5"))
+    assert len(cached) == 1
+    mtime = cached[0].stat().st_mtime_ns
+    run_bench(steps=10, repeats=1, config=small_config())
+    assert cached[0].stat().st_mtime_ns == mtime

@@ -1,0 +1,71 @@
+"""Config validation: each bad input gives one clear line naming the value and what is allowed."""
+
+from __future__ import annotations
+
+import pytest
+
+from chargedem import Config, ConfigError, Simulation
+
+
+def write(tmp_path, text: str):
+    p = tmp_path / "run.toml"
+    p.write_text(text)
+    return p
+
+
+def test_defaults_round_trip_through_toml(tmp_path):
+    cfg = Config()
+    path = tmp_path / "c.toml"
+    cfg.write_toml(path)
+    again = Config.from_toml(path)
+    assert again == cfg
+    assert "k_load = 0.07" in path.read_text()
+
+
+def test_unknown_key_is_named_with_the_allowed_keys(tmp_path):
+    p = write(tmp_path, "[particles]\nradius = 1e-3\n")
+    with pytest.raises(ConfigError) as e:
+        Config.from_toml(p)
+    msg = str(e.value)
+    assert "unknown key 'particles.radius'" in msg and "radius_mean" in msg
+    assert "\n" not in msg
+
+
+def test_negative_stiffness(tmp_path):
+    with pytest.raises(ConfigError) as e:
+        Config.from_toml(write(tmp_path, "[contact]\nk_load = -0.07\n"))
+    msg = str(e.value)
+    assert "contact.k_load = -0.07" in msg and "greater than 0" in msg and "\n" not in msg
+
+
+def test_unloading_softer_than_loading_is_refused():
+    with pytest.raises(ConfigError, match="k_unload = 0.05 must be >= contact.k_load = 0.07"):
+        Config.from_dict({"contact": {"k_unload": 0.05}})
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.64, 0.7, -0.1])
+def test_phi_out_of_range(phi):
+    with pytest.raises(ConfigError) as e:
+        Config.from_dict({"preparation": {"phi": phi}})
+    msg = str(e.value)
+    assert f"preparation.phi = {phi!r}" in msg and ("greater than 0" in msg or "less than 0.64" in msg)
+
+
+def test_dt_above_tc_over_20_names_both_numbers():
+    cfg = Config().with_updates(**{"integrator.dt": 1e-3, "particles.n": 10})
+    with pytest.raises(ConfigError) as e:
+        Simulation(cfg)
+    msg = str(e.value)
+    assert "dt = 1.0000e-3 s" in msg and "t_c/20 = 4.5541e-4 s" in msg and "\n" not in msg
+
+
+def test_invalid_toml_and_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        Config.from_toml(write(tmp_path, "[particles\n"))
+    with pytest.raises(ConfigError, match="does not exist"):
+        Config.from_toml(tmp_path / "nope.toml")
+
+
+def test_with_updates_rejects_unknown_section():
+    with pytest.raises(ConfigError, match="unknown section 'particle'"):
+        Config().with_updates(**{"particle.n": 3})

@@ -1,0 +1,116 @@
+"""The Python API end to end on a small bed: preparation, shear, reproducibility, checkpoints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from chargedem import CheckpointError, Simulation
+from conftest import small_config
+
+
+@pytest.fixture(scope="module")
+def prepared(tmp_path_factory):
+    sim = Simulation(small_config())
+    sim.prepare(phi=0.55)
+    path = tmp_path_factory.mktemp("prep") / "prepared.h5"
+    sim.save_checkpoint(path)
+    return sim, path
+
+
+def test_preparation_reaches_the_target_solid_fraction(prepared):
+    sim, _ = prepared
+    assert sim.solid_fraction == pytest.approx(0.55, rel=1e-9)
+    assert sim.phase == "prepared"
+    # At rest, no grain escaped, overlaps small (soft but not crushed).
+    assert sim.mean_speed() < 1e-3
+    free = sim.free
+    z = sim.positions[free, 2]
+    assert np.all((z > sim.wall_z[0]) & (z < sim.wall_z[1]))
+    assert sim.max_overlap() < 0.1 * sim.config.particles.radius_mean
+
+
+def test_arrays_have_documented_shapes(prepared):
+    sim, _ = prepared
+    n = 150 + 2 * 25
+    assert sim.positions.shape == (n, 3) and sim.velocities.shape == (n, 3)
+    assert sim.forces.shape == (n, 3) and sim.torques.shape == (n, 3)
+    assert sim.radii.shape == (n,) and sim.ids.shape == (n,)
+    assert sorted(sim.ids.tolist()) == list(range(n))
+    assert np.count_nonzero(sim.kinds == 0) == 150
+    ids, dmax = sim.contacts()
+    assert ids.shape[1] == 2 and len(dmax) == len(ids) == sim.contact_count() > 0
+    assert np.all(dmax > 0)
+    r = sim.radii[sim.free]
+    assert np.all(np.abs(r - 5e-4) <= 3 * 0.05 * 5e-4)
+
+
+def test_shear_gives_an_antisymmetric_profile(prepared):
+    _, path = prepared
+    sim = Simulation.load_checkpoint(path)
+    sim.start_shear(v_s=20.0)
+    sim.run_for(1.0)
+    _, ux = sim.velocity_profile(4)
+    vw = 20.0 * 2 * 5e-4
+    assert ux[0] < -0.1 * vw and ux[-1] > 0.1 * vw
+    assert ux[0] < ux[1] < ux[2] < ux[3]
+
+
+def test_checkpoint_gives_bit_identical_continuation_with_any_thread_count(prepared, tmp_path):
+    _, path = prepared
+    a = Simulation.load_checkpoint(path)
+    a.start_shear()
+    a.step(500)
+    mid = tmp_path / "mid.h5"
+    a.save_checkpoint(mid)
+    a.step(1500)
+    b = Simulation.load_checkpoint(mid, threads=2)
+    assert b.phase == "shear"
+    b.step(1500)
+    assert a.step_count == b.step_count
+    for name in ("positions", "velocities", "angular_velocities", "forces"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_same_seed_same_state_different_seed_different_state():
+    a = Simulation(small_config(seed=3))
+    b = Simulation(small_config(seed=3))
+    c = Simulation(small_config(seed=4))
+    for s in (a, b, c):
+        s.step(300)
+    assert np.array_equal(a.positions, b.positions)
+    assert not np.array_equal(a.positions, c.positions)
+
+
+def test_missing_truncated_and_foreign_checkpoints(prepared, tmp_path):
+    _, path = prepared
+    with pytest.raises(CheckpointError, match="does not exist"):
+        Simulation.load_checkpoint(tmp_path / "nope.h5")
+    data = path.read_bytes()
+    cut = tmp_path / "cut.h5"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="corrupt or truncated"):
+        Simulation.load_checkpoint(cut)
+    junk = tmp_path / "junk.h5"
+    junk.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="corrupt or truncated"):
+        Simulation.load_checkpoint(junk)
+
+
+def test_failed_checkpoint_write_keeps_the_previous_file(prepared, tmp_path, monkeypatch):
+    sim, path = prepared
+    target = tmp_path / "keep.h5"
+    sim.save_checkpoint(target)
+    before = target.read_bytes()
+
+    def boom(*args, **kwargs):
+        raise OSError("disk full")
+
+    import h5py
+
+    monkeypatch.setattr(h5py.File, "create_dataset", boom, raising=False)
+    monkeypatch.setattr(h5py.Group, "create_dataset", boom)
+    with pytest.raises(OSError, match="disk full"):
+        sim.save_checkpoint(target)
+    assert target.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["keep.h5"]
