@@ -17,6 +17,7 @@ __all__ = [
     "as_positive_int",
     "as_rng",
     "check_same_length",
+    "to_plain",
 ]
 
 
@@ -103,3 +104,16 @@ def check_same_length(**arrays):
     if len(set(lengths.values())) > 1:
         desc = ", ".join(f"{k} has {n}" for k, n in lengths.items())
         raise ValueError(f"arrays must have the same length: {desc}")
+
+
+def to_plain(value):
+    """Recursively convert numpy arrays/scalars (and tuples) to JSON-friendly Python objects."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: to_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_plain(v) for v in value]
+    return value

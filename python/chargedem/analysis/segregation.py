@@ -96,7 +96,13 @@ def _check_labels(labels, n):
 
 
 def _tree_coordinates(pos, box, periodic, r_cut):
-    """Map positions into [0, L) on every axis for a fully periodic cKDTree."""
+    """Map positions into [0, L) on every axis for a fully periodic cKDTree.
+
+    Non-periodic axes get the period 2 (extent + r_cut), which exceeds both
+    extent + r_cut (no pair within r_cut through the fake boundary) and
+    2 extent (the wrapped separation never undercuts the true one), so
+    ``r_cut`` may be any positive margin when all distances are wanted.
+    """
     coords = np.empty_like(pos)
     boxsize = np.empty(pos.shape[1])
     for axis, p in enumerate(periodic):
