@@ -83,7 +83,7 @@ def test_thin_bed_window_empty_raises():
 
 def test_window_selection_and_errors():
     lags = np.arange(1.0, 21.0)
-    m = 1e-7 * lags - 2e-8  # exact line; window 5e-8 < m < 1e-6 → lags 1..10 (10 excluded: m = 9.8e-7 ok)
+    m = 1e-7 * lags - 2e-8  # exact line; 5e-8 < m < 1e-6 holds for lags 1..10
     fit = diffusion_coefficient(lags, m, D_GRAIN)
     sel = (m > 5e-8) & (m < 1e-6)
     assert fit.n_points == sel.sum()
