@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from chargedem.analysis.fits import (
+    PAPER_COLLAPSE_2D,
     PAPER_COLLAPSE_3D,
     collapsed_segregation_model,
     fit_collapsed_segregation_model,
@@ -180,6 +181,10 @@ def test_scaled_collapse():
     c = scaled_collapse(0.55, [13.5, 27.0], [0.03, 0.06])
     np.testing.assert_allclose(c.v_scaled, [1.0, 2.0])
     np.testing.assert_allclose(c.s_scaled, [0.5, 1.0])
+    # 2D lines (physics.md §7): at phi_2D = 0.80 the optimum is 12 and max S 0.026.
+    (a2s, b2s), (a2v, b2v) = PAPER_COLLAPSE_2D
+    c2 = scaled_collapse(0.8, [12.0], [0.026], (a2s, b2s), (a2v, b2v))
+    np.testing.assert_allclose([c2.v_scaled[0], c2.s_scaled[0]], 1.0)
     with pytest.raises(ValueError, match="non-positive scale"):
         scaled_collapse([0.55, 0.63], [1.0, 1.0], [0.1, 0.1])
     with pytest.raises(ValueError, match="phi must be a scalar"):

@@ -200,3 +200,39 @@ def test_validation_errors(kwargs, match):
 def test_no_neighbours_raises():
     with pytest.raises(ValueError, match="all n_i = 0"):
         seg.segregation(np.array([[0, 0, 0], [5, 5, 0]], float), [1, 2], [20, 20, np.inf], 1.0)
+
+
+def test_shuffled_baseline_is_hypergeometric_not_binomial():
+    # Small N makes the fixed-count (hypergeometric) correction ~1/N large enough to resolve.
+    rng = np.random.default_rng(12)
+    box = np.array([4.0, 4.0, np.inf])
+    pos = rng.uniform(0, 1, size=(40, 3)) * [4.0, 4.0, 3.0]
+    labels = np.array([1] * 20 + [2] * 20)
+    r_cut = 1.5
+    mean, std = seg.segregation_shuffled(pos, labels, box, r_cut, n_shuffles=3000, rng=13)
+    se = std / np.sqrt(3000)
+    n_like, n_unlike = seg.neighbour_counts(pos, labels, box, r_cut)
+    hyper = seg.expected_segregation_shuffled(n_like + n_unlike, labels)
+    binom = seg.expected_segregation_random(n_like + n_unlike, p=0.5)
+    assert abs(mean - hyper) < 4 * se
+    assert abs(mean - binom) > 8 * se
+
+
+@pytest.mark.parametrize("n, k", [(8, 4), (9, 3), (10, 5)])
+def test_shuffle_expectation_matches_exact_enumeration(n, k):
+    # Averaging S over every distinct assignment of k "2" labels is the exact shuffle mean.
+    import itertools
+
+    rng = np.random.default_rng(100 + n)
+    box = np.array([3.0, 3.0, np.inf])
+    pos = rng.uniform(0, 1, size=(n, 3)) * [3.0, 3.0, 1.0]
+    values = []
+    for strong in itertools.combinations(range(n), k):
+        lab = np.ones(n, dtype=int)
+        lab[list(strong)] = 2
+        values.append(seg.segregation(pos, lab, box, 1.4))
+    lab = np.array([2] * k + [1] * (n - k))
+    n_like, n_unlike = seg.neighbour_counts(pos, lab, box, 1.4)
+    assert seg.expected_segregation_shuffled(n_like + n_unlike, lab) == pytest.approx(
+        np.mean(values), rel=1e-12
+    )
