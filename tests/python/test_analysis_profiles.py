@@ -74,6 +74,9 @@ def test_height_histogram_label_selection():
     # Larger |label| is strong by default, including negative charges.
     h = height_histograms(z, [-2, -1, -1] * 3, 0.0, 1.0, 3)
     assert h.strong_label == -2
+    # A float strong label absent from integer data is kept exactly (no truncation to 2).
+    h = height_histograms(z, [1, 2, 2] * 3, 0.0, 1.0, 3, strong_label=2.5, weak_label=1)
+    assert h.strong_label == 2.5 and h.strong.sum() == 0 and h.weak.sum() == 3
     with pytest.raises(ValueError, match="z_hi must be greater"):
         height_histograms(z, [1, 2] * 4 + [1], 1.0, 1.0)
     with pytest.raises(ValueError, match="labels must have shape"):

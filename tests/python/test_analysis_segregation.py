@@ -185,6 +185,7 @@ def test_isolated_particles_are_skipped():
         (dict(r_cut=6.0), "exceeds half the periodic box"),
         (dict(r_cut=-1.0), "r_cut must be finite and > 0"),
         (dict(labels=[1, 2]), r"labels must have shape \(3,\)"),
+        (dict(labels=[1.0, np.nan, 2.0]), "must not contain NaN"),
         (dict(box=[10.0, 10.0]), r"box must have shape \(3,\)"),
         (dict(box=[10.0, 0.0, 1.0]), r"box\[1\] must be finite and > 0"),
         (dict(periodic=(True, False)), "one flag per axis"),

@@ -196,10 +196,16 @@ def height_histograms(z, labels, z_lo, z_hi, n_slices=10, strong_label=None, wea
                 f"found {uniq.size}: {uniq.tolist()}; pass strong_label and weak_label"
             )
         a, b = uniq
-        strong_label, weak_label = (a, b) if abs(a) > abs(b) else (b, a)
+        try:
+            strong_label, weak_label = (a, b) if abs(a) > abs(b) else (b, a)
+        except TypeError:
+            raise ValueError(
+                f"cannot rank labels {uniq.tolist()} by magnitude; pass strong_label and weak_label"
+            ) from None
     if strong_label == weak_label:
         raise ValueError(f"strong_label and weak_label must differ, both are {strong_label!r}")
-    species = np.unique(np.concatenate([uniq, np.asarray([strong_label, weak_label], dtype=uniq.dtype)]))
+    # No dtype cast here: an int label array must not truncate a float strong_label.
+    species = np.unique(np.concatenate([uniq, np.asarray([strong_label, weak_label])]))
     inside = idx >= 0
     counts = np.zeros((species.size, n_slices))
     for s, value in enumerate(species):

@@ -92,6 +92,9 @@ def _check_labels(labels, n):
     lab = np.asarray(labels)
     if lab.shape != (n,):
         raise ValueError(f"labels must have shape ({n},) to match positions, got {lab.shape}")
+    if lab.dtype.kind in "fc" and np.any(np.isnan(lab)):
+        # NaN != NaN would silently make such a grain "unlike" everything.
+        raise ValueError(f"labels must not contain NaN (found {int(np.isnan(lab).sum())})")
     return lab
 
 
