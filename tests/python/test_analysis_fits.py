@@ -131,6 +131,19 @@ def test_segregation_model_error_coverage():
     assert 0.55 < np.mean(np.array(zs) < 1) < 0.82
 
 
+def test_segregation_model_three_points_and_noisy_data():
+    v = V_GRID[[2, 6, 12]]
+    f = fit_segregation_model(v, segregation_model(v, A_TRUE, B_TRUE, C_TRUE))
+    assert f.v_star == pytest.approx(13.5, rel=1e-5)
+    assert np.isinf(f.a_err) and np.isinf(f.v_star_err) and np.isinf(f.s_max_err)
+    # Very noisy data, including negative ΔS values, must still fit without warnings.
+    rng = np.random.default_rng(26)
+    for _ in range(20):
+        s = segregation_model(V_GRID, A_TRUE, B_TRUE, C_TRUE) + rng.normal(0, 0.03, V_GRID.size)
+        g = fit_segregation_model(V_GRID, s)
+        assert g.a > 0 and g.c > 0 and np.isfinite(g.v_star_err)
+
+
 def test_segregation_model_validation():
     with pytest.raises(ValueError, match="v must be > 0"):
         fit_segregation_model([0.0, 1.0, 2.0], [0.0, 0.1, 0.1])

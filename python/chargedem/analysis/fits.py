@@ -321,29 +321,50 @@ class SegregationModelFit(_DictMixin):
         return segregation_model(v, self.a, self.b, self.c)
 
 
-def _segregation_p0(v, s):
-    """Start values: the linearised model v/S = a v² + b v + c, else the peak."""
+def _segregation_p0s(v, s):
+    """Start values: the linearised model v/S = a v² + b v + c, and the peak.
+
+    The linearisation is weighted by σ(v/S) ∝ v/S², so points with S near
+    zero (where v/S explodes) barely count; the peak-based guess (b = 0,
+    c = a v*², S_max = 1/(2 a v*)) is always offered as a second start.
+    """
+    starts = []
     pos = s > 0
     if np.count_nonzero(pos) >= 3 and np.unique(v[pos]).size >= 3:
-        q = fit_quadratic(v[pos], v[pos] / s[pos])
+        vp, sp = v[pos], s[pos]
+        q = fit_quadratic(vp, vp / sp, sigma=vp / sp**2)
         if q.a > 0 and q.c > 0:
-            return [q.a, q.b, q.c]
-    # Fall back to b = 0 with the observed peak: c = a v*², S_max = 1/(2 a v*).
+            starts.append([q.a, q.b, q.c])
     k = int(np.argmax(s))
-    v_pk = v[k] if v[k] > 0 else np.max(v)
+    v_pk = v[k]
     s_pk = s[k] if s[k] > 0 else 1.0
-    return [1.0 / (2.0 * s_pk * v_pk), 0.0, v_pk / (2.0 * s_pk)]
+    starts.append([1.0 / (2.0 * s_pk * v_pk), 0.0, v_pk / (2.0 * s_pk)])
+    return starts
 
 
 def _fit_curve(model, v, s, sig, p0, bounds):
     with warnings.catch_warnings():
-        # curve_fit warns when the covariance cannot be estimated; we report inf/NaN errors instead.
+        # curve_fit warns when the covariance cannot be estimated (e.g. as many
+        # points as parameters); the errors are then reported as inf instead.
         warnings.simplefilter("ignore", OptimizeWarning)
-        popt, pcov = curve_fit(
-            model, v, s, p0=p0, sigma=sig, absolute_sigma=sig is not None,
-            bounds=bounds, maxfev=20000,
-        )
+        try:
+            popt, pcov = curve_fit(
+                model, v, s, p0=p0, sigma=sig, absolute_sigma=sig is not None,
+                bounds=bounds, max_nfev=5000,
+            )
+        except RuntimeError as exc:
+            raise RuntimeError(
+                f"{model.__name__} fit did not converge from p0 = {np.asarray(p0).tolist()} "
+                f"({exc}); the data may not show a peak"
+            ) from None
     return popt, pcov
+
+
+def _propagate(jac, cov):
+    """First-order error sqrt(J C J^T); inf when the covariance is undetermined."""
+    if not np.all(np.isfinite(cov)):
+        return float("inf")
+    return float(np.sqrt(max(jac @ cov @ jac, 0.0)))
 
 
 def fit_segregation_model(v, s, sigma=None, p0=None):
@@ -358,21 +379,46 @@ def fit_segregation_model(v, s, sigma=None, p0=None):
     sigma : float or array_like, shape (n,), optional
         Absolute 1-σ errors of s.
     p0 : sequence of 3 float, optional
-        Start values (a, b, c); default from the linearised fit of v/S.
+        Start values (a, b, c). By default two starts are tried (weighted
+        linearised fit of v/S, and a guess from the largest sample) and the
+        lower-χ² result is kept.
 
     Returns
     -------
     SegregationModelFit
+        With exactly 3 points and no ``sigma`` the errors are inf (no
+        degrees of freedom left to estimate the noise).
+
+    Raises
+    ------
+    RuntimeError
+        If the least-squares iteration does not converge.
     """
     v, s, sig = _xy_sigma(v, s, sigma, 3)
     if np.any(v <= 0):
         raise ValueError(f"v must be > 0 for the segregation model, got minimum {v.min()}")
     if p0 is None:
-        p0 = _segregation_p0(v, s)
-    p0 = np.asarray(p0, dtype=float)
-    if p0.shape != (3,) or p0[0] <= 0 or p0[2] <= 0:
-        raise ValueError(f"p0 must be (a, b, c) with a > 0 and c > 0, got {p0.tolist()}")
-    popt, pcov = _fit_curve(segregation_model, v, s, sig, p0, ([0.0, -np.inf, 0.0], np.inf))
+        starts = _segregation_p0s(v, s)
+    else:
+        p0 = np.asarray(p0, dtype=float)
+        if p0.shape != (3,) or p0[0] <= 0 or p0[2] <= 0:
+            raise ValueError(f"p0 must be (a, b, c) with a > 0 and c > 0, got {p0.tolist()}")
+        starts = [p0]
+    w = np.ones_like(v) if sig is None else 1.0 / sig**2
+    best, error = None, None
+    # Several starts guard against a poor linearised guess on noisy data; keep the lowest χ².
+    for start in starts:
+        try:
+            popt, pcov = _fit_curve(segregation_model, v, s, sig, start, ([0.0, -np.inf, 0.0], np.inf))
+        except RuntimeError as exc:
+            error = exc
+            continue
+        chi2 = float(np.sum(w * (s - segregation_model(v, *popt)) ** 2))
+        if best is None or chi2 < best[0]:
+            best = (chi2, popt, pcov)
+    if best is None:
+        raise error
+    _, popt, pcov = best
     a, b, c = popt
     v_star = np.sqrt(c / a)
     root = np.sqrt(a * c)
@@ -380,13 +426,12 @@ def fit_segregation_model(v, s, sigma=None, p0=None):
     j_v = np.array([-0.5 * v_star / a, 0.0, 0.5 * v_star / c])
     j_s = -s_max**2 * np.array([np.sqrt(c / a), 1.0, np.sqrt(a / c)])
     fit = segregation_model(v, a, b, c)
-    w = np.ones_like(v) if sig is None else 1.0 / sig**2
     err = np.sqrt(np.diag(pcov))
     return SegregationModelFit(
         a=float(a), b=float(b), c=float(c),
         a_err=float(err[0]), b_err=float(err[1]), c_err=float(err[2]), cov=pcov,
-        v_star=float(v_star), v_star_err=float(np.sqrt(j_v @ pcov @ j_v)),
-        s_max=float(s_max), s_max_err=float(np.sqrt(j_s @ pcov @ j_s)),
+        v_star=float(v_star), v_star_err=_propagate(j_v, pcov),
+        s_max=float(s_max), s_max_err=_propagate(j_s, pcov),
         r_squared=_r_squared(s, fit, w), chi2=float(np.sum(w * (s - fit) ** 2)),
         n_points=int(v.size),
     )
