@@ -90,6 +90,69 @@ class ShearConfig(_Section):
     v_s: float = Field(10.0, ge=0, le=1000, description="wall speed in units of 2R̄ per second (paper: 1–60); v_w = v_s·2R̄/s")
 
 
+class ChargesConfig(_Section):
+    """Charges given to the free grains at t = 0 (physics.md §6.5); wall grains stay neutral.
+
+    Each free grain is "strong" (charge ``strong·q``) or "weak" (``weak·q``). The paper's case is
+    strong:weak = 2:1; the charge-magnitude sweep (paper Fig. 5) uses 1:0.5, 2:1 and 3:1.5.
+    """
+
+    q: float = Field(5e-14, gt=0, le=1e-9, description="charge unit q [C]; physics.md §1 calibrates 0.05 pC (the paper prints 18 pC: preset paper-3d-18pC)")
+    strong: float = Field(2.0, gt=0, le=100, description="charge of a strong grain in units of q [1] (paper: 2)")
+    weak: float = Field(1.0, gt=0, le=100, description="charge of a weak grain in units of q [1] (paper: 1)")
+    split: Literal["random", "exact"] = Field("random", description="random: each grain strong with probability strong_fraction; exact: round(strong_fraction·N) strong grains")
+    strong_fraction: float = Field(0.5, gt=0, lt=1, description="probability (split = random) or fraction (split = exact) of strong grains [1]")
+
+    @model_validator(mode="after")
+    def _order(self) -> "ChargesConfig":
+        if not self.strong > self.weak:
+            raise ValueError(f"charges.strong = {self.strong} must be > charges.weak = {self.weak} (strong grains carry the larger charge)")
+        return self
+
+
+class ProtocolConfig(_Section):
+    """Pre-shear of the neutral bed to a steady state, then production (physics.md §6.4–6.5).
+
+    Steady state: u_x(z) in ``observables.n_slices`` slices and T_z = Σ½ m v_z² are averaged over
+    windows; the bed is steady once ``steady_windows`` consecutive windows each agree with the
+    window before (max_k |Δu_k| < profile_tolerance·v_w and |ΔT_z|/T_z < temperature_tolerance)
+    and the strain γ̇t, γ̇ = 2v_w/H_eff, has reached ``min_strain``. At small N the window means
+    are noisy: loosen the tolerances or lengthen the window rather than raising the cap.
+    """
+
+    steady_window: Optional[float] = Field(None, gt=0, description="averaging window of the steady-state test [s]; none: max(1 s, 2/γ̇)")
+    steady_probe_interval: float = Field(0.05, gt=0, description="u_x(z) and T_z are sampled this often inside a window [s]")
+    steady_windows: int = Field(3, ge=1, le=1000, description="consecutive windows that must each agree with the window before [1]")
+    profile_tolerance: float = Field(0.05, gt=0, description="allowed max_k |Δu_k| between windows, in units of v_w [1]")
+    temperature_tolerance: float = Field(0.10, gt=0, description="allowed |ΔT_z|/T_z between windows [1]")
+    min_strain: float = Field(10.0, ge=0, description="minimum pre-shear strain γ̇t [1]")
+    max_shear_time: Optional[float] = Field(None, gt=0, description="pre-shear fails if not steady after this [s]; none: max(60 s, 10 × the min-strain time)")
+    production_time: float = Field(500.0, gt=0, le=1e7, description="production after charging [s] (paper: 500); a multiple of observables.interval")
+    average_from: Optional[float] = Field(None, ge=0, description="start of the steady-state averages (S_∞, histograms, profile) [s after charging]; none: 0.6 × production_time (paper: 300 of 500 s)")
+
+
+class ObservablesConfig(_Section):
+    """What is sampled during production and how often (physics.md §7)."""
+
+    interval: float = Field(1.0, gt=0, description="sampling interval of every observable [s]; a multiple of integrator.dt")
+    n_slices: int = Field(10, ge=1, le=1000, description="height slices between the inner tangent planes of the walls (paper: 10)")
+    r_cut: Optional[float] = Field(None, gt=0, description="neighbour radius of S [m]; none: 3R̄ (paper)")
+    n_shuffles: int = Field(50, ge=2, le=100_000, description="label shuffles for the baseline S_shuf (seeded from (seed, sample index)) [1]")
+    msd_interval: Optional[float] = Field(None, gt=0, description="spacing of the z frames for the MSD [s]; none: 0.05 s × 10/v_s, rounded to whole steps")
+    msd_block: Optional[float] = Field(None, gt=0, description="length of one MSD block (one D_z per block) [s]; none: 50 s × max(1, 10/v_s), at most production_time")
+    msd_origin_interval: float = Field(1.0, gt=0, description="spacing of the MSD time origins [s] (physics.md §7: 1 s)")
+    msd_lower: float = Field(0.05, ge=0, description="D_z fit window starts where MSD > msd_lower·(2R̄)² [1]")
+    msd_upper: float = Field(1.0, gt=0, description="D_z fit window ends where MSD >= msd_upper·(2R̄)² [1]")
+
+
+class OutputConfig(_Section):
+    """Files of a run directory besides the time series."""
+
+    trajectory_interval: float = Field(10.0, gt=0, description="GSD frame interval during production [s]; a multiple of observables.interval")
+    checkpoint_interval: float = Field(50.0, gt=0, description="checkpoint interval in simulated time [s]; a multiple of observables.interval")
+    figures: bool = Field(True, description="draw figures/ at the end of the run")
+
+
 class Config(_Section):
     """A whole run. Build with ``Config()`` (defaults), ``Config.from_toml(path)`` or keywords."""
 
@@ -100,6 +163,10 @@ class Config(_Section):
     integrator: IntegratorConfig = Field(default_factory=IntegratorConfig)
     preparation: PreparationConfig = Field(default_factory=PreparationConfig)
     shear: ShearConfig = Field(default_factory=ShearConfig)
+    charges: ChargesConfig = Field(default_factory=ChargesConfig)
+    protocol: ProtocolConfig = Field(default_factory=ProtocolConfig)
+    observables: ObservablesConfig = Field(default_factory=ObservablesConfig)
+    output: OutputConfig = Field(default_factory=OutputConfig)
 
     # -- construction -------------------------------------------------------------------------
     @classmethod

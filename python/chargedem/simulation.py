@@ -329,6 +329,45 @@ class Simulation:
             ux = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
         return 0.5 * (edges[1:] + edges[:-1]), ux
 
+    # -- charges and electrostatics ----------------------------------------------------------------
+    def assign_charges(self, charges: np.ndarray) -> None:
+        """Set the charges (n,) [C] of all particles (wall grains must be 0) and (re)initialise the Coulomb solver."""
+        q = np.ascontiguousarray(charges, dtype=float)
+        if q.shape != (len(self.kinds),):
+            raise ValueError(f"charges must have shape ({len(self.kinds)},), got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise ValueError("charges must be finite")
+        if np.any(q[~self.free] != 0.0):
+            raise ValueError("wall grains must stay neutral: charges of wall grains must be 0")
+        self._system.set_charges(q.tolist())
+
+    def electrostatic_energies(self) -> dict[str, float]:
+        """Electrostatic energy observables of physics.md §4 [J].
+
+        ``E_MI``: (k_e/2) Σ_{i≠j} q_i q_j / r_ij with the minimum image in x and y (the quantity
+        comparable to the paper's E/E_ini); ``E_dir``: the same sum without images; ``E_2D``: the
+        2D-periodic energy (use differences only).
+
+        Temporary body (run-pipeline branch): E_MI and E_dir by an O(N²) numpy pair sum, E_2D = NaN
+        until the P3M solver provides it.
+        """
+        q_all = self.charges
+        charged = q_all != 0.0
+        q = q_all[charged]
+        if q.size < 2:
+            return {"E_MI": 0.0, "E_dir": 0.0, "E_2D": float("nan")}
+        pos = self.positions[charged]
+        lx, ly = self.box
+        k_e = 8.9875517923e9
+        i, j = np.triu_indices(q.size, k=1)
+        d = pos[i] - pos[j]
+        qq = q[i] * q[j]
+        e_dir = k_e * float(np.sum(qq / np.sqrt(np.einsum("ij,ij->i", d, d))))
+        d[:, 0] -= lx * np.round(d[:, 0] / lx)
+        d[:, 1] -= ly * np.round(d[:, 1] / ly)
+        e_mi = k_e * float(np.sum(qq / np.sqrt(np.einsum("ij,ij->i", d, d))))
+        return {"E_MI": e_mi, "E_dir": e_dir, "E_2D": float("nan")}
+
     # -- checkpoints ----------------------------------------------------------------------------------------
     def save_checkpoint(self, path: str | Path) -> Path:
         """Write everything needed for a bit-identical continuation to an HDF5 file, atomically."""
