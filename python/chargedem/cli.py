@@ -17,7 +17,7 @@ err_console = Console(stderr=True)
 
 
 def _fail(message: str) -> None:
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False)
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
 
 
@@ -74,13 +74,91 @@ def bench(
     console.print(table)
 
 
+def _parse_set(items: list[str]) -> dict:
+    """``KEY=VALUE`` pairs; VALUE is read as a TOML value (a bare word is a string)."""
+    import tomllib
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            _fail(f"--set {item!r} is not allowed: write --set section.key=value, e.g. --set shear.v_s=20")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value.strip()
+    return out
+
+
+@app.command()
+def run(
+    config: Optional[Path] = typer.Argument(None, help="run configuration (TOML); absent keys take their defaults"),
+    preset: Optional[str] = typer.Option(None, "--preset", help="a named configuration: paper-3d, paper-3d-18pC, smoke, demo"),
+    out: Optional[Path] = typer.Option(None, "--out", help="run directory (default: runs/<preset or config name>)"),
+    resume: Optional[Path] = typer.Option(None, "--resume", help="continue the stopped run in this directory"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace a run already in --out (only its files are removed)"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress display (batch use)"),
+    set_: list[str] = typer.Option([], "--set", help="override one value, e.g. --set shear.v_s=20 (repeatable)"),
+) -> None:
+    """Prepare, shear to a steady state, charge and run the production phase of one bed; write a run directory."""
+    from chargedem.config import Config, ConfigError
+    from chargedem.output import OutputError
+    from chargedem.presets import preset as get_preset
+    from chargedem.run import RunError, RunInterrupted
+    from chargedem.run import resume as resume_run
+    from chargedem.run import run as run_pipeline
+    from chargedem.simulation import CheckpointError
+
+    try:
+        if resume is not None:
+            if config is not None or preset is not None or set_ or out is not None or overwrite:
+                _fail("--resume DIR continues a run with its own config: do not also give CONFIG, --preset, --set, --out or --overwrite")
+            summary = resume_run(resume, quiet=quiet)
+            target = resume
+        else:
+            if config is not None and preset is not None:
+                _fail("give either CONFIG or --preset, not both")
+            if config is not None:
+                cfg = Config.from_toml(config)
+                name = config.stem
+            else:
+                name = preset or "paper-3d"
+                cfg = get_preset(name)
+            if set_:
+                cfg = cfg.with_updates(**_parse_set(set_))
+            target = out if out is not None else Path("runs") / name
+            summary = run_pipeline(cfg, target, overwrite=overwrite, quiet=quiet, preset=preset if config is None else None)
+    except RunInterrupted as e:
+        err_console.print(f"[bold yellow]interrupted:[/] {e}", highlight=False, soft_wrap=True)
+        raise typer.Exit(code=130)
+    except (ConfigError, RunError, CheckpointError, OutputError) as e:
+        _fail(str(e))
+    if not quiet:
+        s = summary
+        console.print(
+            f"finished: {s['steps']} steps in {s['wall_seconds']:.0f} s; over t >= {s['average_from_s']:g} s: "
+            f"dS = {_fmt(s['S_inf_delta']['mean'])} (S_raw {_fmt(s['S_inf_raw']['mean'])}, S_shuf {_fmt(s['S_inf_shuf']['mean'])}), "
+            f"E_MI/E_ini = {_fmt(s['E_MI_rel']['mean'], '.5f')}",
+            highlight=False,
+        )
+        console.print(f"run directory: {target}/ (figures in {target}/figures/)", highlight=False)
+
+
+def _fmt(x, spec: str = "+.4f") -> str:
+    return "nan" if x is None else format(x, spec)
+
+
 @app.command()
 def demo(out: Path = typer.Option(Path("demo-output"), "--out", help="output directory"), quiet: bool = typer.Option(False, "--quiet")) -> None:
-    """The reference sheared bed on embedded defaults (shortened): prepare, shear, report."""
+    """The paper's reference case, shortened (about 10 minutes): prepare, shear, charge, produce; print where the figures are."""
     from chargedem.demo import run_demo
+    from chargedem.run import RunInterrupted
 
     try:
         run_demo(out, quiet=quiet)
+    except RunInterrupted as e:
+        err_console.print(f"[bold yellow]interrupted:[/] {e}", highlight=False, soft_wrap=True)
+        raise typer.Exit(code=130)
     except (ValueError, RuntimeError) as e:
         _fail(str(e))
 
