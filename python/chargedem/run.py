@@ -436,12 +436,14 @@ class Run:
 
     # -- helpers -------------------------------------------------------------------------------------
     def _advance(self, target: int, on_chunk: Callable[[], None]) -> None:
+        # A stop is honoured only before a chunk: every event up to the current step has then been
+        # processed, so the checkpoint written on the way out continues exactly.
         sim = self.sim
         while sim.step_count < target:
-            sim.step(min(self.chunk, target - sim.step_count))
-            on_chunk()
             if self.stop_requested:
                 raise _Stop()
+            sim.step(min(self.chunk, target - sim.step_count))
+            on_chunk()
 
     def _checkpoint(self) -> None:
         self.state.last_checkpoint_step = self.sim.step_count

@@ -1,0 +1,87 @@
+"""A stopped run continues with ``--resume`` and gives the same result as an uninterrupted one, bit
+for bit: after a kill without warning (rows and frames written after the last checkpoint are
+dropped), after SIGKILL of the command line, and after SIGINT (which writes a checkpoint)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import pytest
+
+from chargedem.output import read_timeseries
+from chargedem.presets import smoke
+from chargedem.run import RunInterrupted, read_checkpoint, resume, run
+from conftest import assert_runs_identical
+
+
+def _production_rows(path) -> int:
+    try:
+        return len(read_timeseries(path)["production"]["t"])
+    except (OSError, KeyError):
+        return 0
+
+
+def test_killed_run_resumes_bit_identically(smoke_run, tmp_path):
+    reference, _ = smoke_run
+    out = tmp_path / "run"
+    # Checkpoints fall on samples 0, 5, 10, ...; stop without warning after sample 13.
+    with pytest.raises(RunInterrupted):
+        run(smoke(), out, quiet=True, preset="smoke", abort_after_sample=13)
+    assert not (out / "summary.json").exists()
+    # The time series of the stopped run is readable and holds the rows past the checkpoint.
+    assert _production_rows(out / "timeseries.h5") == 14
+    sim, state = read_checkpoint(out / "checkpoint.h5")
+    assert state.stage == "production" and sim.step_count - state.charge_step == 10 * 2000
+    summary = resume(out, quiet=True)
+    assert summary["status"] == "finished"
+    assert_runs_identical(reference, out)
+
+
+def _chargedem(*args, **kw) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "chargedem", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, **kw)
+
+
+def _wait_for_rows(proc, path, rows: int, timeout: float = 120.0) -> None:
+    t0 = time.monotonic()
+    while _production_rows(path) < rows:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout, "the run did not get far enough in time"
+        time.sleep(0.02)
+
+
+def test_sigkill_of_the_command_line_then_resume(smoke_run, tmp_path):
+    reference, _ = smoke_run
+    out = tmp_path / "run"
+    proc = _chargedem("run", "--preset", "smoke", "--out", str(out), "--quiet")
+    _wait_for_rows(proc, out / "timeseries.h5", 7)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=30)
+    assert not (out / "summary.json").exists(), "the run finished before it was killed"
+    p = _chargedem("run", "--resume", str(out), "--quiet")
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    assert_runs_identical(reference, out)
+
+
+def test_sigint_writes_a_checkpoint_and_says_how_to_resume(smoke_run, tmp_path):
+    reference, _ = smoke_run
+    out = tmp_path / "run"
+    proc = _chargedem("run", "--preset", "smoke", "--out", str(out), "--quiet")
+    _wait_for_rows(proc, out / "timeseries.h5", 3)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert f"--resume {out}" in err
+    with h5py.File(out / "checkpoint.h5") as f:
+        stage = str(f["pipeline"].attrs["stage"])
+    assert stage in ("production", "done")
+    if stage == "done":
+        pytest.skip("the run reached its end before SIGINT arrived")
+    assert resume(out, quiet=True)["status"] == "finished"
+    assert_runs_identical(reference, out)
