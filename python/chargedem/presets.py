@@ -81,12 +81,13 @@ def smoke() -> Config:
 def demo() -> Config:
     """``make demo``: the reference case (paper-3d) shortened to finish in about 10 minutes on a
     2-core machine: 150 s of production (not 500), sampled every 1 s, frames every 10 s,
-    averages over the last 60 s. Everything else is the paper's case.
+    averages over the last 60 s, two MSD blocks of 75 s. Everything else is the paper's case.
     """
     return Config().with_updates(
         **{
             "protocol.production_time": 150.0,
             "protocol.average_from": 90.0,
+            "observables.msd_block": 75.0,
             "output.checkpoint_interval": 30.0,
         }
     )

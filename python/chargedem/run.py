@@ -113,11 +113,13 @@ def resolve(cfg: Config) -> Config:
         updates["protocol.max_shear_time"] = max(60.0, 10.0 * pr.min_strain / rate)
     if pr.average_from is None:
         updates["protocol.average_from"] = 0.6 * pr.production_time
-    msd_dt = ob.msd_interval if ob.msd_interval is not None else _round_steps(min(0.05 * scale, ob.interval), dt)
+    msd_dt = ob.msd_interval if ob.msd_interval is not None else _round_steps(min(0.1 * scale, ob.interval), dt)
     if ob.msd_interval is None:
         updates["observables.msd_interval"] = msd_dt
     if ob.msd_block is None:
-        block = min(pr.production_time, 50.0 * max(1.0, scale))
+        # The MSD of z reaches 0.05 (2R̄)² only after lags of 10-25 s at v_s = 10 (N = 1000, neutral
+        # bed, measured), so blocks must be long enough for lags of tens of seconds.
+        block = min(pr.production_time, 100.0 * max(1.0, scale))
         updates["observables.msd_block"] = max(2, math.floor(block / msd_dt + 1e-9)) * msd_dt
     if ob.r_cut is None:
         updates["observables.r_cut"] = 3.0 * cfg.particles.radius_mean
@@ -313,12 +315,13 @@ class Reporter:
         self._t_wall = _time.perf_counter()
         self._step0 = 0
         self.rate = float("nan")
-        self.extra = ""
+        self._last_line = _time.perf_counter()
+        self.line_interval = 30.0  # [s] of wall time between plain progress lines when not on a terminal
 
     def __enter__(self) -> "Reporter":
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-        if not self.quiet:
+        if not self.quiet and self.console.is_terminal:
             self._progress = Progress(TextColumn("[bold]{task.description:<10}"), BarColumn(bar_width=24), TextColumn("{task.fields[info]}"),
                                       TimeElapsedColumn(), console=self.console, transient=False)
             self._progress.__enter__()
@@ -343,7 +346,7 @@ class Reporter:
         elapsed = _time.perf_counter() - self._t_wall
         if elapsed > 0 and step > self._step0:
             self.rate = (step - self._step0) / elapsed
-        if self._progress is None or self._task is None:
+        if self.quiet:
             return
         parts = []
         if total:
@@ -356,7 +359,13 @@ class Reporter:
                 parts.append(f"left {_fmt_duration(remaining_steps / self.rate)}")
         if info:
             parts.append(info)
-        self._progress.update(self._task, completed=done, total=total if total else None, info="  ".join(parts))
+        if self.console.is_terminal:
+            if self._progress is not None and self._task is not None:
+                self._progress.update(self._task, completed=done, total=total if total else None, info="  ".join(parts))
+        elif _time.perf_counter() - self._last_line >= self.line_interval:
+            # Not a terminal (a log file, a batch job): a plain line now and then instead of a live bar.
+            self._last_line = _time.perf_counter()
+            self.log(f"{self._phase}: " + "  ".join(parts))
 
 
 def _fmt_duration(seconds: float) -> str:

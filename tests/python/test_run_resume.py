@@ -63,9 +63,7 @@ def test_sigkill_of_the_command_line_then_resume(smoke_run, tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=30)
     assert not (out / "summary.json").exists(), "the run finished before it was killed"
-    p = _chargedem("run", "--resume", str(out), "--quiet")
-    _, err = p.communicate(timeout=300)
-    assert p.returncode == 0, err
+    assert resume(out, quiet=True)["status"] == "finished"
     assert_runs_identical(reference, out)
 
 
