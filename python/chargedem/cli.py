@@ -127,7 +127,7 @@ def run(
             if set_:
                 cfg = cfg.with_updates(**_parse_set(set_))
             target = out if out is not None else Path("runs") / name
-            summary = run_pipeline(cfg, target, overwrite=overwrite, quiet=quiet, preset=preset if config is None else None)
+            summary = run_pipeline(cfg, target, overwrite=overwrite, quiet=quiet, preset=preset if config is None else None, overrides=list(set_) or None)
     except RunInterrupted as e:
         err_console.print(f"[bold yellow]interrupted:[/] {e}", highlight=False, soft_wrap=True)
         raise typer.Exit(code=130)

@@ -202,8 +202,11 @@ class Trajectory:
         frame.particles.diameter = (2.0 * np.asarray(radii)).astype(np.float32)
         frame.particles.charge = np.asarray(charges, dtype=np.float32)
         frame.log["chargedem/time"] = np.array([time], dtype=np.float64)
+        new = not self.path.exists()
         with gsd.hoomd.open(str(self.path), mode="a") as traj:
             traj.append(frame)
+        if new:
+            self.path.chmod(0o644)
 
     def n_frames(self) -> int:
         import gsd.hoomd

@@ -203,12 +203,12 @@ def schedule(cfg: Config) -> Schedule:
     )
 
 
-def config_header(cfg: Config, preset: Optional[str] = None) -> str:
+def config_header(cfg: Config, preset: Optional[str] = None, overrides: Optional[list[str]] = None) -> str:
     from chargedem import __version__
 
     lines = [
         "# chargedem run configuration, resolved: every default and automatic value filled in.",
-        f"# chargedem {__version__}; seed {cfg.seed}" + (f"; preset {preset}" if preset else ""),
+        f"# chargedem {__version__}; seed {cfg.seed}" + (f"; preset {preset}" if preset else "") + (f" with --set {' '.join(overrides)}" if overrides else ""),
         "# Repeat the run bit for bit: chargedem run config.toml --out OTHER_DIR",
         "# Absent optional keys (contact.gamma_t, contact.k_tangential, integrator.skin) take their documented automatic values.",
         "",
@@ -322,7 +322,7 @@ class Reporter:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
         if not self.quiet and self.console.is_terminal:
-            self._progress = Progress(TextColumn("[bold]{task.description:<10}"), BarColumn(bar_width=24), TextColumn("{task.fields[info]}"),
+            self._progress = Progress(TextColumn("[bold]{task.description:<10}"), BarColumn(bar_width=12), TextColumn("{task.fields[info]}"),
                                       TimeElapsedColumn(), console=self.console, transient=False)
             self._progress.__enter__()
         return self
@@ -405,8 +405,10 @@ class Run:
 
     chunk = 2000
 
-    def __init__(self, cfg: Config, out: Path, reporter: Reporter, *, preset: Optional[str] = None, abort_after_sample: Optional[int] = None):
+    def __init__(self, cfg: Config, out: Path, reporter: Reporter, *, preset: Optional[str] = None, abort_after_sample: Optional[int] = None,
+                 overrides: Optional[list[str]] = None):
         self.cfg = cfg
+        self.overrides = overrides
         self.out = out
         self.rep = reporter
         self.preset = preset
@@ -462,7 +464,7 @@ class Run:
     # -- stages ----------------------------------------------------------------------------------------
     def start(self) -> None:
         """A new run: write config.toml, prepare the bed, start the shear."""
-        _write_text(self.out / CONFIG_FILE, config_header(self.cfg, self.preset) + self.cfg.to_toml())
+        _write_text(self.out / CONFIG_FILE, config_header(self.cfg, self.preset, self.overrides) + self.cfg.to_toml())
         self.rep.phase("prepare", None, 0)
         self.sim = Simulation(self.cfg)
 
@@ -509,6 +511,9 @@ class Run:
         except OutputError as e:
             raise RunError(f"cannot resume: {e}") from None
         self.ts.flush()
+        for name in (CHECKPOINT_FILE, TIMESERIES_FILE, TRAJECTORY_FILE, CONFIG_FILE, SUMMARY_FILE):
+            for tmp in self.out.glob(f".{name}.*.tmp"):  # left by a kill during an atomic write
+                tmp.unlink()
         self.rep.log(f"resuming at step {step} ({self.state.stage}, {frames} trajectory frames kept)")
 
     def preshear(self) -> None:
@@ -521,7 +526,7 @@ class Run:
 
         def on_chunk() -> None:
             el = (sim.step_count - st.shear_start_step) * dt
-            self.rep.update(el, None, sim.step_count, info=f"strain {el * rate:.1f}/{pr.min_strain:g}, windows agreeing {st.agree_run}/{pr.steady_windows}")
+            self.rep.update(el, None, sim.step_count, info=f"strain {el * rate:.1f}/{pr.min_strain:g}, steady windows {st.agree_run}/{pr.steady_windows}")
 
         while True:
             rel = sim.step_count - st.shear_start_step
@@ -549,6 +554,7 @@ class Run:
                                         "du_max_over_vw": du, "dT_rel": dT, "agree": int(agree)})
             self.ts.flush()
             if st.agree_run >= pr.steady_windows and rel >= sc.min_strain_steps:
+                on_chunk()
                 self.rep.log(f"steady after {rel * dt:.3g} s of shear (strain {rel * dt * rate:.1f}, {st.windows_done} windows)")
                 return
             if rel >= sc.max_shear:
@@ -601,7 +607,7 @@ class Run:
             self._advance(st.charge_step + nxt, on_chunk)
             row = self._events(nxt)
             if row is not None:
-                last["info"] = f"S = {row['S_raw']:.4f}  dS = {row['delta_S']:+.4f}"
+                last["info"] = f"S = {row['S_raw']:.4f}  ΔS = {row['delta_S']:+.4f}"
         st.stage = "done"
         self._checkpoint()
 
@@ -798,7 +804,7 @@ class RunInterrupted(RunError):
 
 
 def run(cfg: Config, out: str | Path, *, overwrite: bool = False, quiet: bool = False, preset: Optional[str] = None,
-        abort_after_sample: Optional[int] = None) -> dict:
+        abort_after_sample: Optional[int] = None, overrides: Optional[list[str]] = None) -> dict:
     """Run the whole protocol in a new run directory ``out``; returns the summary.
 
     Refuses (:class:`RunError`, nothing touched) if ``out`` already holds a run, unless
@@ -817,7 +823,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, quiet: bool = 
     out.mkdir(parents=True, exist_ok=True)
     if overwrite:
         _clear_run_files(out)
-    r = Run(resolved, out, Reporter(quiet), preset=preset, abort_after_sample=abort_after_sample)
+    r = Run(resolved, out, Reporter(quiet), preset=preset, abort_after_sample=abort_after_sample, overrides=overrides)
     try:
         return _drive(r, new=True)
     except _Abort:
@@ -866,7 +872,7 @@ def resume(out: str | Path, *, quiet: bool = False, abort_after_sample: Optional
 def _preset_of(config_file: Path) -> Optional[str]:
     for line in config_file.read_text().splitlines()[:3]:
         if "; preset " in line:
-            return line.split("; preset ", 1)[1].strip()
+            return line.split("; preset ", 1)[1].split(" with --set ", 1)[0].strip()
     return None
 
 

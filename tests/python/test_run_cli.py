@@ -88,11 +88,14 @@ def test_finished_run_is_refused_without_overwrite(smoke_run, tmp_path):
     line = one_error_line(chargedem("run", "--resume", str(out), "--quiet"))
     assert "finished run; there is nothing to resume" in line
     assert tree_digest(out) == before
-    # --overwrite replaces the run's files and keeps the others.
-    run(smoke(), out, overwrite=True, quiet=True)
+    # --overwrite replaces the run's files and keeps the others; --set changes one value.
+    p = chargedem("run", "--preset", "smoke", "--out", str(out), "--overwrite", "--quiet", "--set", "observables.n_shuffles=10")
+    assert p.returncode == 0, p.stderr
     after = tree_digest(out)
     assert after["notes.txt"] == before["notes.txt"]
-    assert after["timeseries.h5"] != before["timeseries.h5"] or after["summary.json"] != before["summary.json"]
+    assert after["timeseries.h5"] != before["timeseries.h5"]
+    assert Config.from_toml(out / "config.toml").observables.n_shuffles == 10
+    assert "; preset smoke with --set observables.n_shuffles=10" in (out / "config.toml").read_text()
 
 
 def test_unfinished_run_needs_resume_and_a_corrupt_checkpoint_is_named(smoke_run, tmp_path):
