@@ -116,7 +116,8 @@ class ProtocolConfig(_Section):
     Steady state: u_x(z) in ``observables.n_slices`` slices and T_z = Σ½ m v_z² are averaged over
     windows; the bed is steady once ``steady_windows`` consecutive windows each agree with the
     window before (max_k |Δu_k| < profile_tolerance·v_w and |ΔT_z|/T_z < temperature_tolerance)
-    and the strain γ̇t, γ̇ = 2v_w/H_eff, has reached ``min_strain``. At small N the window means
+    and the strain γ̇t, γ̇ = 2v_w/H_eff, has reached ``min_strain`` (H_eff from the config alone,
+    N(4/3)πR̄³(1 + 3σ_R²)/(φA), so that the automatic choices are fixed before the run starts). At small N the window means
     are noisy: loosen the tolerances or lengthen the window rather than raising the cap.
     """
 

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 import numpy as np
 
@@ -41,8 +42,9 @@ def draw_all(out: Path, production: dict[str, np.ndarray], edges: np.ndarray, av
     hist = HeightHistograms(edges=edges, centres=centres, labels=np.array([0, 1]), counts=np.vstack([weak, strong]), strong_label=strong_name, weak_label=weak_name,
                             strong=strong, weak=weak, ratio=ratio, strong_fraction=frac, n_frames=int(np.count_nonzero(window)), n_outside=0)
     written.append(plot_height_histograms(hist, out / "height_histograms.png", title=f"t >= {t[window][0]:g} s, {hist.n_frames} samples"))
-    with np.errstate(invalid="ignore"):
-        ux = np.nanmean(production["u_x"][window], axis=0) if np.any(np.isfinite(production["u_x"][window])) else np.full(len(centres), np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a slice that stayed empty in every sample gives NaN
+        ux = np.nanmean(production["u_x"][window], axis=0)
     prof = VelocityProfile(edges=edges, centres=centres, u_x=ux, counts=np.zeros(len(centres), dtype=int))
     written.append(plot_velocity_profile(prof, out / "velocity_profile.png", v_wall=v_wall if v_wall > 0 else None, title="u_x(z), steady-state mean"))
     if trajectory.exists():
