@@ -69,7 +69,7 @@ def plot_snapshot(trajectory: Path, path: Path, frame_index: int = -1, dpi: int 
     ax = fig.add_subplot(projection="3d")
     span = max(box[0], box[1], box[2])
     # Marker area in points²: the diameter as a fraction of the axes width (about 4 inches = 288 pt).
-    size = (diam / span * 288.0 * 0.75) ** 2
+    size = (diam / span * 288.0 * 0.55) ** 2
     styles = {TYPE_WALL: ("0.55", 0.3), TYPE_WEAK: ("tab:blue", 0.12), TYPE_STRONG: ("tab:red", 1.0)}
     for tid in (TYPE_WALL, TYPE_WEAK, TYPE_STRONG):
         sel = typeid == tid

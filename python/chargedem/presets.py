@@ -80,15 +80,17 @@ def smoke() -> Config:
 
 def demo() -> Config:
     """``make demo``: the reference case (paper-3d) shortened to finish in about 10 minutes on a
-    2-core machine: 150 s of production (not 500), sampled every 1 s, frames every 10 s,
-    averages over the last 60 s, two MSD blocks of 75 s. Everything else is the paper's case.
+    2-core machine: 200 s of production (not 500), sampled every 1 s, frames every 10 s,
+    averages over the last 80 s (t >= 120 s), two MSD blocks of 100 s. Everything else is the
+    paper's case. (Mechanics only, about 15 000 steps/s for N = 1000 on an idle core: 5 min;
+    at 9 000 steps/s: 8-9 min. The Coulomb solver adds its own cost.)
     """
     return Config().with_updates(
         **{
-            "protocol.production_time": 150.0,
-            "protocol.average_from": 90.0,
-            "observables.msd_block": 75.0,
-            "output.checkpoint_interval": 30.0,
+            "protocol.production_time": 200.0,
+            "protocol.average_from": 120.0,
+            "observables.msd_block": 100.0,
+            "output.checkpoint_interval": 40.0,
         }
     )
 
