@@ -19,7 +19,7 @@ Run directory
     Production frames every ``output.trajectory_interval`` (types weak, strong, wall).
 ``checkpoint.h5``
     The simulation checkpoint plus the pipeline's state (group ``pipeline``), written atomically
-    every ``output.checkpoint_interval`` of simulated time, on SIGINT, and at the end.
+    every ``output.checkpoint_interval`` of simulated time, on SIGINT or SIGTERM, and at the end.
 ``figures/``
     See :mod:`chargedem.figures`.
 ``summary.json``
@@ -766,19 +766,25 @@ def _plain(x: Any) -> Any:
 
 # -- entry points -------------------------------------------------------------------------------------------------
 def _drive(r: Run, new: bool) -> dict:
-    """Run the stages from wherever ``r`` stands; SIGINT stops at the next chunk with a checkpoint."""
-    previous = signal.getsignal(signal.SIGINT)
+    """Run the stages from wherever ``r`` stands.
 
-    def on_sigint(signum, frame):  # noqa: ARG001
-        if r.stop_requested:
+    SIGINT or SIGTERM stops at the next chunk boundary with a checkpoint (:class:`RunInterrupted`);
+    a second SIGINT interrupts at once, leaving the last periodic checkpoint.
+    """
+    signals = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.getsignal(s) for s in signals}
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        if r.stop_requested and signum == signal.SIGINT:
             raise KeyboardInterrupt
         r.stop_requested = True
 
     installed = False
     try:
-        signal.signal(signal.SIGINT, on_sigint)
+        for s in signals:
+            signal.signal(s, on_signal)
         installed = True
-    except ValueError:  # not the main thread
+    except ValueError:  # not the main thread: no graceful stop, periodic checkpoints only
         pass
     try:
         with r.rep:
@@ -796,11 +802,12 @@ def _drive(r: Run, new: bool) -> dict:
         return r.finish()
     finally:
         if installed:
-            signal.signal(signal.SIGINT, previous)
+            for s, handler in previous.items():
+                signal.signal(s, handler)
 
 
 class RunInterrupted(RunError):
-    """The run was stopped by SIGINT; a checkpoint was written and ``--resume`` continues it."""
+    """The run was stopped by SIGINT or SIGTERM; a checkpoint was written and ``--resume`` continues it."""
 
 
 def run(cfg: Config, out: str | Path, *, overwrite: bool = False, quiet: bool = False, preset: Optional[str] = None,
