@@ -395,8 +395,8 @@ def _clear_run_files(out: Path) -> None:
             shutil.rmtree(p)
         elif p.exists():
             p.unlink()
-    for p in out.glob(".*.tmp"):
-        p.unlink()
+        for tmp in out.glob(f".{name}.*.tmp"):
+            tmp.unlink()
 
 
 # -- the driver ------------------------------------------------------------------------------------------------
