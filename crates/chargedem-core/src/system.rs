@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use crate::contact::{evaluate_pair, ContactHistory, ContactModel, Friction, PairForce, TangentialLaw};
+use crate::contact::{evaluate_pair, find_touching, ContactHistory, ContactModel, Friction, PairForce, TangentialLaw};
 use crate::domain::Domain;
 use crate::error::{Error, Result};
 use crate::integrate;
@@ -80,7 +80,8 @@ pub struct System {
     params: SystemParams,
     list: VerletList,
     history: ContactHistory,
-    pair_buffer: Vec<Option<PairForce>>,
+    touching: Vec<u32>,
+    pair_buffer: Vec<(Option<PairForce>, f64, [f64; 3])>,
     pool: Option<rayon::ThreadPool>,
     /// Simulated time [s].
     pub time: f64,
@@ -153,6 +154,7 @@ impl System {
             params,
             list,
             history: ContactHistory::default(),
+            touching: Vec::new(),
             pair_buffer: Vec::new(),
             pool,
             time: 0.0,
@@ -295,33 +297,39 @@ impl System {
         let list = &self.list;
         let state = &mut self.state;
         let history = &mut self.history;
+        // Pass 1 (branch-free): the few listed pairs that touch. Pass 2: their forces.
+        find_touching(list, state, history, &mut self.touching);
+        let touching = &self.touching;
         match &self.pool {
             None => {
-                for k in 0..list.len() {
+                for &k in touching {
+                    let k = k as usize;
                     let out = evaluate_pair(k, list, state, &normal, &law, dt, &mut history.delta_max[k], &mut history.xi[k]);
                     if let Some(p) = out {
-                        scatter(state, list.first[k] as usize, list.second[k] as usize, &p);
+                        scatter(state, list.first()[k] as usize, list.second()[k] as usize, &p);
                     }
                 }
             }
             Some(pool) => {
                 let buffer = &mut self.pair_buffer;
-                buffer.resize(list.len(), None);
+                buffer.clear();
+                buffer.resize(touching.len(), (None, 0.0, [0.0; 3]));
                 let shared: &ParticleState = state;
+                let hist: &ContactHistory = history;
                 pool.install(|| {
-                    buffer
-                        .par_iter_mut()
-                        .zip(history.delta_max.par_iter_mut())
-                        .zip(history.xi.par_iter_mut())
-                        .enumerate()
-                        .with_min_len(256)
-                        .for_each(|(k, ((out, dm), xi))| {
-                            *out = evaluate_pair(k, list, shared, &normal, &law, dt, dm, xi);
-                        });
+                    buffer.par_iter_mut().zip(touching.par_iter()).with_min_len(128).for_each(|(out, &k)| {
+                        let k = k as usize;
+                        let (mut dm, mut xi) = (hist.delta_max[k], hist.xi[k]);
+                        let f = evaluate_pair(k, list, shared, &normal, &law, dt, &mut dm, &mut xi);
+                        *out = (f, dm, xi);
+                    });
                 });
-                for k in 0..list.len() {
-                    if let Some(p) = &buffer[k] {
-                        scatter(state, list.first[k] as usize, list.second[k] as usize, p);
+                for (&k, (f, dm, xi)) in touching.iter().zip(buffer.iter()) {
+                    let k = k as usize;
+                    history.delta_max[k] = *dm;
+                    history.xi[k] = *xi;
+                    if let Some(p) = f {
+                        scatter(state, list.first()[k] as usize, list.second()[k] as usize, p);
                     }
                 }
             }

@@ -30,7 +30,7 @@ fn random_config(seed: u64, n: usize, lx: f64, ly: f64, z: (f64, f64), walls: us
 }
 
 fn sorted_pairs(list: &VerletList) -> Vec<(u32, u32)> {
-    let mut v: Vec<(u32, u32)> = list.first.iter().zip(&list.second).map(|(a, b)| (*a, *b)).collect();
+    let mut v: Vec<(u32, u32)> = list.first().iter().zip(list.second()).map(|(a, b)| (*a, *b)).collect();
     v.sort_unstable();
     v
 }
@@ -69,10 +69,10 @@ fn stored_shift_is_the_minimum_image() {
     let mut list = VerletList::new(0.3 * RBAR);
     list.build(&pos, &radius, &kind, &domain).unwrap();
     for k in 0..list.len() {
-        let (i, j) = (list.first[k] as usize, list.second[k] as usize);
+        let (i, j) = (list.first()[k] as usize, list.second()[k] as usize);
         let d = [pos[i][0] - pos[j][0], pos[i][1] - pos[j][1], pos[i][2] - pos[j][2]];
         let s = domain.minimum_image_shift(d);
-        assert_eq!(s, list.shift[k]);
+        assert_eq!(s, list.shift()[k]);
     }
 }
 

@@ -79,7 +79,7 @@ impl ContactHistory {
         self.carried.clear();
         for k in 0..list.len() {
             if self.delta_max[k] > 0.0 {
-                let key = pair_key(ids[list.first[k] as usize], ids[list.second[k] as usize]);
+                let key = pair_key(ids[list.first()[k] as usize], ids[list.second()[k] as usize]);
                 self.carried.push((key, self.delta_max[k], self.xi[k]));
             }
         }
@@ -96,7 +96,7 @@ impl ContactHistory {
             return;
         }
         for k in 0..list.len() {
-            let key = pair_key(ids[list.first[k] as usize], ids[list.second[k] as usize]);
+            let key = pair_key(ids[list.first()[k] as usize], ids[list.second()[k] as usize]);
             if let Ok(p) = self.carried.binary_search_by_key(&key, |c| c.0) {
                 self.delta_max[k] = self.carried[p].1;
                 self.xi[k] = self.carried[p].2;
@@ -108,7 +108,7 @@ impl ContactHistory {
     pub fn active(&self, list: &VerletList, ids: &[u32]) -> Vec<(u32, u32, f64, [f64; 3])> {
         (0..list.len())
             .filter(|&k| self.delta_max[k] > 0.0)
-            .map(|k| (ids[list.first[k] as usize], ids[list.second[k] as usize], self.delta_max[k], self.xi[k]))
+            .map(|k| (ids[list.first()[k] as usize], ids[list.second()[k] as usize], self.delta_max[k], self.xi[k]))
             .collect()
     }
 
@@ -137,6 +137,37 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
+/// Indices of the listed pairs that overlap, in pair order, into `out`; clears the state of
+/// pairs that have separated. Written without data-dependent branches in the common case, since
+/// only about one listed pair in five touches and a mispredicted branch costs more than the test.
+pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut ContactHistory, out: &mut Vec<u32>) {
+    let n = list.len();
+    out.clear();
+    out.resize(n, 0);
+    let mut count = 0usize;
+    let pos = &state.position[..];
+    let rad = &state.radius[..];
+    let (first, second, shift) = (&list.first()[..n], &list.second()[..n], &list.shift()[..n]);
+    let (delta_max, xi) = (&mut history.delta_max[..n], &mut history.xi[..n]);
+    assert!(pos.len() == rad.len() && list.max_index() <= pos.len(), "neighbor list does not match the particle arrays");
+    for k in 0..n {
+        let (i, j) = (first[k] as usize, second[k] as usize);
+        // SAFETY: every index in the list is below max_index() <= pos.len() == rad.len() (asserted above).
+        let (pi, pj, ri, rj) = unsafe { (*pos.get_unchecked(i), *pos.get_unchecked(j), *rad.get_unchecked(i), *rad.get_unchecked(j)) };
+        let s = shift[k];
+        let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
+        let reach = ri + rj;
+        let touching = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach;
+        out[count] = k as u32;
+        count += touching as usize;
+        if !touching && delta_max[k] != 0.0 {
+            delta_max[k] = 0.0;
+            xi[k] = [0.0; 3];
+        }
+    }
+    out.truncate(count);
+}
+
 /// Evaluate pair `k` of `list`. Returns `None` (and clears the pair's state) when not touching.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -150,9 +181,9 @@ pub fn evaluate_pair<T: TangentialLaw>(
     delta_max: &mut f64,
     xi: &mut [f64; 3],
 ) -> Option<PairForce> {
-    let i = list.first[k] as usize;
-    let j = list.second[k] as usize;
-    let s = list.shift[k];
+    let i = list.first()[k] as usize;
+    let j = list.second()[k] as usize;
+    let s = list.shift()[k];
     let pi = state.position[i];
     let pj = state.position[j];
     let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];

@@ -146,6 +146,50 @@ impl CellGrid {
         }
     }
 
+    /// Call `f(j, shift)` once for every unordered candidate pair that involves particle `i`,
+    /// when called for every `i`: the particles after `i` in its own cell, and every particle of
+    /// the 13 cells of the forward half of the stencil (offsets lexicographically after (0,0,0)).
+    /// Half the work of [`for_each_candidate`](Self::for_each_candidate) for building pair lists.
+    #[inline]
+    pub fn for_each_half_candidate<F: FnMut(usize, [f64; 3])>(&self, i: usize, mut f: F) {
+        let c = self.particle_cell[i];
+        let own = self.flat(c);
+        let (a, b) = (self.cell_start[own] as usize, self.cell_start[own + 1] as usize);
+        for &j in &self.cell_particles[a..b] {
+            if j as usize > i {
+                f(j as usize, [0.0; 3]);
+            }
+        }
+        let mut cell = [0usize; 3];
+        let mut shift = [0.0f64; 3];
+        for ox in 0i64..=1 {
+            if !self.axis_cell(0, c[0], ox, &mut cell, &mut shift) {
+                continue;
+            }
+            for oy in -1i64..=1 {
+                if ox == 0 && oy < 0 {
+                    continue;
+                }
+                if !self.axis_cell(1, c[1], oy, &mut cell, &mut shift) {
+                    continue;
+                }
+                for oz in -1i64..=1 {
+                    if ox == 0 && oy == 0 && oz <= 0 {
+                        continue;
+                    }
+                    if !self.axis_cell(2, c[2], oz, &mut cell, &mut shift) {
+                        continue;
+                    }
+                    let fl = self.flat(cell);
+                    let (a, b) = (self.cell_start[fl] as usize, self.cell_start[fl + 1] as usize);
+                    for &j in &self.cell_particles[a..b] {
+                        f(j as usize, shift);
+                    }
+                }
+            }
+        }
+    }
+
     /// Resolve the neighbouring cell along axis `d` at offset `o`; false if it does not exist.
     #[inline]
     fn axis_cell(&self, d: usize, c: usize, o: i64, cell: &mut [usize; 3], shift: &mut [f64; 3]) -> bool {

@@ -15,28 +15,50 @@ use crate::state::Kind;
 pub struct VerletList {
     /// Skin distance added to the contact distance [m].
     pub skin: f64,
-    /// First particle index of each pair.
-    pub first: Vec<u32>,
-    /// Second particle index of each pair (always > first).
-    pub second: Vec<u32>,
-    /// Image shift [m] to add to x_first − x_second.
-    pub shift: Vec<[f64; 3]>,
+    first: Vec<u32>,
+    second: Vec<u32>,
+    shift: Vec<[f64; 3]>,
     /// Positions at the last build (n, 3) [m].
     pub reference: Vec<[f64; 3]>,
     /// Number of builds so far.
     pub builds: u64,
     grid: CellGrid,
+    max_index: usize,
 }
 
 impl VerletList {
     /// An empty list with the given skin [m].
     pub fn new(skin: f64) -> Self {
-        VerletList { skin, first: Vec::new(), second: Vec::new(), shift: Vec::new(), reference: Vec::new(), builds: 0, grid: CellGrid::new() }
+        VerletList { skin, first: Vec::new(), second: Vec::new(), shift: Vec::new(), reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0 }
+    }
+
+    /// First particle index of each pair.
+    #[inline]
+    pub fn first(&self) -> &[u32] {
+        &self.first
+    }
+
+    /// Second particle index of each pair (always > first).
+    #[inline]
+    pub fn second(&self) -> &[u32] {
+        &self.second
+    }
+
+    /// Image shift [m] to add to x_first − x_second of each pair.
+    #[inline]
+    pub fn shift(&self) -> &[[f64; 3]] {
+        &self.shift
     }
 
     /// Number of listed pairs.
     pub fn len(&self) -> usize {
         self.first.len()
+    }
+
+    /// One past the largest particle index in the list (0 when empty); the list is valid for
+    /// particle arrays at least this long.
+    pub fn max_index(&self) -> usize {
+        self.max_index
     }
 
     /// Whether no pair is listed.
@@ -63,20 +85,28 @@ impl VerletList {
             let second = &mut self.second;
             let shifts = &mut self.shift;
             let skin = self.skin;
-            self.grid.for_each_candidate(i, |j, s| {
-                if j <= i || (wi && kind[j].is_wall()) {
+            self.grid.for_each_half_candidate(i, |j, s| {
+                if j == i || (wi && kind[j].is_wall()) {
                     return;
                 }
                 let pj = positions[j];
                 let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
                 let reach = ri + radius[j] + skin;
                 if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
-                    first.push(i as u32);
-                    second.push(j as u32);
-                    shifts.push(s);
+                    // Keep first < second; the image shift changes sign with the order.
+                    if i < j {
+                        first.push(i as u32);
+                        second.push(j as u32);
+                        shifts.push(s);
+                    } else {
+                        first.push(j as u32);
+                        second.push(i as u32);
+                        shifts.push([-s[0], -s[1], -s[2]]);
+                    }
                 }
             });
         }
+        self.max_index = self.second.iter().map(|&j| j as usize + 1).max().unwrap_or(0);
         self.reference.clear();
         self.reference.extend_from_slice(positions);
         self.builds += 1;
