@@ -1,0 +1,543 @@
+//! Particle–particle particle–mesh (P3M) Coulomb solver: slab (2D-periodic, net charge
+//! allowed) or fully periodic on a general cell.
+//!
+//! Splitting 1/r = erfc(αr)/r + erf(αr)/r, with V the volume of the (extended) mesh box:
+//! - real space: E_r = k_e Σ_{i<j,n} q_i q_j erfc(α r)/r over pairs within r_c ([`real_space`]);
+//! - mesh: charges assigned with order-p cardinal B-splines ([`assignment`]), one forward
+//!   and two inverse 3D FFTs ([`fft3d`]; E_x + iE_y share one transform), ik-differentiation,
+//!   Hockney–Eastwood optimal influence functions ([`influence`]):
+//!   E_k = (1/2V) Σ_k G_E(k) |ρ̂(k)|², F_i = q_i Σ_mesh W_p E;
+//! - self term: −k_e (α/√π) Σ q_i²; neutralising background: −Q²/(8ε0 V α²);
+//! - slab only, the Ballenegger–Arnold–Cerdà correction for a non-neutral slab:
+//!   E_sl = (1/2ε0V)[M_z² − Q Σ q_i z_i² − Q² L_z²/12], F_{i,z} = −(q_i/ε0V)(M_z − Q z_i),
+//!   with M_z = Σ q_i z_i. With it the energy is independent of α, of L_z and of a rigid
+//!   z-shift, and the forces carry the exact 2D mean field (q_i/2ε0A) Σ_j q_j sign(z_i − z_j).
+//!
+//! In slab geometry the returned energy is E_2D (physical up to a configuration-independent
+//! constant, as [`super::ewald2d`]); in periodic geometry it is the tinfoil Ewald energy with
+//! background (as [`super::ewald3d`]).
+//!
+//! References: R. W. Hockney, J. W. Eastwood, Computer Simulation Using Particles (1988);
+//! M. Deserno, C. Holm, J. Chem. Phys. 109, 7678 (1998); V. Ballenegger, A. Arnold,
+//! J. J. Cerdà, J. Chem. Phys. 131, 094107 (2009); physics.md §4.
+//!
+//! Parameters ([`P3mParams`]): α [1/m], r_c [m], mesh M_x × M_y × M_z, order p ∈ 1…7
+//! (3–7 recommended). Validated production setting for the 1000-grain bed (R̄ = 0.5 mm):
+//! r_c = 5R̄, α = 0.5/R̄, p = 5, mesh 20×20×48, L_z = 2.3 H_w (≈ 1e-4 relative rms force error).
+//!
+//! Slab box. The mesh box height is L_z = max(g H_w, H_w + max(L_x, L_y)) with g the gap
+//! factor (default 2.3) and H_w the z extent of the charges at setup, unless L_z is given.
+//! Each call centres the box on the current slab (all terms are shift invariant). If the
+//! slab has grown beyond what L_z covers (by more than 5 %), [`P3m::compute`] sets the
+//! mesh box up again (larger L_z, M_z scaled to keep the z spacing; this allocates) and
+//! [`P3m::try_compute`] returns an error instead.
+
+pub mod assignment;
+pub mod error;
+pub mod fft3d;
+pub mod influence;
+pub mod real_space;
+
+use super::cell::{wrap_unit, Cell};
+use super::special::FRAC_1_SQRT_PI;
+use crate::units::{EPSILON_0, K_E};
+use assignment::{bspline_weights, MAX_ORDER};
+use fft3d::Fft3d;
+use influence::Influence;
+use real_space::{PairGeometry, RealSpace};
+use rustfft::num_complex::Complex64;
+
+/// Default slab gap factor g in L_z = g H_w.
+pub const DEFAULT_GAP_FACTOR: f64 = 2.3;
+
+/// Relative growth of the slab height tolerated before the mesh box is set up again.
+pub const REFIT_TOLERANCE: f64 = 0.05;
+
+/// Numerical parameters of P3M.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct P3mParams {
+    /// Ewald splitting parameter α [1/m].
+    pub alpha: f64,
+    /// Real-space cutoff r_c [m].
+    pub r_cut: f64,
+    /// Mesh points along the three cell vectors (x, y, z for a slab).
+    pub mesh: [usize; 3],
+    /// Charge-assignment order p (number of mesh points per axis a charge covers), 1…7.
+    pub order: usize,
+}
+
+/// Boundary conditions of the Coulomb problem.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Geometry {
+    /// Periodic in x and y (lengths `lx`, `ly` [m]), open in z; net charge allowed.
+    Slab {
+        /// Period along x [m].
+        lx: f64,
+        /// Period along y [m].
+        ly: f64,
+        /// Gap factor g: L_z = max(g H_w, H_w + max(lx, ly)) at setup (≥ 2.3 recommended).
+        gap_factor: f64,
+        /// Fixed mesh box height L_z [m]; `None` derives it from the data at setup.
+        lz: Option<f64>,
+    },
+    /// Fully periodic cell given by three cell vectors (rows) [m]; tinfoil boundary and a
+    /// neutralising background for Q ≠ 0; no slab term.
+    Periodic {
+        /// Cell vectors a_1, a_2, a_3 (rows) [m].
+        cell: [[f64; 3]; 3],
+    },
+}
+
+impl Geometry {
+    /// Slab with periods `lx`, `ly` [m], the default gap factor and L_z from the data.
+    pub fn slab(lx: f64, ly: f64) -> Geometry {
+        Geometry::Slab { lx, ly, gap_factor: DEFAULT_GAP_FACTOR, lz: None }
+    }
+
+    /// Cubic periodic cell of side `l` [m].
+    pub fn cubic(l: f64) -> Geometry {
+        Geometry::Periodic { cell: [[l, 0.0, 0.0], [0.0, l, 0.0], [0.0, 0.0, l]] }
+    }
+}
+
+/// Slab mesh-box height L_z [m] for slab height `h_w` [m]: max(g h_w, h_w + max(lx, ly)).
+pub fn slab_box_height(h_w: f64, lx: f64, ly: f64, gap_factor: f64) -> f64 {
+    (gap_factor * h_w).max(h_w + lx.max(ly))
+}
+
+/// Largest slab height [m] that a box of height `lz` covers under the rule of
+/// [`slab_box_height`].
+pub fn slab_covered_height(lz: f64, lx: f64, ly: f64, gap_factor: f64) -> f64 {
+    (lz / gap_factor).min(lz - lx.max(ly)).max(0.0)
+}
+
+/// Smallest n' ≥ n of the form 2^a 3^b 5^c 7^d (cheap FFT lengths), even if `even`.
+pub fn fft_friendly(n: usize, even: bool) -> usize {
+    let mut m = n.max(1);
+    loop {
+        let mut r = m;
+        for f in [2, 3, 5, 7] {
+            while r % f == 0 {
+                r /= f;
+            }
+        }
+        if r == 1 && (!even || m % 2 == 0) {
+            return m;
+        }
+        m += 1;
+    }
+}
+
+/// The energy of the last call split into its terms [J].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EnergyParts {
+    /// Real-space pair sum.
+    pub real: f64,
+    /// Mesh (reciprocal) part.
+    pub kspace: f64,
+    /// Self term −k_e α/√π Σq².
+    pub self_energy: f64,
+    /// Neutralising background −Q²/(8ε0Vα²).
+    pub background: f64,
+    /// Ballenegger–Arnold–Cerdà slab correction (zero in periodic geometry).
+    pub slab: f64,
+}
+
+/// Mesh-dependent state, rebuilt when the mesh box changes.
+struct MeshSetup {
+    cell: Cell,
+    mesh: [usize; 3],
+    /// Slab: box height and the slab height it covers [m].
+    lz: f64,
+    h_cover: f64,
+    infl: Influence,
+    fft: Fft3d,
+    rho: Vec<Complex64>,
+    exy: Vec<Complex64>,
+    ez: Vec<Complex64>,
+    planes: Vec<bool>,
+}
+
+/// The P3M solver. Owns its FFT plans, influence functions and all scratch, so that a
+/// call to [`P3m::compute`] does not allocate once the particle number is fixed.
+pub struct P3m {
+    params: P3mParams,
+    geometry: Geometry,
+    setup: Option<MeshSetup>,
+    /// Mesh size and box height of the first setup (for rescaling M_z when L_z grows).
+    first: Option<([usize; 3], f64)>,
+    real: RealSpace,
+    cart: Vec<[f64; 3]>,
+    frac: Vec<[f64; 3]>,
+    cellc: Vec<[f64; 3]>,
+    wts: Vec<[[f64; MAX_ORDER]; 3]>,
+    idx: Vec<[[usize; MAX_ORDER]; 3]>,
+    parts: EnergyParts,
+}
+
+impl std::fmt::Debug for P3m {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("P3m").field("params", &self.params).field("geometry", &self.geometry).field("lz", &self.setup.as_ref().map(|s| s.lz)).finish()
+    }
+}
+
+impl P3m {
+    /// Creates the solver. For a periodic cell, or a slab with a fixed `lz`, the mesh box
+    /// and influence functions are set up here; for a slab with `lz: None` at the first
+    /// call (or at [`P3m::setup`]), from the z extent of the charges.
+    ///
+    /// # Errors
+    /// If a parameter is out of range (α, r_c not finite and positive; order not in 1…7;
+    /// a mesh size below the order) or the geometry is degenerate.
+    pub fn new(params: P3mParams, geometry: Geometry) -> Result<P3m, String> {
+        let P3mParams { alpha, r_cut, mesh, order } = params;
+        if !(alpha.is_finite() && alpha > 0.0) {
+            return Err(format!("P3M: alpha must be finite and positive, got {alpha}"));
+        }
+        if !(r_cut.is_finite() && r_cut > 0.0) {
+            return Err(format!("P3M: r_cut must be finite and positive, got {r_cut}"));
+        }
+        if !(1..=MAX_ORDER).contains(&order) {
+            return Err(format!("P3M: order must be in 1..={MAX_ORDER}, got {order}"));
+        }
+        if mesh.iter().any(|&m| m < order.max(2)) {
+            return Err(format!("P3M: every mesh size must be at least max(order, 2) = {}, got {mesh:?}", order.max(2)));
+        }
+        match geometry {
+            Geometry::Slab { lx, ly, gap_factor, lz } => {
+                for (name, v) in [("lx", lx), ("ly", ly), ("gap_factor", gap_factor)] {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(format!("P3M: slab {name} must be finite and positive, got {v}"));
+                    }
+                }
+                if gap_factor < 1.0 {
+                    return Err(format!("P3M: slab gap_factor must be at least 1, got {gap_factor}"));
+                }
+                if let Some(h) = lz {
+                    if !(h.is_finite() && h > 0.0) {
+                        return Err(format!("P3M: slab lz must be finite and positive, got {h}"));
+                    }
+                }
+            }
+            Geometry::Periodic { cell } => {
+                Cell::new(cell)?;
+            }
+        }
+        let mut p = P3m {
+            params,
+            geometry,
+            setup: None,
+            first: None,
+            real: RealSpace::new(alpha, r_cut),
+            cart: Vec::new(),
+            frac: Vec::new(),
+            cellc: Vec::new(),
+            wts: Vec::new(),
+            idx: Vec::new(),
+            parts: EnergyParts::default(),
+        };
+        match geometry {
+            Geometry::Periodic { cell } => p.build(Cell::new(cell)?, mesh, 0.0, f64::INFINITY),
+            Geometry::Slab { lx, ly, gap_factor, lz: Some(lz) } => {
+                let cover = slab_covered_height(lz, lx, ly, gap_factor);
+                p.build(Cell::orthorhombic([lx, ly, lz])?, mesh, lz, cover)
+            }
+            Geometry::Slab { .. } => {}
+        }
+        Ok(p)
+    }
+
+    fn build(&mut self, cell: Cell, mesh: [usize; 3], lz: f64, h_cover: f64) {
+        let infl = influence::compute(&cell, mesh, self.params.order, self.params.alpha);
+        let total = mesh[0] * mesh[1] * mesh[2];
+        let zero = Complex64::new(0.0, 0.0);
+        if self.first.is_none() {
+            self.first = Some((mesh, lz));
+        }
+        self.setup = Some(MeshSetup {
+            cell,
+            mesh,
+            lz,
+            h_cover,
+            infl,
+            fft: Fft3d::new(mesh),
+            rho: vec![zero; total],
+            exy: vec![zero; total],
+            ez: vec![zero; total],
+            planes: vec![false; mesh[2]],
+        });
+    }
+
+    /// Sets up (again) the slab mesh box from the z extent of `pos` [m]: L_z from the gap
+    /// rule (or the fixed `lz` if it covers the slab), M_z scaled from the first setup to keep
+    /// the z mesh spacing. Computes the influence functions and plans the FFTs. A no-op for
+    /// periodic geometry.
+    pub fn setup(&mut self, pos: &[[f64; 3]]) {
+        if let Geometry::Slab { lx, ly, gap_factor, lz } = self.geometry {
+            let (zmin, zmax) = z_extent(pos);
+            let h = (zmax - zmin).max(0.0);
+            let mut box_h = slab_box_height(h, lx, ly, gap_factor);
+            if let Some(l) = lz {
+                if slab_covered_height(l, lx, ly, gap_factor) * (1.0 + REFIT_TOLERANCE) >= h {
+                    box_h = l;
+                }
+            }
+            let mesh = match self.first {
+                Some((m0, lz0)) if lz0 > 0.0 && box_h > lz0 => {
+                    [m0[0], m0[1], fft_friendly((m0[2] as f64 * box_h / lz0).ceil() as usize, true)]
+                }
+                Some((m0, _)) => m0,
+                None => self.params.mesh,
+            };
+            let cover = slab_covered_height(box_h, lx, ly, gap_factor);
+            // The orthorhombic constructor only fails for non-positive lengths, excluded above.
+            let cell = Cell::orthorhombic([lx, ly, box_h]).expect("valid slab box");
+            self.build(cell, mesh, box_h, cover);
+        }
+    }
+
+    /// The parameters in use (the mesh of the current setup, which may have grown in z).
+    pub fn params(&self) -> P3mParams {
+        let mut p = self.params;
+        if let Some(s) = &self.setup {
+            p.mesh = s.mesh;
+        }
+        p
+    }
+
+    /// The geometry given at construction.
+    pub fn geometry(&self) -> Geometry {
+        self.geometry
+    }
+
+    /// Current mesh box height L_z [m] for a slab (`None` before setup or if periodic).
+    pub fn lz(&self) -> Option<f64> {
+        match (self.geometry, &self.setup) {
+            (Geometry::Slab { .. }, Some(s)) => Some(s.lz),
+            _ => None,
+        }
+    }
+
+    /// The terms of the energy returned by the last call [J].
+    pub fn energy_parts(&self) -> EnergyParts {
+        self.parts
+    }
+
+    /// Overwrites `forces` with the Coulomb forces [N] and returns the energy [J] (E_2D for
+    /// a slab). Lateral positions may lie outside [0, L) (they are wrapped); z is arbitrary.
+    /// Sets the mesh box up again if the slab outgrew it (see the module docs).
+    ///
+    /// # Panics
+    /// If the slice lengths differ or a position or charge is not finite.
+    pub fn compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> f64 {
+        match self.run(pos, q, forces, true) {
+            Ok(e) => e,
+            Err(msg) => panic!("{msg}"),
+        }
+    }
+
+    /// As [`P3m::compute`], but never sets the mesh box up again after the first setup.
+    ///
+    /// # Errors
+    /// If the slab no longer fits the mesh box, the slice lengths differ, or a position or
+    /// charge is not finite.
+    pub fn try_compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> Result<f64, String> {
+        self.run(pos, q, forces, false)
+    }
+
+    fn run(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]], allow_refit: bool) -> Result<f64, String> {
+        let n = pos.len();
+        if q.len() != n || forces.len() != n {
+            return Err(format!("P3M: pos ({n}), q ({}) and forces ({}) must have the same length", q.len(), forces.len()));
+        }
+        for (i, (p, &qi)) in pos.iter().zip(q).enumerate() {
+            if !(p.iter().all(|x| x.is_finite()) && qi.is_finite()) {
+                return Err(format!("P3M: particle {i} has a non-finite position {p:?} or charge {qi}"));
+            }
+        }
+        let (zmin, zmax) = z_extent(pos);
+        if let Geometry::Slab { .. } = self.geometry {
+            let h = (zmax - zmin).max(0.0);
+            let status = match &self.setup {
+                None => None,
+                Some(s) if h > s.h_cover * (1.0 + REFIT_TOLERANCE) => Some((s.h_cover, s.lz)),
+                Some(_) => Some((f64::INFINITY, 0.0)),
+            };
+            match status {
+                None => self.setup(pos),
+                Some((cover, lz)) if cover.is_finite() => {
+                    if allow_refit {
+                        self.setup(pos);
+                    } else {
+                        return Err(format!(
+                            "P3M: slab height {h:.6e} m exceeds the height {cover:.6e} m covered by the mesh box L_z = {lz:.6e} m"
+                        ));
+                    }
+                }
+                Some(_) => {}
+            }
+        }
+        let params = self.params;
+        let p = params.order;
+        let alpha = params.alpha;
+        let st = self.setup.as_mut().expect("mesh set up");
+        let m = st.mesh;
+        let v = st.cell.volume;
+
+        // Positions: wrapped Cartesian (real space), fractional (mesh), binning coordinates.
+        self.cart.resize(n, [0.0; 3]);
+        self.frac.resize(n, [0.0; 3]);
+        self.cellc.resize(n, [0.0; 3]);
+        let zc = 0.5 * (zmin + zmax);
+        let pg = match self.geometry {
+            Geometry::Slab { lx, ly, .. } => {
+                let h = zmax - zmin;
+                for i in 0..n {
+                    let sx = wrap_unit(pos[i][0] / lx);
+                    let sy = wrap_unit(pos[i][1] / ly);
+                    let zr = pos[i][2] - zc;
+                    self.cart[i] = [sx * lx, sy * ly, zr];
+                    self.frac[i] = [sx, sy, zr / st.lz + 0.5];
+                    self.cellc[i] = [sx, sy, if h > 0.0 { (pos[i][2] - zmin) / h } else { 0.0 }];
+                }
+                let (ncell, reach) = self.real.layout([lx, ly, h], [true, true, false]);
+                PairGeometry { periodic: [true, true, false], a: [[lx, 0.0, 0.0], [0.0, ly, 0.0], [0.0; 3]], ncell, reach }
+            }
+            Geometry::Periodic { .. } => {
+                for i in 0..n {
+                    let s = st.cell.frac(pos[i]).map(wrap_unit);
+                    self.frac[i] = s;
+                    self.cellc[i] = s;
+                    self.cart[i] = st.cell.cart(s);
+                }
+                let (ncell, reach) = self.real.layout(st.cell.widths(), [true; 3]);
+                PairGeometry { periodic: [true; 3], a: st.cell.a, ncell, reach }
+            }
+        };
+
+        // Real space.
+        for f in forces.iter_mut() {
+            *f = [0.0; 3];
+        }
+        let e_real = self.real.compute(&self.cart, &self.cellc, q, &pg, forces);
+        for f in forces.iter_mut() {
+            for c in f.iter_mut() {
+                *c *= K_E;
+            }
+        }
+
+        // Charge assignment.
+        let zero = Complex64::new(0.0, 0.0);
+        for x in st.rho.iter_mut() {
+            *x = zero;
+        }
+        for b in st.planes.iter_mut() {
+            *b = false;
+        }
+        self.wts.resize(n, [[0.0; MAX_ORDER]; 3]);
+        self.idx.resize(n, [[0; MAX_ORDER]; 3]);
+        let (mx, my) = (m[0], m[1]);
+        for i in 0..n {
+            let w = &mut self.wts[i];
+            let ix = &mut self.idx[i];
+            for d in 0..3 {
+                let j0 = bspline_weights(p, self.frac[i][d] * m[d] as f64, &mut w[d]);
+                let md = m[d] as i64;
+                for k in 0..p {
+                    ix[d][k] = (j0 + k as i64).rem_euclid(md) as usize;
+                }
+            }
+            for c in 0..p {
+                let iz = ix[2][c];
+                st.planes[iz] = true;
+                let wz = q[i] * w[2][c];
+                for b in 0..p {
+                    let base = (iz * my + ix[1][b]) * mx;
+                    let wyz = wz * w[1][b];
+                    for a in 0..p {
+                        st.rho[base + ix[0][a]].re += wyz * w[0][a];
+                    }
+                }
+            }
+        }
+
+        // Mesh: forward FFT, energy, ik-differentiated fields, two inverse FFTs.
+        st.fft.forward(&mut st.rho, &st.planes);
+        let mut ek = 0.0;
+        for k in 0..st.rho.len() {
+            let r = st.rho[k];
+            ek += st.infl.g_energy[k] * r.norm_sqr();
+            st.exy[k] = st.infl.coef_xy[k] * r;
+            let cz = st.infl.coef_z[k];
+            st.ez[k] = Complex64::new(cz * r.im, -cz * r.re);
+        }
+        let e_kspace = ek / (2.0 * v);
+        st.fft.inverse(&mut st.exy, &st.planes);
+        st.fft.inverse(&mut st.ez, &st.planes);
+        let inv_v = 1.0 / v;
+        for i in 0..n {
+            let w = &self.wts[i];
+            let ix = &self.idx[i];
+            let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
+            for c in 0..p {
+                let iz = ix[2][c];
+                for b in 0..p {
+                    let base = (iz * my + ix[1][b]) * mx;
+                    let wyz = w[2][c] * w[1][b];
+                    let (mut sx, mut sy, mut sz) = (0.0, 0.0, 0.0);
+                    for a in 0..p {
+                        let k = base + ix[0][a];
+                        let e = st.exy[k];
+                        sx += w[0][a] * e.re;
+                        sy += w[0][a] * e.im;
+                        sz += w[0][a] * st.ez[k].re;
+                    }
+                    fx += wyz * sx;
+                    fy += wyz * sy;
+                    fz += wyz * sz;
+                }
+            }
+            let s = q[i] * inv_v;
+            forces[i][0] += s * fx;
+            forces[i][1] += s * fy;
+            forces[i][2] += s * fz;
+        }
+
+        // Self, background and slab terms.
+        let q2: f64 = q.iter().map(|x| x * x).sum();
+        let qt: f64 = q.iter().sum();
+        let e_self = -K_E * alpha * FRAC_1_SQRT_PI * q2;
+        let e_bg = -qt * qt / (8.0 * EPSILON_0 * v * alpha * alpha);
+        let mut e_slab = 0.0;
+        if let Geometry::Slab { .. } = self.geometry {
+            let (mut mz, mut qz2) = (0.0, 0.0);
+            for i in 0..n {
+                let z = self.cart[i][2];
+                mz += q[i] * z;
+                qz2 += q[i] * z * z;
+            }
+            let lz = st.lz;
+            e_slab = (mz * mz - qt * qz2 - qt * qt * lz * lz / 12.0) / (2.0 * EPSILON_0 * v);
+            let pf = 1.0 / (EPSILON_0 * v);
+            for i in 0..n {
+                forces[i][2] -= pf * q[i] * (mz - qt * self.cart[i][2]);
+            }
+        }
+        self.parts = EnergyParts { real: K_E * e_real, kspace: e_kspace, self_energy: e_self, background: e_bg, slab: e_slab };
+        Ok(K_E * e_real + e_kspace + e_self + e_bg + e_slab)
+    }
+}
+
+/// (min z, max z) of the positions (0, 0 if empty).
+fn z_extent(pos: &[[f64; 3]]) -> (f64, f64) {
+    if pos.is_empty() {
+        return (0.0, 0.0);
+    }
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for p in pos {
+        lo = lo.min(p[2]);
+        hi = hi.max(p[2]);
+    }
+    (lo, hi)
+}

@@ -1,0 +1,354 @@
+//! Real-space (short-range) part of P3M: erfc-screened pairs within r_c over a cell list.
+//!
+//! U_ij = k_e q_i q_j erfc(α r)/r,  F_i = k_e q_i q_j [erfc(αr)/r² + (2α/√π) e^{−α²r²}/r] r̂,
+//! r = |r_i − r_j − n| for every lattice image n with r < r_c (any r_c: the cell stencil is
+//! wide enough, and self-images i = j, n ≠ 0 are included).
+//!
+//! Kernel. With t = α² r², erfc(αr)/r = 1/r − α E1(t) and the force factor is
+//! 1/r³ + α³ E2(t), where E1(t) = erf(√t)/√t and E2 = 2 E1'(t) are entire functions of t.
+//! They are tabulated once per α as degree-5 polynomials on intervals of width 1/16 in t
+//! (Chebyshev interpolation; absolute error below 1e-14), so a pair costs one sqrt, one
+//! division and two short Horner sums, and there is no singular point to interpolate.
+//!
+//! Neighbour structure: a cell list rebuilt on every call (counting sort, no allocation
+//! once sized). Cells are at least r_c/2 wide; a half stencil visits each pair once.
+//! Periodic axes wrap with an explicit lattice shift, so cells with several images in range
+//! (small boxes, triclinic cells) are handled exactly. The slab's z axis is not periodic.
+
+use super::super::special::{erf, FRAC_1_SQRT_PI};
+
+const DEG: usize = 5;
+const NCOEF: usize = DEG + 1;
+const DT: f64 = 1.0 / 16.0;
+
+/// Tabulated E1(t) = erf(√t)/√t and E2(t) = 2 E1'(t) on [0, t_max].
+#[derive(Clone, Debug)]
+pub struct ScreenTable {
+    coef: Vec<[f64; 2 * NCOEF]>,
+    t_max: f64,
+}
+
+/// E1(t), E2(t) evaluated accurately (series below t = 2, closed form above).
+pub fn e1_e2(t: f64) -> (f64, f64) {
+    let c = 2.0 * FRAC_1_SQRT_PI;
+    if t < 2.0 {
+        // E1 = c Σ (−t)^n / (n! (2n+1)),  E2 = c Σ_{n≥1} 2n (−1)^n t^{n−1} / (n! (2n+1)).
+        let (mut e1, mut e2) = (0.0, 0.0);
+        let mut pw = 1.0; // (−t)^n / n!
+        for n in 0..40 {
+            let nf = n as f64;
+            e1 += pw / (2.0 * nf + 1.0);
+            if n + 1 < 40 {
+                // term for E2 at index n+1: 2(n+1)(−1)^{n+1} t^n / ((n+1)! (2n+3)) = −2 pw/(2n+3)
+                e2 += -2.0 * pw / (2.0 * nf + 3.0);
+            }
+            pw *= -t / (nf + 1.0);
+        }
+        (c * e1, c * e2)
+    } else {
+        let s = t.sqrt();
+        let e1 = erf(s) / s;
+        let e2 = c * (-t).exp() / t - e1 / t;
+        (e1, e2)
+    }
+}
+
+impl ScreenTable {
+    /// Tabulates on [0, t_max] (t_max = α² r_c² of the solver, dimensionless).
+    pub fn new(t_max: f64) -> ScreenTable {
+        let nint = ((t_max / DT).ceil() as usize).max(1) + 1;
+        let mut coef = Vec::with_capacity(nint);
+        // Chebyshev nodes on [−1, 1] and the Chebyshev → monomial map for degree 5.
+        let nodes: Vec<f64> = (0..NCOEF).map(|k| ((2 * k + 1) as f64 * std::f64::consts::PI / (2 * NCOEF) as f64).cos()).collect();
+        for i in 0..nint {
+            let mid = (i as f64 + 0.5) * DT;
+            let mut out = [0.0; 2 * NCOEF];
+            for f in 0..2 {
+                let vals: Vec<f64> = nodes
+                    .iter()
+                    .map(|&x| {
+                        let (a, b) = e1_e2(mid + 0.5 * DT * x);
+                        if f == 0 {
+                            a
+                        } else {
+                            b
+                        }
+                    })
+                    .collect();
+                // Chebyshev coefficients c_j = (2/n) Σ_k f(x_k) T_j(x_k), c_0 halved.
+                let mut cheb = [0.0; NCOEF];
+                for j in 0..NCOEF {
+                    let mut s = 0.0;
+                    for k in 0..NCOEF {
+                        let th = (2 * k + 1) as f64 * std::f64::consts::PI / (2 * NCOEF) as f64;
+                        s += vals[k] * (j as f64 * th).cos();
+                    }
+                    cheb[j] = 2.0 * s / NCOEF as f64;
+                }
+                cheb[0] *= 0.5;
+                // Monomial coefficients of Σ c_j T_j(u), T_j via the recurrence.
+                let mut tprev = [0.0; NCOEF];
+                let mut tcur = [0.0; NCOEF];
+                tprev[0] = 1.0; // T0
+                tcur[1] = 1.0; // T1
+                let mut mono = [0.0; NCOEF];
+                mono[0] += cheb[0];
+                for c in 0..NCOEF {
+                    mono[c] += cheb[1] * tcur[c];
+                }
+                for j in 2..NCOEF {
+                    let mut tnext = [0.0; NCOEF];
+                    for c in 0..NCOEF {
+                        if c > 0 {
+                            tnext[c] += 2.0 * tcur[c - 1];
+                        }
+                        tnext[c] -= tprev[c];
+                    }
+                    for c in 0..NCOEF {
+                        mono[c] += cheb[j] * tnext[c];
+                    }
+                    tprev = tcur;
+                    tcur = tnext;
+                }
+                out[f * NCOEF..(f + 1) * NCOEF].copy_from_slice(&mono);
+            }
+            coef.push(out);
+        }
+        ScreenTable { coef, t_max: nint as f64 * DT }
+    }
+
+    /// Upper end of the table.
+    pub fn t_max(&self) -> f64 {
+        self.t_max
+    }
+
+    /// (E1(t), E2(t)) for 0 ≤ t < t_max.
+    #[inline(always)]
+    pub fn eval(&self, t: f64) -> (f64, f64) {
+        let x = t * (1.0 / DT);
+        let i = (x as usize).min(self.coef.len() - 1);
+        let u = 2.0 * (x - i as f64) - 1.0;
+        let c = &self.coef[i];
+        let a = c[0] + u * (c[1] + u * (c[2] + u * (c[3] + u * (c[4] + u * c[5]))));
+        let b = c[6] + u * (c[7] + u * (c[8] + u * (c[9] + u * (c[10] + u * c[11]))));
+        (a, b)
+    }
+}
+
+/// Geometry of the short-range sum for one call.
+pub struct PairGeometry {
+    /// Whether axis d is periodic.
+    pub periodic: [bool; 3],
+    /// Lattice vectors for periodic axes (rows; unused rows for open axes) [m].
+    pub a: [[f64; 3]; 3],
+    /// Number of cells per axis.
+    pub ncell: [usize; 3],
+    /// Stencil half-width (in cells) per axis.
+    pub reach: [i64; 3],
+}
+
+/// Cell-list scratch and the tabulated kernel, owned by the solver.
+#[derive(Clone, Debug)]
+pub struct RealSpace {
+    alpha: f64,
+    r_cut: f64,
+    table: ScreenTable,
+    cell_of: Vec<usize>,
+    start: Vec<usize>,
+    order: Vec<usize>,
+    xs: Vec<[f64; 4]>,
+    fs: Vec<[f64; 3]>,
+    offsets: Vec<[i64; 3]>,
+    fill: Vec<usize>,
+}
+
+impl RealSpace {
+    /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` [m].
+    pub fn new(alpha: f64, r_cut: f64) -> RealSpace {
+        let table = ScreenTable::new(alpha * alpha * r_cut * r_cut);
+        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), offsets: Vec::new(), fill: Vec::new() }
+    }
+
+    /// Cells per axis and stencil reach for extent `w` (perpendicular width for periodic
+    /// axes, occupied extent for open ones) [m].
+    pub fn layout(&self, w: [f64; 3], periodic: [bool; 3]) -> ([usize; 3], [i64; 3]) {
+        let mut n = [1usize; 3];
+        let mut reach = [0i64; 3];
+        for d in 0..3 {
+            let nd = ((2.0 * w[d] / self.r_cut).floor() as usize).clamp(1, 64);
+            n[d] = nd;
+            let r = (self.r_cut * nd as f64 / w[d]).ceil() as i64;
+            reach[d] = if periodic[d] { r.max(1) } else { r.min(nd as i64 - 1).max(0) };
+            if !w[d].is_finite() || w[d] <= 0.0 {
+                n[d] = 1;
+                reach[d] = if periodic[d] { 1 } else { 0 };
+            }
+        }
+        (n, reach)
+    }
+
+    /// Adds the real-space forces [N/k_e, i.e. C²/m²] into `forces` and returns the
+    /// energy [C²/m] (both without the factor k_e).
+    ///
+    /// `cart` are the (wrapped) Cartesian positions, `cell_coord` the coordinates in [0, 1)
+    /// used to bin particles along each axis.
+    pub fn compute(&mut self, cart: &[[f64; 3]], cell_coord: &[[f64; 3]], q: &[f64], g: &PairGeometry, forces: &mut [[f64; 3]]) -> f64 {
+        let n = cart.len();
+        let nc = g.ncell;
+        let ncells = nc[0] * nc[1] * nc[2];
+        self.cell_of.resize(n, 0);
+        self.start.clear();
+        self.start.resize(ncells + 1, 0);
+        for i in 0..n {
+            let c = [0, 1, 2].map(|d| ((cell_coord[i][d] * nc[d] as f64) as usize).min(nc[d] - 1));
+            let id = (c[2] * nc[1] + c[1]) * nc[0] + c[0];
+            self.cell_of[i] = id;
+            self.start[id + 1] += 1;
+        }
+        for c in 0..ncells {
+            self.start[c + 1] += self.start[c];
+        }
+        self.order.resize(n, 0);
+        self.xs.resize(n, [0.0; 4]);
+        self.fs.clear();
+        self.fs.resize(n, [0.0; 3]);
+        // Counting sort (stable: deterministic order within a cell).
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.start[..ncells]);
+        for i in 0..n {
+            let c = self.cell_of[i];
+            let k = self.fill[c];
+            self.fill[c] += 1;
+            self.order[k] = i;
+            self.xs[k] = [cart[i][0], cart[i][1], cart[i][2], q[i]];
+        }
+        // Half stencil: offsets lexicographically positive in (z, y, x).
+        self.offsets.clear();
+        for oz in -g.reach[2]..=g.reach[2] {
+            for oy in -g.reach[1]..=g.reach[1] {
+                for ox in -g.reach[0]..=g.reach[0] {
+                    if oz > 0 || (oz == 0 && (oy > 0 || (oy == 0 && ox > 0))) {
+                        self.offsets.push([ox, oy, oz]);
+                    }
+                }
+            }
+        }
+        let rc2 = self.r_cut * self.r_cut;
+        let a2 = self.alpha * self.alpha;
+        let a1 = self.alpha;
+        let a3 = a1 * a2;
+        let table = &self.table;
+        let xs = &self.xs;
+        let fs = &mut self.fs;
+        let mut energy = 0.0;
+        let pair = |xi: &[f64; 4], xj: &[f64; 4], sh: &[f64; 3], fi: &mut [f64; 3], fj: &mut [f64; 3], e: &mut f64| {
+            let dx = xi[0] - xj[0] - sh[0];
+            let dy = xi[1] - xj[1] - sh[1];
+            let dz = xi[2] - xj[2] - sh[2];
+            let r2 = dx * dx + dy * dy + dz * dz;
+            if r2 < rc2 {
+                let (e1, e2) = table.eval(a2 * r2);
+                let rinv = 1.0 / r2.sqrt();
+                let qq = xi[3] * xj[3];
+                *e += qq * (rinv - a1 * e1);
+                let fr = qq * (rinv * rinv * rinv + a3 * e2);
+                fi[0] += fr * dx;
+                fi[1] += fr * dy;
+                fi[2] += fr * dz;
+                fj[0] -= fr * dx;
+                fj[1] -= fr * dy;
+                fj[2] -= fr * dz;
+            }
+        };
+        for cz in 0..nc[2] {
+            for cy in 0..nc[1] {
+                for cx in 0..nc[0] {
+                    let c = (cz * nc[1] + cy) * nc[0] + cx;
+                    let (s0, s1) = (self.start[c], self.start[c + 1]);
+                    if s0 == s1 {
+                        continue;
+                    }
+                    // Same cell, no shift.
+                    for i in s0..s1 {
+                        let xi = xs[i];
+                        let mut fi = fs[i];
+                        for j in (i + 1)..s1 {
+                            let mut fj = fs[j];
+                            pair(&xi, &xs[j], &[0.0; 3], &mut fi, &mut fj, &mut energy);
+                            fs[j] = fj;
+                        }
+                        fs[i] = fi;
+                    }
+                    let cc = [cx as i64, cy as i64, cz as i64];
+                    for o in &self.offsets {
+                        let mut t = [0usize; 3];
+                        let mut shift = [0.0; 3];
+                        let mut ok = true;
+                        for d in 0..3 {
+                            let v = cc[d] + o[d];
+                            if g.periodic[d] {
+                                let m = nc[d] as i64;
+                                let s = v.div_euclid(m);
+                                t[d] = v.rem_euclid(m) as usize;
+                                if s != 0 {
+                                    for k in 0..3 {
+                                        shift[k] += s as f64 * g.a[d][k];
+                                    }
+                                }
+                            } else if v < 0 || v >= nc[d] as i64 {
+                                ok = false;
+                            } else {
+                                t[d] = v as usize;
+                            }
+                        }
+                        if !ok {
+                            continue;
+                        }
+                        let tc = (t[2] * nc[1] + t[1]) * nc[0] + t[0];
+                        let (t0, t1) = (self.start[tc], self.start[tc + 1]);
+                        for i in s0..s1 {
+                            let xi = xs[i];
+                            let mut fi = fs[i];
+                            for j in t0..t1 {
+                                let mut fj = fs[j];
+                                pair(&xi, &xs[j], &shift, &mut fi, &mut fj, &mut energy);
+                                fs[j] = fj;
+                            }
+                            fs[i] = fi;
+                        }
+                    }
+                }
+            }
+        }
+        for k in 0..n {
+            let i = self.order[k];
+            for d in 0..3 {
+                forces[i][d] += fs[k][d];
+            }
+        }
+        energy
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::electrostatics::special::erfc;
+
+    #[test]
+    fn table_matches_direct_kernel() {
+        let alpha = 1.7;
+        let rc = 3.2;
+        let t = ScreenTable::new(alpha * alpha * rc * rc);
+        for k in 1..2000 {
+            let r = rc * k as f64 / 2000.0;
+            let (e1, e2) = t.eval(alpha * alpha * r * r);
+            let pot = 1.0 / r - alpha * e1;
+            let exact = erfc(alpha * r) / r;
+            assert!((pot - exact).abs() < 2e-14 * (1.0 / r), "r={r}: {pot} {exact}");
+            let f = 1.0 / (r * r * r) + alpha.powi(3) * e2;
+            let fex = (erfc(alpha * r) / r + 2.0 * alpha * FRAC_1_SQRT_PI * (-alpha * alpha * r * r).exp()) / (r * r);
+            assert!((f - fex).abs() < 5e-14 / (r * r * r), "r={r}: {f} {fex}");
+        }
+    }
+}

@@ -1,0 +1,233 @@
+//! Automatic choice of P3M parameters (α, r_c, mesh, order) for a target rms force error.
+//!
+//! For each order p ∈ {3…7} and each cutoff r_c on a grid between 1.5 and (L_min/2)/d
+//! mean spacings d = (V_occ/N)^{1/3}: α is fixed by the Kolafa–Perram estimate
+//! ΔF_r(α, r_c) = ΔF/√2, then the smallest mesh (near-uniform spacing, FFT-friendly sizes,
+//! even M_z for a slab) with the Deserno–Holm estimate ΔF_k ≤ ΔF/√2 is taken (physics.md §4,
+//! "To choose"). Among these candidates the cheapest by a simple cost model (pair
+//! candidates and pairs of the cell list, B-spline weights, FFT operations; constants
+//! measured on the reference 1000-charge slab) wins.
+//!
+//! A relative target ΔF = ε F_rms needs the rms force: it is measured with one P3M
+//! evaluation at a coarse setting (1 % of a force scale estimated from the data), and
+//! reported. For a slab the box height L_z follows [`super::p3m::slab_box_height`] from the
+//! z extent of the charges, and the returned geometry fixes it, so that a solver built from
+//! the report uses exactly the box that was tuned.
+//!
+//! Estimates: see [`super::p3m::error`]. Units: forces [N], lengths [m].
+
+use super::cell::Cell;
+use super::p3m::error::{kspace_error, real_space_error};
+use super::p3m::{fft_friendly, slab_box_height, Geometry, P3m, P3mParams};
+use crate::units::{EPSILON_0, K_E};
+
+/// The accuracy asked for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Accuracy {
+    /// Target rms force error [N].
+    Absolute(f64),
+    /// Target rms force error relative to the rms Coulomb force of the configuration.
+    Relative(f64),
+}
+
+/// What [`tune`] chose and what it predicts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TuneReport {
+    /// Chosen parameters.
+    pub params: P3mParams,
+    /// Geometry to build the solver with (a slab with its L_z fixed).
+    pub geometry: Geometry,
+    /// Predicted rms force error √(ΔF_r² + ΔF_k²) [N].
+    pub predicted_rms_error_newton: f64,
+    /// Predicted real-space part ΔF_r [N].
+    pub predicted_real_space_newton: f64,
+    /// Predicted k-space part ΔF_k [N].
+    pub predicted_kspace_newton: f64,
+    /// Predicted error relative to the measured rms force.
+    pub predicted_relative: f64,
+    /// Target rms force error [N].
+    pub target_newton: f64,
+    /// Measured rms Coulomb force of the configuration [N] (coarse P3M evaluation).
+    pub rms_force_newton: f64,
+    /// Cost-model estimate of one evaluation [s].
+    pub estimated_cost_seconds: f64,
+    /// Number of (order, r_c) candidates compared.
+    pub candidates: usize,
+}
+
+struct Problem {
+    n: usize,
+    sum_q2: f64,
+    /// Box lengths used by the k-space estimate [m].
+    l: [f64; 3],
+    v_occ: f64,
+    /// Extent of the occupied region along z (slab) or the cell width [m].
+    h_occ: f64,
+    r_max: f64,
+    slab: bool,
+    geometry: Geometry,
+}
+
+/// Cost model constants [s] per unit (measured on the 1000-charge slab, one core).
+const C_CANDIDATE: f64 = 1.2e-9;
+const C_PAIR: f64 = 6.0e-9;
+const C_WEIGHT: f64 = 1.2e-9;
+const C_FFT: f64 = 1.0e-9;
+
+fn cost(pr: &Problem, r_c: f64, p: usize, m: [usize; 3]) -> f64 {
+    let n = pr.n as f64;
+    let rho = n / pr.v_occ;
+    let pairs = 0.5 * n * rho * 4.0 / 3.0 * std::f64::consts::PI * r_c.powi(3);
+    let s = 2.5 * r_c;
+    let cand = 0.5 * n * rho * s * s * s.min(pr.h_occ.max(r_c));
+    let mt = (m[0] * m[1] * m[2]) as f64;
+    let fft = 3.0 * mt * mt.log2() * 0.8;
+    C_CANDIDATE * cand + C_PAIR * pairs.min(cand) + C_WEIGHT * 4.0 * n * (p * p * p) as f64 + C_FFT * fft
+}
+
+fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, String> {
+    let n = pos.len();
+    if n == 0 || q.len() != n {
+        return Err(format!("tune: need as many charges as positions (> 0), got {} and {}", n, q.len()));
+    }
+    let sum_q2: f64 = q.iter().map(|x| x * x).sum();
+    if !(sum_q2 > 0.0 && sum_q2.is_finite()) {
+        return Err("tune: all charges are zero or not finite".to_string());
+    }
+    match *geometry {
+        Geometry::Slab { lx, ly, gap_factor, lz } => {
+            let zmin = pos.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+            let zmax = pos.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
+            let h = zmax - zmin;
+            let lz = lz.unwrap_or_else(|| slab_box_height(h, lx, ly, gap_factor));
+            let h_occ = h.max((lx * ly / n as f64).sqrt());
+            Ok(Problem {
+                n,
+                sum_q2,
+                l: [lx, ly, lz],
+                v_occ: lx * ly * h_occ,
+                h_occ,
+                r_max: 0.5 * lx.min(ly),
+                slab: true,
+                geometry: Geometry::Slab { lx, ly, gap_factor, lz: Some(lz) },
+            })
+        }
+        Geometry::Periodic { cell } => {
+            let c = Cell::new(cell)?;
+            let w = c.widths();
+            Ok(Problem {
+                n,
+                sum_q2,
+                l: c.lengths(),
+                v_occ: c.volume,
+                h_occ: w[2],
+                r_max: 0.5 * w[0].min(w[1]).min(w[2]),
+                slab: false,
+                geometry: *geometry,
+            })
+        }
+    }
+}
+
+/// Best setting for an absolute target [N]: (params, ΔF_r, ΔF_k, cost, candidates).
+fn search(pr: &Problem, target: f64) -> Option<(P3mParams, f64, f64, f64, usize)> {
+    let d = (pr.v_occ / pr.n as f64).cbrt();
+    let r_lo = (1.5 * d).min(pr.r_max);
+    let steps = 24;
+    let mut best: Option<(P3mParams, f64, f64, f64)> = None;
+    let mut count = 0;
+    let goal = target / std::f64::consts::SQRT_2;
+    for p in 3..=7 {
+        for s in 0..=steps {
+            let r_c = r_lo + (pr.r_max - r_lo) * s as f64 / steps as f64;
+            // Kolafa–Perram solved for α.
+            let arg = 2.0 * K_E * pr.sum_q2 / (goal * (pr.n as f64 * r_c * pr.v_occ).sqrt());
+            let alpha = if arg > std::f64::consts::E { arg.ln().sqrt() / r_c } else { 1.0 / r_c };
+            let dfr = real_space_error(pr.sum_q2, pr.n, r_c, alpha, pr.v_occ);
+            // Smallest near-uniform mesh meeting the k-space goal.
+            let mut m0 = p.max(2);
+            let mut found = None;
+            while m0 <= 1024 {
+                m0 = fft_friendly(m0, false);
+                let h = pr.l[0] / m0 as f64;
+                let m = [
+                    m0,
+                    fft_friendly(((pr.l[1] / h).ceil() as usize).max(p), false),
+                    fft_friendly(((pr.l[2] / h).ceil() as usize).max(p), pr.slab),
+                ];
+                let dfk = kspace_error(pr.sum_q2, pr.n, alpha, p, m, pr.l);
+                if dfk <= goal {
+                    found = Some((m, dfk));
+                    break;
+                }
+                m0 += 1;
+            }
+            count += 1;
+            if let Some((m, dfk)) = found {
+                let c = cost(pr, r_c, p, m);
+                if best.as_ref().map_or(true, |b| c < b.3) {
+                    best = Some((P3mParams { alpha, r_cut: r_c, mesh: m, order: p }, dfr, dfk, c));
+                }
+            }
+        }
+    }
+    best.map(|(p, a, b, c)| (p, a, b, c, count))
+}
+
+/// Chooses P3M parameters for `target` on the configuration (`pos` [m], `q` [C]) in
+/// `geometry`, preferring the cheapest setting; see the module docs.
+///
+/// # Errors
+/// If there are no charges, the lengths differ, the geometry is invalid, or no mesh up to
+/// 1024 points per axis reaches the target.
+pub fn tune(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<TuneReport, String> {
+    let pr = problem(pos, q, geometry)?;
+    let n = pr.n as f64;
+    // Force scale: near field k_e q²/d² plus, for a slab, the mean field of the net charge.
+    let d = (pr.v_occ / n).cbrt();
+    let q2m = pr.sum_q2 / n;
+    let qt: f64 = q.iter().sum();
+    let mut scale = K_E * q2m / (d * d);
+    if pr.slab {
+        scale += q2m.sqrt() * qt.abs() / (2.0 * EPSILON_0 * pr.l[0] * pr.l[1]) / 3f64.sqrt();
+    }
+    let (coarse, ..) = search(&pr, 1e-2 * scale).ok_or("tune: no coarse setting found")?;
+    let mut solver = P3m::new(coarse, pr.geometry)?;
+    let mut f = vec![[0.0; 3]; pos.len()];
+    solver.try_compute(pos, q, &mut f)?;
+    let f_rms = (f.iter().map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sum::<f64>() / n).sqrt();
+    let target_newton = match target {
+        Accuracy::Absolute(a) => a,
+        Accuracy::Relative(r) => r * f_rms,
+    };
+    if !(target_newton.is_finite() && target_newton > 0.0) {
+        return Err(format!("tune: target must be finite and positive, got {target:?} ({target_newton} N)"));
+    }
+    let (params, dfr, dfk, c, count) =
+        search(&pr, target_newton).ok_or_else(|| format!("tune: no mesh up to 1024 reaches {target_newton:e} N"))?;
+    let pred = (dfr * dfr + dfk * dfk).sqrt();
+    Ok(TuneReport {
+        params,
+        geometry: pr.geometry,
+        predicted_rms_error_newton: pred,
+        predicted_real_space_newton: dfr,
+        predicted_kspace_newton: dfk,
+        predicted_relative: pred / f_rms,
+        target_newton,
+        rms_force_newton: f_rms,
+        estimated_cost_seconds: c,
+        candidates: count,
+    })
+}
+
+/// Predicted rms force error [N] of `params` on this configuration (Kolafa–Perram plus
+/// Deserno–Holm), with the slab box height rule for a slab without a fixed L_z.
+///
+/// # Errors
+/// As [`tune`] for invalid input.
+pub fn predicted_error(params: &P3mParams, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<f64, String> {
+    let pr = problem(pos, q, geometry)?;
+    let dfr = real_space_error(pr.sum_q2, pr.n, params.r_cut, params.alpha, pr.v_occ);
+    let dfk = kspace_error(pr.sum_q2, pr.n, params.alpha, params.order, params.mesh, pr.l);
+    Ok((dfr * dfr + dfk * dfk).sqrt())
+}
