@@ -231,9 +231,9 @@ mod tests {
     #[test]
     fn erfcx_continuous_at_branches() {
         for &x in &[1.25, 1.0 / 0.35, 28.0] {
-            let a = erfcx(x * (1.0 - 1e-12));
-            let b = erfcx(x * (1.0 + 1e-12));
-            assert!(rel(a, b) < 1e-12, "jump at {x}: {a} {b}");
+            let a = erfcx(x * (1.0 - 1e-15));
+            let b = erfcx(x * (1.0 + 1e-15));
+            assert!(rel(a, b) < 2e-14, "jump at {x}: {a} {b}");
         }
     }
 }
