@@ -2,17 +2,18 @@
 //!
 //! For each order p ∈ {3…7} and each cutoff r_c on a grid between 1.5 and (L_min/2)/d
 //! mean spacings d = (V_occ/N)^{1/3}: α is fixed by the Kolafa–Perram estimate
-//! ΔF_r(α, r_c) = ΔF/√2, then the smallest mesh (near-uniform spacing, FFT-friendly sizes,
-//! even M_z for a slab) with the Deserno–Holm estimate ΔF_k ≤ ΔF/√2 is taken (physics.md §4,
-//! "To choose"). Among these candidates the cheapest by a simple cost model (pair
+//! ΔF_r(α, r_c) = s ΔF/√2, then the smallest mesh (near-uniform spacing, FFT-friendly sizes,
+//! even M_z for a slab) with the Deserno–Holm estimate ΔF_k ≤ s ΔF/√2 is taken (physics.md §4,
+//! "To choose"); s = [`SAFETY`] = 0.6 keeps the measured error below the target. Among these candidates the cheapest by a simple cost model (pair
 //! candidates and pairs of the cell list, B-spline weights, FFT operations; constants
 //! measured on the reference 1000-charge slab) wins.
 //!
 //! A relative target ΔF = ε F_rms needs the rms force: it is measured with one P3M
 //! evaluation at a coarse setting (1 % of a force scale estimated from the data), and
-//! reported. For a slab the box height L_z follows [`super::p3m::slab_box_height`] from the
-//! z extent of the charges, and the returned geometry fixes it, so that a solver built from
-//! the report uses exactly the box that was tuned.
+//! reported. For a slab the box height is L_z = max(g H_w, H_w + gap) from the z extent H_w
+//! of the charges, with the gap long enough that the modelled image error [`gap_error`] is at
+//! most [`GAP_SHARE`] of the target (thin slabs need gaps of 1.5–2 L at 1e-5); the returned
+//! geometry fixes L_z, so that a solver built from the report uses the box that was tuned.
 //!
 //! Estimates: see [`super::p3m::error`]. Units: forces [N], lengths [m].
 
@@ -37,12 +38,14 @@ pub struct TuneReport {
     pub params: P3mParams,
     /// Geometry to build the solver with (a slab with its L_z fixed).
     pub geometry: Geometry,
-    /// Predicted rms force error √(ΔF_r² + ΔF_k²) [N].
+    /// Predicted rms force error √(ΔF_r² + ΔF_k² + ΔF_gap²) [N].
     pub predicted_rms_error_newton: f64,
     /// Predicted real-space part ΔF_r [N].
     pub predicted_real_space_newton: f64,
     /// Predicted k-space part ΔF_k [N].
     pub predicted_kspace_newton: f64,
+    /// Modelled error from the z-images across the vacuum gap of a slab [N] (see [`gap_error`]).
+    pub predicted_gap_newton: f64,
     /// Predicted error relative to the measured rms force.
     pub predicted_relative: f64,
     /// Target rms force error [N].
@@ -65,8 +68,15 @@ struct Problem {
     h_occ: f64,
     r_max: f64,
     slab: bool,
+    /// Slab: measured z extent H_w [m] and whether L_z was given by the caller.
+    h_w: f64,
+    lz_fixed: bool,
     geometry: Geometry,
 }
+
+/// The estimates are statistical and can be low by up to ~1.5× on a slab (measured against
+/// the 2D Ewald sum), so the search aims at `SAFETY` × target.
+pub const SAFETY: f64 = 0.6;
 
 /// Cost model constants [s] per unit (measured on the 1000-charge slab, one core).
 const C_CANDIDATE: f64 = 1.2e-9;
@@ -99,6 +109,7 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
             let zmin = pos.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
             let zmax = pos.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
             let h = zmax - zmin;
+            let lz_given = lz.is_some();
             let lz = lz.unwrap_or_else(|| slab_box_height(h, lx, ly, gap_factor));
             let h_occ = h.max((lx * ly / n as f64).sqrt());
             Ok(Problem {
@@ -109,6 +120,8 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
                 h_occ,
                 r_max: 0.5 * lx.min(ly),
                 slab: true,
+                h_w: h,
+                lz_fixed: lz_given,
                 geometry: Geometry::Slab { lx, ly, gap_factor, lz: Some(lz) },
             })
         }
@@ -123,9 +136,46 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
                 h_occ: w[2],
                 r_max: 0.5 * w[0].min(w[1]).min(w[2]),
                 slab: false,
+                h_w: 0.0,
+                lz_fixed: true,
                 geometry: *geometry,
             })
         }
+    }
+}
+
+/// Share of the target allotted to the vacuum gap of a slab.
+pub const GAP_SHARE: f64 = 0.3;
+
+/// Modelled rms force error [N] from the z-images of a slab across a vacuum gap `gap` [m]:
+/// ΔF_gap = F_near e^{−2π g/L_max}, F_near = k_e ⟨q²⟩/d² the near-field force scale
+/// (d the mean spacing). Fitted conservatively to the measured gap errors of physics.md §4
+/// (thick bed, 0.12 F_near) and of a thin slab (H ≈ 0.3 L, 0.85 F_near); the decay rate
+/// is that of the lowest lateral Fourier mode.
+pub fn gap_error(f_near: f64, gap: f64, l_max: f64) -> f64 {
+    f_near * (-2.0 * std::f64::consts::PI * gap / l_max).exp()
+}
+
+/// Sets the slab box height for an absolute target: L_z = max(g H_w, H_w + gap), with the
+/// gap making [`gap_error`] ≤ [`GAP_SHARE`] × target (unless L_z was given).
+fn fit_box_height(pr: &mut Problem, f_near: f64, target: f64) {
+    if let Geometry::Slab { lx, ly, gap_factor, .. } = pr.geometry {
+        if pr.lz_fixed {
+            return;
+        }
+        let lmax = lx.max(ly);
+        let gap = (lmax / (2.0 * std::f64::consts::PI)) * (f_near / (GAP_SHARE * target)).ln().max(0.0);
+        let lz = slab_box_height(pr.h_w, lx, ly, gap_factor).max(pr.h_w + gap);
+        pr.l[2] = lz;
+        pr.geometry = Geometry::Slab { lx, ly, gap_factor, lz: Some(lz) };
+    }
+}
+
+/// Modelled gap error of the problem's current box [N] (0 for periodic cells).
+fn current_gap_error(pr: &Problem, f_near: f64) -> f64 {
+    match pr.geometry {
+        Geometry::Slab { lx, ly, .. } => gap_error(f_near, pr.l[2] - pr.h_w, lx.max(ly)),
+        Geometry::Periodic { .. } => 0.0,
     }
 }
 
@@ -136,7 +186,7 @@ fn search(pr: &Problem, target: f64) -> Option<(P3mParams, f64, f64, f64, usize)
     let steps = 24;
     let mut best: Option<(P3mParams, f64, f64, f64)> = None;
     let mut count = 0;
-    let goal = target / std::f64::consts::SQRT_2;
+    let goal = SAFETY * target / std::f64::consts::SQRT_2;
     for p in 3..=7 {
         for s in 0..=steps {
             let r_c = r_lo + (pr.r_max - r_lo) * s as f64 / steps as f64;
@@ -181,13 +231,14 @@ fn search(pr: &Problem, target: f64) -> Option<(P3mParams, f64, f64, f64, usize)
 /// If there are no charges, the lengths differ, the geometry is invalid, or no mesh up to
 /// 1024 points per axis reaches the target.
 pub fn tune(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<TuneReport, String> {
-    let pr = problem(pos, q, geometry)?;
+    let mut pr = problem(pos, q, geometry)?;
     let n = pr.n as f64;
     // Force scale: near field k_e q²/d² plus, for a slab, the mean field of the net charge.
     let d = (pr.v_occ / n).cbrt();
     let q2m = pr.sum_q2 / n;
     let qt: f64 = q.iter().sum();
-    let mut scale = K_E * q2m / (d * d);
+    let f_near = K_E * q2m / (d * d);
+    let mut scale = f_near;
     if pr.slab {
         scale += q2m.sqrt() * qt.abs() / (2.0 * EPSILON_0 * pr.l[0] * pr.l[1]) / 3f64.sqrt();
     }
@@ -203,15 +254,18 @@ pub fn tune(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) 
     if !(target_newton.is_finite() && target_newton > 0.0) {
         return Err(format!("tune: target must be finite and positive, got {target:?} ({target_newton} N)"));
     }
+    fit_box_height(&mut pr, f_near, target_newton);
+    let dfg = current_gap_error(&pr, f_near);
     let (params, dfr, dfk, c, count) =
         search(&pr, target_newton).ok_or_else(|| format!("tune: no mesh up to 1024 reaches {target_newton:e} N"))?;
-    let pred = (dfr * dfr + dfk * dfk).sqrt();
+    let pred = (dfr * dfr + dfk * dfk + dfg * dfg).sqrt();
     Ok(TuneReport {
         params,
         geometry: pr.geometry,
         predicted_rms_error_newton: pred,
         predicted_real_space_newton: dfr,
         predicted_kspace_newton: dfk,
+        predicted_gap_newton: dfg,
         predicted_relative: pred / f_rms,
         target_newton,
         rms_force_newton: f_rms,
