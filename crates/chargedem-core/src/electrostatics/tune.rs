@@ -79,8 +79,8 @@ struct Problem {
 pub const SAFETY: f64 = 0.6;
 
 /// Cost model constants [s] per unit (measured on the 1000-charge slab, one core).
-const C_CANDIDATE: f64 = 1.2e-9;
-const C_PAIR: f64 = 6.0e-9;
+const C_CANDIDATE: f64 = 2.5e-9;
+const C_PAIR: f64 = 12.0e-9;
 const C_WEIGHT: f64 = 1.2e-9;
 const C_FFT: f64 = 1.0e-9;
 

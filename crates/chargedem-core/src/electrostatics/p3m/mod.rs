@@ -173,6 +173,20 @@ pub struct P3m {
     wts: Vec<[[f64; MAX_ORDER]; 3]>,
     idx: Vec<[[usize; MAX_ORDER]; 3]>,
     parts: EnergyParts,
+    timings: Timings,
+}
+
+/// Wall-clock time of the phases of the last call [s].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Timings {
+    /// Position preparation and the real-space pair sum.
+    pub real_space: f64,
+    /// B-spline weights and charge assignment.
+    pub assignment: f64,
+    /// Forward FFT, influence function, two inverse FFTs.
+    pub fft: f64,
+    /// Force interpolation and the self, background and slab terms.
+    pub interpolation: f64,
 }
 
 impl std::fmt::Debug for P3m {
@@ -235,6 +249,7 @@ impl P3m {
             wts: Vec::new(),
             idx: Vec::new(),
             parts: EnergyParts::default(),
+            timings: Timings::default(),
         };
         match geometry {
             Geometry::Periodic { cell } => p.build(Cell::new(cell)?, mesh, 0.0, f64::INFINITY),
@@ -318,6 +333,11 @@ impl P3m {
         }
     }
 
+    /// Wall-clock time of the phases of the last call.
+    pub fn timings(&self) -> Timings {
+        self.timings
+    }
+
     /// The terms of the energy returned by the last call [J].
     pub fn energy_parts(&self) -> EnergyParts {
         self.parts
@@ -377,6 +397,7 @@ impl P3m {
                 Some(_) => {}
             }
         }
+        let t0 = std::time::Instant::now();
         let params = self.params;
         let p = params.order;
         let alpha = params.alpha;
@@ -426,6 +447,7 @@ impl P3m {
             }
         }
 
+        let t1 = std::time::Instant::now();
         // Charge assignment.
         let zero = Complex64::new(0.0, 0.0);
         for x in st.rho.iter_mut() {
@@ -461,6 +483,7 @@ impl P3m {
             }
         }
 
+        let t2 = std::time::Instant::now();
         // Mesh: forward FFT, energy, ik-differentiated fields, two inverse FFTs.
         st.fft.forward(&mut st.rho, &st.planes);
         let mut ek = 0.0;
@@ -474,6 +497,7 @@ impl P3m {
         let e_kspace = ek / (2.0 * v);
         st.fft.inverse(&mut st.exy, &st.planes);
         st.fft.inverse(&mut st.ez, &st.planes);
+        let t3 = std::time::Instant::now();
         let inv_v = 1.0 / v;
         for i in 0..n {
             let w = &self.wts[i];
@@ -523,6 +547,13 @@ impl P3m {
                 forces[i][2] -= pf * q[i] * (mz - qt * self.cart[i][2]);
             }
         }
+        let t4 = std::time::Instant::now();
+        self.timings = Timings {
+            real_space: (t1 - t0).as_secs_f64(),
+            assignment: (t2 - t1).as_secs_f64(),
+            fft: (t3 - t2).as_secs_f64(),
+            interpolation: (t4 - t3).as_secs_f64(),
+        };
         self.parts = EnergyParts { real: K_E * e_real, kspace: e_kspace, self_energy: e_self, background: e_bg, slab: e_slab };
         Ok(K_E * e_real + e_kspace + e_self + e_bg + e_slab)
     }

@@ -21,6 +21,9 @@ const DEG: usize = 5;
 const NCOEF: usize = DEG + 1;
 const DT: f64 = 1.0 / 16.0;
 
+/// Cells per cutoff length along each axis of the cell list.
+const SUBDIVISION: f64 = 2.0;
+
 /// Tabulated E1(t) = erf(√t)/√t and E2(t) = 2 E1'(t) on [0, t_max].
 #[derive(Clone, Debug)]
 pub struct ScreenTable {
@@ -158,15 +161,16 @@ pub struct RealSpace {
     order: Vec<usize>,
     xs: Vec<[f64; 4]>,
     fs: Vec<[f64; 3]>,
-    offsets: Vec<[i64; 3]>,
     fill: Vec<usize>,
+    cand_j: Vec<usize>,
+    cand_d: Vec<[f64; 4]>,
 }
 
 impl RealSpace {
     /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` [m].
     pub fn new(alpha: f64, r_cut: f64) -> RealSpace {
         let table = ScreenTable::new(alpha * alpha * r_cut * r_cut);
-        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), offsets: Vec::new(), fill: Vec::new() }
+        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new() }
     }
 
     /// Cells per axis and stencil reach for extent `w` (perpendicular width for periodic
@@ -175,7 +179,7 @@ impl RealSpace {
         let mut n = [1usize; 3];
         let mut reach = [0i64; 3];
         for d in 0..3 {
-            let nd = ((2.0 * w[d] / self.r_cut).floor() as usize).clamp(1, 64);
+            let nd = ((SUBDIVISION * w[d] / self.r_cut).floor() as usize).clamp(1, 64);
             n[d] = nd;
             let r = (self.r_cut * nd as f64 / w[d]).ceil() as i64;
             reach[d] = if periodic[d] { r.max(1) } else { r.min(nd as i64 - 1).max(0) };
@@ -222,17 +226,6 @@ impl RealSpace {
             self.order[k] = i;
             self.xs[k] = [cart[i][0], cart[i][1], cart[i][2], q[i]];
         }
-        // Half stencil: offsets lexicographically positive in (z, y, x).
-        self.offsets.clear();
-        for oz in -g.reach[2]..=g.reach[2] {
-            for oy in -g.reach[1]..=g.reach[1] {
-                for ox in -g.reach[0]..=g.reach[0] {
-                    if oz > 0 || (oz == 0 && (oy > 0 || (oy == 0 && ox > 0))) {
-                        self.offsets.push([ox, oy, oz]);
-                    }
-                }
-            }
-        }
         let rc2 = self.r_cut * self.r_cut;
         let a2 = self.alpha * self.alpha;
         let a1 = self.alpha;
@@ -240,81 +233,118 @@ impl RealSpace {
         let table = &self.table;
         let xs = &self.xs;
         let fs = &mut self.fs;
+        let start = &self.start;
         let mut energy = 0.0;
-        let pair = |xi: &[f64; 4], xj: &[f64; 4], sh: &[f64; 3], fi: &mut [f64; 3], fj: &mut [f64; 3], e: &mut f64| {
-            let dx = xi[0] - xj[0] - sh[0];
-            let dy = xi[1] - xj[1] - sh[1];
-            let dz = xi[2] - xj[2] - sh[2];
-            let r2 = dx * dx + dy * dy + dz * dz;
-            if r2 < rc2 {
+        // All pairs between particle i (sorted index) and the contiguous range js, the
+        // latter displaced by the lattice vector `sh`.
+        let cj = &mut self.cand_j;
+        let cd = &mut self.cand_d;
+        cj.resize(n, 0);
+        cd.resize(n, [0.0; 4]);
+        // All pairs between particle i (sorted index) and the contiguous range js, the
+        // latter displaced by the lattice vector `sh`. Two passes: a branch-free
+        // compaction of the pairs within r_c, then the kernel on the compacted list.
+        let mut range = |i: usize, js: std::ops::Range<usize>, sh: [f64; 3], fs: &mut [[f64; 3]]| {
+            let xi = xs[i];
+            let (x0, y0, z0) = (xi[0] - sh[0], xi[1] - sh[1], xi[2] - sh[2]);
+            let mut m = 0;
+            for j in js {
+                let xj = &xs[j];
+                let dx = x0 - xj[0];
+                let dy = y0 - xj[1];
+                let dz = z0 - xj[2];
+                let r2 = dx * dx + dy * dy + dz * dz;
+                cj[m] = j;
+                cd[m] = [dx, dy, dz, r2];
+                m += (r2 < rc2) as usize;
+            }
+            let mut fi = [0.0; 3];
+            let mut e = 0.0;
+            for k in 0..m {
+                let j = cj[k];
+                let [dx, dy, dz, r2] = cd[k];
                 let (e1, e2) = table.eval(a2 * r2);
                 let rinv = 1.0 / r2.sqrt();
-                let qq = xi[3] * xj[3];
-                *e += qq * (rinv - a1 * e1);
+                let qq = xi[3] * xs[j][3];
+                e += qq * (rinv - a1 * e1);
                 let fr = qq * (rinv * rinv * rinv + a3 * e2);
-                fi[0] += fr * dx;
-                fi[1] += fr * dy;
-                fi[2] += fr * dz;
-                fj[0] -= fr * dx;
-                fj[1] -= fr * dy;
-                fj[2] -= fr * dz;
+                let (fx, fy, fz) = (fr * dx, fr * dy, fr * dz);
+                fi[0] += fx;
+                fi[1] += fy;
+                fi[2] += fz;
+                let fj = &mut fs[j];
+                fj[0] -= fx;
+                fj[1] -= fy;
+                fj[2] -= fz;
             }
+            let f = &mut fs[i];
+            f[0] += fi[0];
+            f[1] += fi[1];
+            f[2] += fi[2];
+            energy += e;
         };
-        for cz in 0..nc[2] {
-            for cy in 0..nc[1] {
-                for cx in 0..nc[0] {
-                    let c = (cz * nc[1] + cy) * nc[0] + cx;
-                    let (s0, s1) = (self.start[c], self.start[c + 1]);
+        let [nx, ny, nz] = nc;
+        let r = g.reach;
+        // Half stencil by rows: rows (oz, oy) lexicographically positive take all ox in
+        // [−r_x, r_x]; the row (0, 0) takes ox in [1, r_x]. Along x the cells of a row are
+        // contiguous in the sorted order, so a row is one or a few contiguous j ranges.
+        for cz in 0..nz {
+            for cy in 0..ny {
+                for cx in 0..nx {
+                    let c = (cz * ny + cy) * nx + cx;
+                    let (s0, s1) = (start[c], start[c + 1]);
                     if s0 == s1 {
                         continue;
                     }
-                    // Same cell, no shift.
                     for i in s0..s1 {
-                        let xi = xs[i];
-                        let mut fi = fs[i];
-                        for j in (i + 1)..s1 {
-                            let mut fj = fs[j];
-                            pair(&xi, &xs[j], &[0.0; 3], &mut fi, &mut fj, &mut energy);
-                            fs[j] = fj;
-                        }
-                        fs[i] = fi;
+                        range(i, (i + 1)..s1, [0.0; 3], fs);
                     }
-                    let cc = [cx as i64, cy as i64, cz as i64];
-                    for o in &self.offsets {
-                        let mut t = [0usize; 3];
-                        let mut shift = [0.0; 3];
-                        let mut ok = true;
-                        for d in 0..3 {
-                            let v = cc[d] + o[d];
-                            if g.periodic[d] {
-                                let m = nc[d] as i64;
-                                let s = v.div_euclid(m);
-                                t[d] = v.rem_euclid(m) as usize;
-                                if s != 0 {
+                    for oz in 0..=r[2] {
+                        let vz = cz as i64 + oz;
+                        let (tz, sz) = if g.periodic[2] {
+                            (vz.rem_euclid(nz as i64) as usize, vz.div_euclid(nz as i64))
+                        } else if vz >= nz as i64 {
+                            continue;
+                        } else {
+                            (vz as usize, 0)
+                        };
+                        let oy_lo = if oz == 0 { 0 } else { -r[1] };
+                        for oy in oy_lo..=r[1] {
+                            let vy = cy as i64 + oy;
+                            let (ty, sy) = if g.periodic[1] {
+                                (vy.rem_euclid(ny as i64) as usize, vy.div_euclid(ny as i64))
+                            } else if vy < 0 || vy >= ny as i64 {
+                                continue;
+                            } else {
+                                (vy as usize, 0)
+                            };
+                            let ox_lo = if oz == 0 && oy == 0 { 1 } else { -r[0] };
+                            let row = (tz * ny + ty) * nx;
+                            let mut base = [0.0; 3];
+                            for k in 0..3 {
+                                base[k] = sy as f64 * g.a[1][k] + sz as f64 * g.a[2][k];
+                            }
+                            let (mut v, v_hi) = (cx as i64 + ox_lo, cx as i64 + r[0]);
+                            if !g.periodic[0] {
+                                v = v.max(0);
+                            }
+                            let v_hi = if g.periodic[0] { v_hi } else { v_hi.min(nx as i64 - 1) };
+                            while v <= v_hi {
+                                let sx = v.div_euclid(nx as i64);
+                                let seg_end = v_hi.min((sx + 1) * nx as i64 - 1);
+                                let (t_lo, t_hi) = ((v - sx * nx as i64) as usize, (seg_end - sx * nx as i64) as usize);
+                                let js = start[row + t_lo]..start[row + t_hi + 1];
+                                if !js.is_empty() {
+                                    let mut sh = base;
                                     for k in 0..3 {
-                                        shift[k] += s as f64 * g.a[d][k];
+                                        sh[k] += sx as f64 * g.a[0][k];
+                                    }
+                                    for i in s0..s1 {
+                                        range(i, js.clone(), sh, fs);
                                     }
                                 }
-                            } else if v < 0 || v >= nc[d] as i64 {
-                                ok = false;
-                            } else {
-                                t[d] = v as usize;
+                                v = seg_end + 1;
                             }
-                        }
-                        if !ok {
-                            continue;
-                        }
-                        let tc = (t[2] * nc[1] + t[1]) * nc[0] + t[0];
-                        let (t0, t1) = (self.start[tc], self.start[tc + 1]);
-                        for i in s0..s1 {
-                            let xi = xs[i];
-                            let mut fi = fs[i];
-                            for j in t0..t1 {
-                                let mut fj = fs[j];
-                                pair(&xi, &xs[j], &shift, &mut fi, &mut fj, &mut energy);
-                                fs[j] = fj;
-                            }
-                            fs[i] = fi;
                         }
                     }
                 }
