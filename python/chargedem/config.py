@@ -90,6 +90,16 @@ class ShearConfig(_Section):
     v_s: float = Field(10.0, ge=0, le=1000, description="wall speed in units of 2R̄ per second (paper: 1–60); v_w = v_s·2R̄/s")
 
 
+class ElectrostaticsConfig(_Section):
+    """Coulomb forces between charged free grains (slab: periodic in x, y; open in z)."""
+
+    enabled: bool = Field(True, description="compute Coulomb forces once charges are assigned")
+    method: Literal["p3m", "ewald2d"] = Field("p3m", description="p3m (fast, tuned) or ewald2d (exact reference, small N only)")
+    accuracy: float = Field(1e-4, gt=0, lt=1, description="target rms force error relative to the rms Coulomb force [1]")
+    update: Literal["adaptive", "every-step"] = Field("adaptive", description="recompute every step, or when a charge moved more than the threshold")
+    displacement_threshold: Optional[float] = Field(None, gt=0, description="adaptive update threshold [m]; none: chosen from the accuracy so that the staleness stays below half of it")
+
+
 class Config(_Section):
     """A whole run. Build with ``Config()`` (defaults), ``Config.from_toml(path)`` or keywords."""
 
@@ -100,6 +110,7 @@ class Config(_Section):
     integrator: IntegratorConfig = Field(default_factory=IntegratorConfig)
     preparation: PreparationConfig = Field(default_factory=PreparationConfig)
     shear: ShearConfig = Field(default_factory=ShearConfig)
+    electrostatics: ElectrostaticsConfig = Field(default_factory=ElectrostaticsConfig)
 
     # -- construction -------------------------------------------------------------------------
     @classmethod

@@ -231,6 +231,44 @@ class Simulation:
         """Constant external force per particle (n, 3) [N]."""
         self._system.set_external_force(np.ascontiguousarray(f, dtype=float))
 
+    # -- electrostatics ---------------------------------------------------------------------------------
+    def assign_charges(self, charges: np.ndarray) -> Optional[dict]:
+        """Set the charges (n,) [C] (wall grains must be 0) and, if ``electrostatics.enabled``,
+        switch Coulomb forces on, tuned to ``electrostatics.accuracy``. Returns what the tuner
+        chose (see :meth:`electrostatics_info`), or None when electrostatics is disabled.
+        """
+        q = np.ascontiguousarray(charges, dtype=float)
+        if q.shape != (self._system.n,):
+            raise ValueError(f"charges have shape {q.shape}, expected ({self._system.n},)")
+        if not np.all(np.isfinite(q)):
+            raise ValueError("charges must be finite")
+        if np.any(q[~self.free] != 0.0):
+            raise ValueError("wall grains are neutral: charges of wall grains must be 0")
+        self._system.set_charges(q.tolist())
+        es = self.config.electrostatics
+        if not es.enabled or not np.any(q != 0.0):
+            self._system.disable_coulomb()
+            return None
+        threshold = es.displacement_threshold if es.update == "adaptive" else None
+        return dict(self._system.enable_coulomb(es.method, es.accuracy, es.update, threshold))
+
+    def electrostatics_info(self) -> dict:
+        """The Coulomb term in use: method, α [1/m], r_cut [m], mesh, order, L_z [m],
+        evaluations, and the tuner's predicted error (``enabled`` False when off)."""
+        return dict(self._system.coulomb_info())
+
+    def electrostatic_energies(self) -> dict[str, float]:
+        """Energies of the current configuration [J]: ``E_MI`` (pair sum, minimum image in x,
+        y; the paper's E), ``E_dir`` (pair sum, no images) and ``E_2D`` (the 2D-periodic
+        energy up to a constant; only differences are meaningful)."""
+        e_mi, e_dir, e_2d = self._system.coulomb_energies()
+        return {"E_MI": e_mi, "E_dir": e_dir, "E_2D": e_2d}
+
+    def coulomb_staleness(self) -> float:
+        """rms |F_cached − F_fresh| / rms |F_fresh| of the Coulomb forces right now [1]."""
+        fresh, cached = self._system.coulomb_staleness()
+        return float(np.sqrt(np.mean(np.sum((fresh - cached) ** 2, axis=1)) / np.mean(np.sum(fresh**2, axis=1))))
+
     # -- protocol ---------------------------------------------------------------------------------------
     def prepare(self, phi: Optional[float] = None, progress: Optional[ProgressFn] = None) -> None:
         """Settle under g_prep with drag, compress to solid fraction ``phi``, hold (physics.md §6.1–6.3).
@@ -361,6 +399,13 @@ class Simulation:
                 d.create_dataset("wall_velocity", data=dom["wall_velocity"])
                 for key in ("reference", "contact_ids", "contact_delta_max", "contact_xi"):
                     f.create_dataset(key, data=snap[key])
+                if "coulomb" in snap:
+                    c = f.create_group("coulomb")
+                    for key, value in snap["coulomb"].items():
+                        if isinstance(value, np.ndarray):
+                            c.create_dataset(key, data=value)
+                        else:
+                            c.attrs[key] = np.nan if value is None else value
         return path
 
     @classmethod
@@ -405,6 +450,18 @@ class Simulation:
                     "step": int(f.attrs["step"]),
                     **{key: f[key][()] for key in ("reference", "contact_ids", "contact_delta_max", "contact_xi")},
                 }
+                if "coulomb" in f:
+                    c = f["coulomb"]
+                    coulomb = {key: c[key][()] for key in c}
+                    for key, value in c.attrs.items():
+                        coulomb[key] = value.decode() if isinstance(value, bytes) else value
+                    coulomb["method"] = str(coulomb["method"])
+                    coulomb["threshold"] = None if np.isnan(coulomb["threshold"]) else float(coulomb["threshold"])
+                    for key in ("order", "evaluations", "steps"):
+                        coulomb[key] = int(coulomb[key])
+                    for key in ("alpha", "r_cut", "lz", "energy"):
+                        coulomb[key] = float(coulomb[key])
+                    snap["coulomb"] = coulomb
                 gravity = [float(x) for x in f.attrs["gravity"]]
                 drag = float(f.attrs["drag_time"])
                 phase = str(f.attrs["phase"])

@@ -17,6 +17,8 @@ use rayon::prelude::*;
 
 use crate::contact::{evaluate_pair, find_touching, ContactHistory, ContactModel, Friction, PairForce, TangentialLaw};
 use crate::domain::Domain;
+use crate::electrostatics::term::{CoulombState, CoulombTerm, Method, UpdatePolicy};
+use crate::electrostatics::tune::Accuracy;
 use crate::error::{Error, Result};
 use crate::integrate;
 use crate::neighbor::VerletList;
@@ -69,6 +71,8 @@ pub struct Snapshot {
     pub reference: Vec<[f64; 3]>,
     /// Active contacts: (id_a, id_b, δ_max [m], ξ [m]).
     pub contacts: Vec<(u32, u32, f64, [f64; 3])>,
+    /// The Coulomb term, if any.
+    pub coulomb: Option<CoulombState>,
 }
 
 /// A simulation: it owns everything it uses.
@@ -80,6 +84,7 @@ pub struct System {
     params: SystemParams,
     list: VerletList,
     history: ContactHistory,
+    coulomb: Option<CoulombTerm>,
     touching: Vec<u32>,
     pair_buffer: Vec<(Option<PairForce>, f64, [f64; 3])>,
     pool: Option<rayon::ThreadPool>,
@@ -109,7 +114,7 @@ impl System {
         }
         sys.list.build(&sys.state.position, &sys.state.radius, &sys.state.kind, &sys.domain)?;
         sys.history.carry_over(&sys.list, &sys.state.id);
-        sys.compute_forces();
+        sys.compute_forces()?;
         Ok(sys)
     }
 
@@ -131,6 +136,9 @@ impl System {
         sys.step_count = snapshot.step;
         sys.list.build(&snapshot.reference, &sys.state.radius, &sys.state.kind, &sys.domain)?;
         sys.history.restore(&sys.list, &sys.state.id, &snapshot.contacts);
+        if let Some(c) = snapshot.coulomb {
+            sys.coulomb = Some(CoulombTerm::restore(c, &sys.state, &sys.domain)?);
+        }
         Ok(sys)
     }
 
@@ -154,6 +162,7 @@ impl System {
             params,
             list,
             history: ContactHistory::default(),
+            coulomb: None,
             touching: Vec::new(),
             pair_buffer: Vec::new(),
             pool,
@@ -224,7 +233,7 @@ impl System {
                 self.rebuild()?;
             }
             let t2 = Instant::now();
-            self.compute_forces();
+            self.compute_forces()?;
             let t3 = Instant::now();
             integrate::kick(&mut self.state, 0.5 * dt);
             self.step_count += 1;
@@ -271,8 +280,55 @@ impl System {
         Ok(())
     }
 
+    /// Switch Coulomb forces on for the charges now set (tuned for `accuracy`), evaluating
+    /// them once; replaces any previous term.
+    ///
+    /// # Errors
+    /// No charges, a periodic-z domain, or a tuning failure.
+    pub fn enable_coulomb(&mut self, method: Method, accuracy: Accuracy, policy: UpdatePolicy) -> Result<()> {
+        self.coulomb = None;
+        let term = CoulombTerm::new(method, accuracy, policy, &self.state, &self.domain)?;
+        self.coulomb = Some(term);
+        self.compute_forces()
+    }
+
+    /// Switch Coulomb forces off.
+    pub fn disable_coulomb(&mut self) {
+        self.coulomb = None;
+    }
+
+    /// The Coulomb term, if enabled.
+    pub fn coulomb(&self) -> Option<&CoulombTerm> {
+        self.coulomb.as_ref()
+    }
+
+    /// Fresh Coulomb energies (E_MI, E_dir, E_2D) [J] of the current configuration.
+    ///
+    /// # Errors
+    /// Electrostatics not enabled, or the solver failed.
+    pub fn coulomb_energies(&mut self) -> Result<(f64, f64, f64)> {
+        match &mut self.coulomb {
+            Some(c) => c.energies(&self.state, &self.domain),
+            None => Err(Error::Setup("electrostatics is not enabled".into())),
+        }
+    }
+
+    /// Fresh Coulomb forces on the charged particles [N] and the cached ones in use.
+    ///
+    /// # Errors
+    /// Electrostatics not enabled, or the solver failed.
+    pub fn coulomb_staleness(&mut self) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+        match &mut self.coulomb {
+            Some(c) => Ok((c.fresh_forces(&self.state)?, c.state().forces.clone())),
+            None => Err(Error::Setup("electrostatics is not enabled".into())),
+        }
+    }
+
     /// Evaluate all forces and torques at the current positions and velocities.
-    pub fn compute_forces(&mut self) {
+    ///
+    /// # Errors
+    /// The electrostatics solver failed.
+    pub fn compute_forces(&mut self) -> Result<()> {
         let t0 = Instant::now();
         for f in self.state.force.iter_mut() {
             *f = [0.0; 3];
@@ -287,8 +343,15 @@ impl System {
         let t1 = Instant::now();
         self.body_forces();
         let t2 = Instant::now();
+        if let Some(c) = &mut self.coulomb {
+            c.update(&self.state)?;
+            c.add_forces(&mut self.state.force);
+        }
+        let t3 = Instant::now();
         self.timers.contacts += (t1 - t0).as_secs_f64();
         self.timers.other += (t2 - t1).as_secs_f64();
+        self.timers.electrostatics += (t3 - t2).as_secs_f64();
+        Ok(())
     }
 
     fn contact_forces<T: TangentialLaw>(&mut self, law: T) {
@@ -368,6 +431,7 @@ impl System {
             step: self.step_count,
             reference: self.list.reference.clone(),
             contacts: self.history.active(&self.list, &self.state.id),
+            coulomb: self.coulomb.as_ref().map(|c| c.state().clone()),
         }
     }
 

@@ -150,7 +150,7 @@ pub fn sliding_under_load(p: &CaseParams, load: f64, v_slide: f64, steps: u32) -
     s0.external_force[0] = [0.0, 0.0, -load];
     let mut sys = System::new(s0, Domain::slab(20.0 * r, 20.0 * r, [z0, z0 + 20.0 * r])?, p.system_params(1))?;
     sys.set_wall_velocity(0, [v_slide, 0.0, 0.0]);
-    sys.compute_forces();
+    sys.compute_forces()?;
     let (v0, w0) = (sys.state.velocity[0][0], sys.state.omega[0][1]);
     let (mut worst_f, mut worst_t) = (0.0f64, 0.0f64);
     for _ in 0..steps {

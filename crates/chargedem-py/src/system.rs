@@ -4,6 +4,9 @@ use chargedem_core::builder::{build_walled_bed as core_build, BedParams};
 use chargedem_core::contact::WaltonBraun;
 use chargedem_core::observe;
 use chargedem_core::state::ParticleState;
+use chargedem_core::electrostatics::p3m::P3mParams;
+use chargedem_core::electrostatics::term::{CoulombState, Method, UpdatePolicy};
+use chargedem_core::electrostatics::tune::Accuracy;
 use chargedem_core::system::{Snapshot, System};
 use numpy::{PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
@@ -59,6 +62,21 @@ pub fn contact_time(k_load: f64, k_unload: f64, reduced_mass: f64) -> PyResult<f
     Ok(WaltonBraun::new(k_load, k_unload).map_err(to_py)?.contact_time(reduced_mass))
 }
 
+pub(crate) fn parse_method(m: &str) -> PyResult<Method> {
+    match m {
+        "p3m" => Ok(Method::P3m),
+        "ewald2d" => Ok(Method::Ewald2d),
+        other => Err(PyValueError::new_err(format!("electrostatics method = '{other}' is not allowed: use 'p3m' or 'ewald2d'"))),
+    }
+}
+
+fn method_name(m: Method) -> &'static str {
+    match m {
+        Method::P3m => "p3m",
+        Method::Ewald2d => "ewald2d",
+    }
+}
+
 fn domain_dict<'py>(py: Python<'py>, d: &chargedem_core::domain::Domain) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new_bound(py);
     out.set_item("lx", d.lx)?;
@@ -105,7 +123,31 @@ impl PySystem {
         let contacts = (0..nc).map(|k| (ids[2 * k] as u32, ids[2 * k + 1] as u32, dmax[k], xi[k])).collect();
         let time = get_f64(snapshot, "time")?;
         let step: u64 = snapshot.get_item("step")?.ok_or_else(|| PyValueError::new_err("snapshot lacks 'step'"))?.extract()?;
-        let snap = Snapshot { state, domain: dom, time, step, reference, contacts };
+        let coulomb = match snapshot.get_item("coulomb")? {
+            Some(c) if !c.is_none() => {
+                let c: Bound<'_, PyDict> = c.downcast_into()?;
+                let method = parse_method(&c.get_item("method")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'method'"))?.extract::<String>()?)?;
+                let mesh = get_vec(&c, "mesh", Some(3))?;
+                let forces = {
+                    let a: numpy::PyReadonlyArray2<f64> = c.get_item("forces")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'forces'"))?.extract()?;
+                    a.as_array().shape()[0]
+                };
+                let threshold = get_opt_f64(&c, "threshold")?;
+                Some(CoulombState {
+                    method,
+                    params: P3mParams { alpha: get_f64(&c, "alpha")?, r_cut: get_f64(&c, "r_cut")?, mesh: [mesh[0] as usize, mesh[1] as usize, mesh[2] as usize], order: c.get_item("order")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'order'"))?.extract()? },
+                    lz: get_f64(&c, "lz")?,
+                    policy: match threshold { None => UpdatePolicy::EveryStep, Some(t) => UpdatePolicy::Displacement(t) },
+                    forces: get_rows(&c, "forces", forces)?,
+                    reference: get_rows(&c, "reference", forces)?,
+                    energy: get_f64(&c, "energy")?,
+                    evaluations: c.get_item("evaluations")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'evaluations'"))?.extract()?,
+                    steps: c.get_item("steps")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'steps'"))?.extract()?,
+                })
+            }
+            _ => None,
+        };
+        let snap = Snapshot { state, domain: dom, time, step, reference, contacts, coulomb };
         let p = params_from_dict(params)?;
         Ok(PySystem { inner: System::restore(snap, p).map_err(to_py)? })
     }
@@ -125,6 +167,22 @@ impl PySystem {
         d.set_item("contact_delta_max", vec_to_py(py, snap.contacts.iter().map(|c| c.2).collect::<Vec<f64>>()))?;
         let xi: Vec<[f64; 3]> = snap.contacts.iter().map(|c| c.3).collect();
         d.set_item("contact_xi", rows_to_py(py, &xi)?)?;
+        if let Some(c) = &snap.coulomb {
+            let cd = PyDict::new_bound(py);
+            cd.set_item("method", method_name(c.method))?;
+            cd.set_item("alpha", c.params.alpha)?;
+            cd.set_item("r_cut", c.params.r_cut)?;
+            cd.set_item("mesh", vec_to_py(py, c.params.mesh.iter().map(|&m| m as i64).collect::<Vec<i64>>()))?;
+            cd.set_item("order", c.params.order)?;
+            cd.set_item("lz", c.lz)?;
+            cd.set_item("threshold", match c.policy { UpdatePolicy::Displacement(t) => Some(t), _ => None })?;
+            cd.set_item("forces", rows_to_py(py, &c.forces)?)?;
+            cd.set_item("reference", rows_to_py(py, &c.reference)?)?;
+            cd.set_item("energy", c.energy)?;
+            cd.set_item("evaluations", c.evaluations)?;
+            cd.set_item("steps", c.steps)?;
+            d.set_item("coulomb", cd)?;
+        }
         Ok(d)
     }
 
@@ -135,8 +193,74 @@ impl PySystem {
     }
 
     /// Re-evaluate forces at the current state (after changing loads or velocities by hand).
-    fn compute_forces(&mut self) {
-        self.inner.compute_forces();
+    fn compute_forces(&mut self) -> PyResult<()> {
+        self.inner.compute_forces().map_err(to_py)
+    }
+
+    /// Switch Coulomb forces on for the charges now set; returns what the tuner chose.
+    #[pyo3(signature = (method, accuracy, update, threshold=None))]
+    fn enable_coulomb<'py>(&mut self, py: Python<'py>, method: &str, accuracy: f64, update: &str, threshold: Option<f64>) -> PyResult<Bound<'py, PyDict>> {
+        let m = parse_method(method)?;
+        let policy = match (update, threshold) {
+            ("every-step", _) => UpdatePolicy::EveryStep,
+            ("adaptive", Some(t)) => UpdatePolicy::Displacement(t),
+            ("adaptive", None) => UpdatePolicy::Auto,
+            (other, _) => return Err(PyValueError::new_err(format!("update = '{other}' is not allowed: use 'adaptive' or 'every-step'"))),
+        };
+        if !(accuracy.is_finite() && accuracy > 0.0 && accuracy < 1.0) {
+            return Err(PyValueError::new_err(format!("electrostatics.accuracy = {accuracy} is not allowed: a relative rms force error in (0, 1)")));
+        }
+        let inner = &mut self.inner;
+        py.allow_threads(|| inner.enable_coulomb(m, Accuracy::Relative(accuracy), policy)).map_err(to_py)?;
+        self.coulomb_info(py)
+    }
+
+    fn disable_coulomb(&mut self) {
+        self.inner.disable_coulomb();
+    }
+
+    /// The Coulomb term: method, parameters, evaluations, tuner report (None if disabled).
+    fn coulomb_info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new_bound(py);
+        let Some(c) = self.inner.coulomb() else {
+            d.set_item("enabled", false)?;
+            return Ok(d);
+        };
+        let st = c.state();
+        d.set_item("enabled", true)?;
+        d.set_item("method", method_name(st.method))?;
+        d.set_item("alpha", st.params.alpha)?;
+        d.set_item("r_cut", st.params.r_cut)?;
+        d.set_item("mesh", st.params.mesh.to_vec())?;
+        d.set_item("order", st.params.order)?;
+        d.set_item("lz", st.lz)?;
+        d.set_item("evaluations", st.evaluations)?;
+        d.set_item("steps", st.steps)?;
+        d.set_item("energy", st.energy)?;
+        d.set_item("n_charged", c.charged().len())?;
+        d.set_item("update", match st.policy { UpdatePolicy::EveryStep => "every-step", _ => "adaptive" })?;
+        if let UpdatePolicy::Displacement(t) = st.policy {
+            d.set_item("threshold", t)?;
+        }
+        if let Some(r) = c.report() {
+            d.set_item("predicted_rms_error", r.predicted_rms_error_newton)?;
+            d.set_item("predicted_relative", r.predicted_relative)?;
+            d.set_item("rms_force", r.rms_force_newton)?;
+            d.set_item("target", r.target_newton)?;
+        }
+        Ok(d)
+    }
+
+    /// Fresh (E_MI, E_dir, E_2D) [J].
+    fn coulomb_energies(&mut self, py: Python<'_>) -> PyResult<(f64, f64, f64)> {
+        let inner = &mut self.inner;
+        py.allow_threads(|| inner.coulomb_energies()).map_err(to_py)
+    }
+
+    /// Fresh and cached Coulomb forces on the charged particles, (k, 3) [N] each.
+    fn coulomb_staleness<'py>(&mut self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let (fresh, cached) = self.inner.coulomb_staleness().map_err(to_py)?;
+        Ok((rows_to_py(py, &fresh)?, rows_to_py(py, &cached)?))
     }
 
     #[getter]

@@ -26,4 +26,5 @@ pub mod ewald2d;
 pub mod ewald3d;
 pub mod p3m;
 pub mod special;
+pub mod term;
 pub mod tune;
