@@ -122,7 +122,7 @@ def production_columns(n_slices: int) -> list[Column]:
         Column("E_MI_rel", "1", "E_MI / E_MI(t = 0)"),
         Column("E_dir", "J", "pair sum without images"),
         Column("E_dir_rel", "1", "E_dir / E_dir(t = 0)"),
-        Column("E_2D", "J", "2D-periodic electrostatic energy (NaN until the solver provides it)"),
+        Column("E_2D", "J", "2D-periodic electrostatic energy up to a constant (use differences)"),
         Column("dE_2D", "J", "E_2D - E_2D(t = 0)"),
         Column("T_z", "J", "granular temperature T = sum over free grains of m v_z^2 / 2"),
         Column("u_x", "m s^-1", "mean v_x per height slice (NaN in an empty slice)", s),
@@ -200,6 +200,53 @@ def contacts_per_grain(sim) -> float:
     return float(np.count_nonzero(ends == 0) / n_free)
 
 
+EPSILON_0 = 8.8541878128e-12  # vacuum permittivity [F/m] (CODATA 2018, as in the core)
+K_E = 1.0 / (4.0 * np.pi * EPSILON_0)  # Coulomb constant [N m² C⁻²], 8.98755179e9
+
+
+def pair_energies(positions: np.ndarray, charges: np.ndarray, lx: float, ly: float) -> tuple[float, float]:
+    """E_MI (minimum image in x, y) and E_dir (no images): (k_e/2) Σ_{i≠j} q_i q_j / r_ij [J], O(N²)."""
+    keep = charges != 0.0
+    pos, q = positions[keep], charges[keep]
+    e_mi = e_dir = 0.0
+    for i in range(len(q) - 1):  # row by row: O(N) memory
+        d = pos[i + 1:] - pos[i]
+        qq = q[i] * q[i + 1:]
+        e_dir += float(np.sum(qq / np.sqrt(np.einsum("ij,ij->i", d, d))))
+        d[:, 0] -= lx * np.round(d[:, 0] / lx)
+        d[:, 1] -= ly * np.round(d[:, 1] / ly)
+        e_mi += float(np.sum(qq / np.sqrt(np.einsum("ij,ij->i", d, d))))
+    return K_E * e_mi, K_E * e_dir
+
+
+def electrostatic_energies(sim) -> dict[str, float]:
+    """E_MI, E_dir, E_2D [J] of the current charges, whether or not Coulomb forces are on.
+
+    With the Coulomb term enabled this is :meth:`Simulation.electrostatic_energies`; with
+    ``electrostatics.enabled = false`` the energies are still observables of the configuration:
+    E_MI and E_dir by :func:`pair_energies`, E_2D by :func:`chargedem.electrostatics.slab_forces`.
+    """
+    if sim.electrostatics_info().get("enabled"):
+        return sim.electrostatic_energies()
+    q = sim.charges
+    if not np.any(q != 0.0):
+        return {"E_MI": 0.0, "E_dir": 0.0, "E_2D": 0.0}
+    from chargedem.electrostatics import slab_forces
+
+    lx, ly = sim.box
+    pos = sim.positions
+    e_mi, e_dir = pair_energies(pos, q, lx, ly)
+    keep = q != 0.0
+    wrapped = pos[keep].copy()
+    for axis, length in ((0, lx), (1, ly)):
+        c = np.mod(wrapped[:, axis], length)
+        c[c >= length] = 0.0
+        wrapped[:, axis] = c
+    es = sim.config.electrostatics
+    _, e_2d = slab_forces(wrapped, q[keep], (lx, ly), accuracy=es.accuracy, method=es.method)
+    return {"E_MI": e_mi, "E_dir": e_dir, "E_2D": e_2d}
+
+
 def sample(sim, labels: np.ndarray, geom: Geometry, *, t: float, sample_index: int, seed: int, n_shuffles: int,
            e_ini: Optional[dict[str, float]] = None) -> dict[str, Any]:
     """One row of the ``production`` table at the current state of ``sim``.
@@ -208,7 +255,7 @@ def sample(sim, labels: np.ndarray, geom: Geometry, *, t: float, sample_index: i
     """
     fr = frame(sim)
     row = structural_observables(fr, labels, geom, n_shuffles, shuffle_rng(seed, sample_index))
-    e = sim.electrostatic_energies()
+    e = electrostatic_energies(sim)
     ref = e if e_ini is None else e_ini
     with np.errstate(divide="ignore", invalid="ignore"):
         row.update(
@@ -247,5 +294,7 @@ __all__ = [
     "structural_observables",
     "contacts_per_grain",
     "sample",
+    "pair_energies",
+    "electrostatic_energies",
     "free_z",
 ]

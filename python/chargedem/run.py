@@ -497,6 +497,8 @@ class Run:
         self.geom = obs.geometry(self.sim, self.n_slices, self.cfg.observables.r_cut)
         self._set_attrs()
         step = self.sim.step_count
+        if self.state.stage != "preshear":
+            self.ts.attrs["electrostatics"] = json.dumps(_plain(self.sim.electrostatics_info()))
         if (self.out / TIMESERIES_FILE).exists():
             try:
                 self.ts.load_rows()
@@ -580,12 +582,17 @@ class Run:
         id_pos = np.empty(int(sim.ids.max()) + 1, dtype=np.int64)
         id_pos[fr.ids] = np.arange(len(fr.ids))
         charges = q_by_id[id_pos[sim.ids]]
-        sim.assign_charges(charges)
+        info = sim.assign_charges(charges)
+        self.ts.attrs["electrostatics"] = json.dumps(_plain(dict(info)) if info else {"enabled": False})
         st.stage = "production"
         st.charge_step = sim.step_count
         st.msd_steps, st.msd_z = [], []
         n_strong = int(np.count_nonzero(st.labels))
         self.rep.log(f"charged: {n_strong} strong (+{ch.strong:g}q) and {n_free - n_strong} weak (+{ch.weak:g}q) grains, q = {ch.q:.3g} C; t = 0")
+        if info:
+            self.rep.log("Coulomb forces: " + ", ".join(f"{k} = {v}" for k, v in info.items() if k in ("method", "alpha", "r_cut", "mesh", "order", "lz")))
+        else:
+            self.rep.log("Coulomb forces: off (electrostatics.enabled = false); the energies are still sampled")
         self._events(0)
 
     def production(self) -> None:
@@ -680,6 +687,7 @@ class Run:
             steps=int(self.sim.step_count),
             wall_seconds=wall,
             figures=figures,
+            electrostatics=self.sim.electrostatics_info(),
         )
         _write_text(self.out / SUMMARY_FILE, json.dumps(_plain(summary), indent=2, allow_nan=True) + "\n")
         return summary

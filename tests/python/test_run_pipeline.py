@@ -11,7 +11,7 @@ import pytest
 
 from chargedem import Config
 from chargedem.observables import Frame, diffusion_columns, preshear_columns, production_columns, structural_observables
-from chargedem.observables import Geometry, shuffle_rng
+from chargedem.observables import Geometry, electrostatic_energies, shuffle_rng
 from chargedem.output import GSD_TYPES, TYPE_STRONG, TYPE_WALL, TYPE_WEAK, read_timeseries
 from chargedem.presets import smoke
 from chargedem.run import read_checkpoint, resolve
@@ -136,7 +136,7 @@ def _brute_force(fr, lx, ly, lz_lo, lz_hi, r_cut, n_slices=10):
             r = float(np.sqrt(d @ d))
             dmin = min(dmin, r)
             if j > i:
-                e_mi += 8.9875517923e9 * q[i] * q[j] / r
+                e_mi += q[i] * q[j] / r / (4.0 * np.pi * 8.8541878128e-12)
             if r < r_cut:
                 if strong[i] == strong[j]:
                     like += 1
@@ -186,10 +186,10 @@ def test_observables_agree_with_brute_force_on_stored_frames(frames, data, smoke
         assert row["S_shuf"] == pytest.approx(p["S_shuf"][k], abs=1e-12)
 
 
-def test_energy_fallback_matches_a_pair_loop(smoke_run):
+def test_energy_observables_match_a_pair_loop(smoke_run):
     out, _ = smoke_run
     sim, _ = read_checkpoint(out / "checkpoint.h5")
-    e = sim.electrostatic_energies()
+    e = electrostatic_energies(sim)
     q, x = sim.charges, sim.positions
     lx, ly = sim.box
     e_mi = e_dir = 0.0
@@ -202,6 +202,13 @@ def test_energy_fallback_matches_a_pair_loop(smoke_run):
             d[0] -= lx * round(d[0] / lx)
             d[1] -= ly * round(d[1] / ly)
             e_mi += q[i] * q[j] / np.linalg.norm(d)
-    assert e["E_MI"] == pytest.approx(8.9875517923e9 * e_mi, rel=1e-12)
-    assert e["E_dir"] == pytest.approx(8.9875517923e9 * e_dir, rel=1e-12)
+    k_e = 1.0 / (4.0 * np.pi * 8.8541878128e-12)
+    assert e["E_MI"] == pytest.approx(k_e * e_mi, rel=1e-12)
+    assert e["E_dir"] == pytest.approx(k_e * e_dir, rel=1e-12)
     assert set(e) == {"E_MI", "E_dir", "E_2D"}
+    # The smoke run has Coulomb forces off; with them on, the solver's energies agree with these.
+    sim.config.electrostatics.enabled = True
+    assert sim.assign_charges(sim.charges)["enabled"]
+    e_on = electrostatic_energies(sim)
+    assert e_on["E_MI"] == pytest.approx(e["E_MI"], rel=1e-12) and e_on["E_dir"] == pytest.approx(e["E_dir"], rel=1e-12)
+    assert e_on["E_2D"] == pytest.approx(e["E_2D"], rel=1e-5)

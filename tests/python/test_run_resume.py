@@ -83,3 +83,22 @@ def test_sigint_writes_a_checkpoint_and_says_how_to_resume(smoke_run, tmp_path):
         pytest.skip("the run reached its end before SIGINT arrived")
     assert resume(out, quiet=True)["status"] == "finished"
     assert_runs_identical(reference, out)
+
+
+def test_resume_with_coulomb_forces_is_bit_identical(tmp_path):
+    """The production configuration (P3M on, adaptive updates): the Coulomb state is checkpointed too."""
+    cfg = smoke().with_updates(**{
+        "electrostatics.enabled": True,
+        "protocol.production_time": 0.6,
+        "protocol.average_from": 0.3,
+        "observables.msd_block": 0.3,
+        "output.trajectory_interval": 0.3,
+        "output.checkpoint_interval": 0.3,
+    })
+    ref = run(cfg, tmp_path / "ref", quiet=True)
+    assert ref["electrostatics"]["enabled"] and ref["electrostatics"]["method"] == "p3m"
+    out = tmp_path / "run"
+    with pytest.raises(RunInterrupted):
+        run(cfg, out, quiet=True, abort_after_sample=4)  # last checkpoint at sample 3
+    assert resume(out, quiet=True)["status"] == "finished"
+    assert_runs_identical(tmp_path / "ref", out)
