@@ -80,17 +80,22 @@ def smoke() -> Config:
 
 def demo() -> Config:
     """``make demo``: the reference case (paper-3d) shortened to finish in about 10 minutes on a
-    2-core machine: 200 s of production (not 500), sampled every 1 s, frames every 10 s,
-    averages over the last 80 s (t >= 120 s), two MSD blocks of 100 s. Everything else is the
-    paper's case. (Mechanics only, about 15 000 steps/s for N = 1000 on an idle core: 5 min;
-    at 9 000 steps/s: 8-9 min. The Coulomb solver adds its own cost.)
+    2-core machine: 120 s of production (not 500), sampled every 1 s, frames every 10 s,
+    averages over the last 60 s, two MSD blocks of 60 s, and the Coulomb solver tuned to
+    electrostatics.accuracy = 1e-3 instead of 1e-4.
+
+    Why the looser accuracy: at 1e-4 the adaptive update recomputes P3M every ~3 steps and the run
+    makes ~1 000 steps/s for N = 1000; at 1e-3 (rms force error 5e-4 of the Coulomb force, which
+    is itself ~1e-2 of the contact forces) it recomputes every ~25 steps and makes ~6 500 steps/s
+    (mechanics alone: ~15 000). Measured on this 2-core machine, one core idle.
     """
     return Config().with_updates(
         **{
-            "protocol.production_time": 200.0,
-            "protocol.average_from": 120.0,
-            "observables.msd_block": 100.0,
-            "output.checkpoint_interval": 40.0,
+            "electrostatics.accuracy": 1e-3,
+            "protocol.production_time": 120.0,
+            "protocol.average_from": 60.0,
+            "observables.msd_block": 60.0,
+            "output.checkpoint_interval": 30.0,
         }
     )
 
