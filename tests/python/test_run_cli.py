@@ -62,7 +62,9 @@ def test_bad_config_gives_one_line_and_creates_nothing(tmp_path, toml, expected)
     cfg = tmp_path / "bad.toml"
     cfg.write_text(toml)
     out = tmp_path / "out"
-    line = one_error_line(chargedem("run", str(cfg), "--out", str(out), "--quiet"))
+    # The first case goes through a real process (exit status and stderr as a shell sees them).
+    invoke = chargedem_subprocess if "steady_windws" in toml else chargedem
+    line = one_error_line(invoke("run", str(cfg), "--out", str(out), "--quiet"))
     assert expected in line
     assert not out.exists()
 
@@ -83,19 +85,19 @@ def test_finished_run_is_refused_without_overwrite(smoke_run, tmp_path):
     shutil.copytree(reference, out)
     (out / "notes.txt").write_text("mine")
     before = tree_digest(out)
-    line = one_error_line(chargedem_subprocess("run", "--preset", "smoke", "--out", str(out), "--quiet"))
+    line = one_error_line(chargedem("run", "--preset", "smoke", "--out", str(out), "--quiet"))
     assert "already holds a finished run; pass --overwrite" in line
     line = one_error_line(chargedem("run", "--resume", str(out), "--quiet"))
     assert "finished run; there is nothing to resume" in line
     assert tree_digest(out) == before
     # --overwrite replaces the run's files and keeps the others; --set changes one value.
-    p = chargedem("run", "--preset", "smoke", "--out", str(out), "--overwrite", "--quiet", "--set", "observables.n_shuffles=10")
+    p = chargedem("run", "--preset", "smoke", "--out", str(out), "--overwrite", "--quiet", "--set", "observables.n_shuffles=10", "--set", "output.figures=false")
     assert p.returncode == 0, p.stderr
     after = tree_digest(out)
     assert after["notes.txt"] == before["notes.txt"]
     assert after["timeseries.h5"] != before["timeseries.h5"]
     assert Config.from_toml(out / "config.toml").observables.n_shuffles == 10
-    assert "; preset smoke with --set observables.n_shuffles=10" in (out / "config.toml").read_text()
+    assert "; preset smoke with --set observables.n_shuffles=10 output.figures=false" in (out / "config.toml").read_text()
 
 
 def test_unfinished_run_needs_resume_and_a_corrupt_checkpoint_is_named(smoke_run, tmp_path):
@@ -141,7 +143,7 @@ def test_a_bed_that_cannot_settle_fails_with_the_reason(tmp_path):
 
 
 def test_a_shear_that_never_settles_fails_loudly_at_the_cap(tmp_path):
-    cfg = smoke().with_updates(**{"protocol.max_shear_time": 0.5, "protocol.temperature_tolerance": 1e-6})
+    cfg = smoke().with_updates(**{"protocol.max_shear_time": 0.5, "protocol.temperature_tolerance": 1e-6, "output.figures": False})
     with pytest.raises(SteadyStateError, match=r"did not reach a steady state within protocol.max_shear_time = 0.5 s.*temperature_tolerance = 1e-06"):
         run(cfg, tmp_path / "run", quiet=True)
     # The pre-shear windows are kept for diagnosis.

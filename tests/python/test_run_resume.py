@@ -1,6 +1,9 @@
 """A stopped run continues with ``--resume`` and gives the same result as an uninterrupted one, bit
 for bit: after a kill without warning (rows and frames written after the last checkpoint are
-dropped), after SIGKILL of the command line, and after SIGINT (which writes a checkpoint)."""
+dropped), after SIGKILL of the command line, and after SIGINT (which writes a checkpoint).
+
+The stopped runs draw no figures (``output.figures = false``): figures take most of a smoke
+run's wall time, do not enter the comparison, and are tested on the reference run."""
 
 from __future__ import annotations
 
@@ -18,6 +21,8 @@ from chargedem.presets import smoke
 from chargedem.run import RunInterrupted, read_checkpoint, resume, run
 from conftest import assert_runs_identical
 
+NO_FIGURES = {"output.figures": False}
+
 
 def _production_rows(path) -> int:
     try:
@@ -31,7 +36,7 @@ def test_killed_run_resumes_bit_identically(smoke_run, tmp_path):
     out = tmp_path / "run"
     # Checkpoints fall on samples 0, 5, 10, ...; stop without warning after sample 13.
     with pytest.raises(RunInterrupted):
-        run(smoke(), out, quiet=True, preset="smoke", abort_after_sample=13)
+        run(smoke().with_updates(**NO_FIGURES), out, quiet=True, preset="smoke", abort_after_sample=13)
     assert not (out / "summary.json").exists()
     # The time series of the stopped run is readable and holds the rows past the checkpoint.
     assert _production_rows(out / "timeseries.h5") == 14
@@ -58,7 +63,7 @@ def _wait_for_rows(proc, path, rows: int, timeout: float = 120.0) -> None:
 def test_sigkill_of_the_command_line_then_resume(smoke_run, tmp_path):
     reference, _ = smoke_run
     out = tmp_path / "run"
-    proc = _chargedem("run", "--preset", "smoke", "--out", str(out), "--quiet")
+    proc = _chargedem("run", "--preset", "smoke", "--out", str(out), "--quiet", "--set", "output.figures=false")
     _wait_for_rows(proc, out / "timeseries.h5", 7)
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=30)
@@ -70,7 +75,7 @@ def test_sigkill_of_the_command_line_then_resume(smoke_run, tmp_path):
 def test_sigint_writes_a_checkpoint_and_says_how_to_resume(smoke_run, tmp_path):
     reference, _ = smoke_run
     out = tmp_path / "run"
-    proc = _chargedem("run", "--preset", "smoke", "--out", str(out), "--quiet")
+    proc = _chargedem("run", "--preset", "smoke", "--out", str(out), "--quiet", "--set", "output.figures=false")
     _wait_for_rows(proc, out / "timeseries.h5", 3)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
@@ -89,16 +94,18 @@ def test_resume_with_coulomb_forces_is_bit_identical(tmp_path):
     """The production configuration (P3M on, adaptive updates): the Coulomb state is checkpointed too."""
     cfg = smoke().with_updates(**{
         "electrostatics.enabled": True,
-        "protocol.production_time": 0.6,
-        "protocol.average_from": 0.3,
-        "observables.msd_block": 0.3,
-        "output.trajectory_interval": 0.3,
-        "output.checkpoint_interval": 0.3,
+        "electrostatics.accuracy": 1e-3,
+        "protocol.production_time": 0.5,
+        "protocol.average_from": 0.2,
+        "observables.msd_block": 0.2,
+        "output.trajectory_interval": 0.2,
+        "output.checkpoint_interval": 0.2,
+        **NO_FIGURES,
     })
     ref = run(cfg, tmp_path / "ref", quiet=True)
     assert ref["electrostatics"]["enabled"] and ref["electrostatics"]["method"] == "p3m"
     out = tmp_path / "run"
     with pytest.raises(RunInterrupted):
-        run(cfg, out, quiet=True, abort_after_sample=4)  # last checkpoint at sample 3
+        run(cfg, out, quiet=True, abort_after_sample=3)  # last checkpoint at sample 2
     assert resume(out, quiet=True)["status"] == "finished"
     assert_runs_identical(tmp_path / "ref", out)
