@@ -545,7 +545,8 @@ class Run:
             with np.errstate(invalid="ignore", divide="ignore"):
                 u = np.where(st.acc_u_count > 0, st.acc_u_sum / np.maximum(st.acc_u_count, 1), np.nan)
             T = st.acc_T_sum / st.acc_probes
-            du = float(np.max(np.abs(u - st.prev_u))) / vw if st.windows_done > 0 else float("nan")
+            both = np.isfinite(u) & np.isfinite(st.prev_u)  # a slice empty in a whole window is left out
+            du = float(np.max(np.abs(u - st.prev_u)[both])) / vw if st.windows_done > 0 and both.any() else float("nan")
             dT = abs(T - st.prev_T) / st.prev_T if st.windows_done > 0 and st.prev_T > 0 else float("nan")
             agree = bool(np.isfinite(du) and np.isfinite(dT) and du < pr.profile_tolerance and dT < pr.temperature_tolerance)
             st.agree_run = st.agree_run + 1 if agree else 0
