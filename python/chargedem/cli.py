@@ -121,9 +121,13 @@ def run(
             if config is not None:
                 cfg = Config.from_toml(config)
                 name = config.stem
-            else:
-                name = preset or "paper-3d"
+            elif preset is not None:
+                name = preset
                 cfg = get_preset(name)
+            else:
+                from chargedem.presets import PRESETS
+
+                _fail(f"give a CONFIG file or --preset NAME (presets: {', '.join(PRESETS)})")
             if set_:
                 cfg = cfg.with_updates(**_parse_set(set_))
             target = out if out is not None else Path("runs") / name

@@ -131,6 +131,7 @@ def test_edited_config_is_refused_on_resume(smoke_run, tmp_path):
 def test_cli_argument_errors(tmp_path):
     assert "does not exist" in one_error_line(chargedem("run", "--resume", str(tmp_path / "nothing")))
     assert "not both" in one_error_line(chargedem("run", "x.toml", "--preset", "smoke"))
+    assert "give a CONFIG file or --preset NAME (presets: paper-3d," in one_error_line(chargedem("run"))
     assert "config file does not exist" in one_error_line(chargedem("run", str(tmp_path / "x.toml"), "--out", str(tmp_path / "o")))
     assert "--set" in one_error_line(chargedem("run", "--preset", "smoke", "--set", "novalue", "--out", str(tmp_path / "o")))
     assert not (tmp_path / "o").exists()
