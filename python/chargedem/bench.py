@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import hashlib
 import os
+import resource
 import statistics
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
+
+import numpy as np
 
 from chargedem.config import Config
 from chargedem.simulation import Simulation
@@ -54,29 +57,59 @@ def prepared_state(cfg: Config, pre_shear: float = 1.0, quiet: bool = True) -> S
     return sim
 
 
-def run_bench(n: int = 1000, steps: int = 20_000, repeats: int = 5, threads: int = 1, quiet: bool = True, config: Optional[Config] = None) -> dict:
-    """Time ``repeats`` runs of ``steps`` steps; report the median and the spread."""
+def reference_charges(sim: Simulation, seed: int = 0, q: float = 5e-14) -> np.ndarray:
+    """+q or +2q on every free grain (exact 50/50 split, seeded), walls neutral (n,) [C]."""
+    free = np.flatnonzero(sim.free)
+    rng = np.random.default_rng(seed)
+    strong = rng.permutation(free)[: len(free) // 2]
+    charges = np.zeros(len(sim.ids))
+    charges[free] = q
+    charges[strong] = 2 * q
+    return charges
+
+
+def run_bench(
+    n: int = 1000,
+    steps: int = 20_000,
+    repeats: int = 5,
+    threads: int = 1,
+    model: Literal["mechanics", "full"] = "mechanics",
+    update: Literal["adaptive", "every-step"] = "adaptive",
+    quiet: bool = True,
+    config: Optional[Config] = None,
+) -> dict:
+    """Time ``repeats`` runs of ``steps`` steps; report the median and the spread.
+
+    ``model="full"`` charges the bed (+q/+2q, q = 0.05 pC) and adds Coulomb forces at
+    1e-4 relative rms accuracy, recomputed every step or adaptively.
+    """
     cfg = config if config is not None else reference_config(n)
     base = prepared_state(cfg, quiet=quiet)
-    snapshot_path = cache_dir() / "bench-current.h5"
+    if model == "full":
+        base.config = base.config.with_updates(**{"electrostatics.update": update})
+        base.assign_charges(reference_charges(base))
+    elif model != "mechanics":
+        raise ValueError(f"model = {model!r} is not allowed: use 'mechanics' or 'full'")
+    snapshot_path = cache_dir() / f"bench-current-{os.getpid()}.h5"
     base.save_checkpoint(snapshot_path)
-    rates = []
-    stage_runs = []
-    for _ in range(repeats):
-        sim = Simulation.load_checkpoint(snapshot_path, threads=threads)
-        sim.reset_timers()
-        t0 = time.perf_counter()
-        sim.step(steps)
-        elapsed = time.perf_counter() - t0
-        rates.append(steps / elapsed)
-        stage_runs.append(sim.timers())
-    snapshot_path.unlink(missing_ok=True)
+    rates, runs = [], []
+    try:
+        for _ in range(repeats):
+            sim = Simulation.load_checkpoint(snapshot_path, threads=threads)
+            evals0 = sim.electrostatics_info().get("evaluations", 0)
+            sim.reset_timers()
+            t0 = time.perf_counter()
+            sim.step(steps)
+            elapsed = time.perf_counter() - t0
+            rates.append(steps / elapsed)
+            runs.append((sim.timers(), sim.electrostatics_info().get("evaluations", 0) - evals0, sim))
+    finally:
+        snapshot_path.unlink(missing_ok=True)
     median = statistics.median(rates)
-    mid = rates.index(sorted(rates)[len(rates) // 2])
-    stages = stage_runs[mid]
+    stages, evaluations, sim = runs[rates.index(sorted(rates)[len(rates) // 2])]
     n_free = cfg.particles.n
-    return {
-        "model": "mechanics",
+    result = {
+        "model": model,
         "n_particles": n_free,
         "n_wall_grains": 2 * cfg.domain.wall_nx * cfg.domain.wall_ny,
         "threads": threads,
@@ -86,6 +119,15 @@ def run_bench(n: int = 1000, steps: int = 20_000, repeats: int = 5, threads: int
         "steps_per_second_min": min(rates),
         "steps_per_second_max": max(rates),
         "ns_per_particle_step": 1e9 / (median * n_free),
-        "stages": {k: v for k, v in stages.items()},
+        "stages": dict(stages),
         "contacts": sim.contact_count(),
+        "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
     }
+    if model == "full":
+        info = sim.electrostatics_info()
+        result["update"] = update
+        result["electrostatics"] = {k: info[k] for k in ("method", "alpha", "r_cut", "mesh", "order", "lz", "predicted_relative") if k in info}
+        result["electrostatics_evaluations"] = evaluations
+        result["electrostatics_ms_per_evaluation"] = 1e3 * stages["electrostatics"] / max(evaluations, 1)
+        result["electrostatics_interval_steps"] = steps / max(evaluations, 1)
+    return result

@@ -48,11 +48,17 @@ def bench(
     steps: int = typer.Option(20_000, "--steps", min=1, help="timed steps per repeat"),
     repeats: int = typer.Option(5, "--repeats", min=1, help="repeats (median reported, min-max as noise)"),
     threads: int = typer.Option(1, "--threads", min=1, help="threads of the pair loop"),
+    model: str = typer.Option("mechanics", "--model", help="mechanics | full (with Coulomb forces at 1e-4)"),
+    update: str = typer.Option("adaptive", "--update", help="full model: adaptive | every-step"),
 ) -> None:
     """Steps per second of the production loop of the reference bed, with a per-stage breakdown."""
     from chargedem.bench import run_bench
 
-    result = run_bench(n=n, steps=steps, repeats=repeats, threads=threads, quiet=json_output)
+    if model not in ("mechanics", "full"):
+        _fail(f"--model {model!r} is not allowed: use 'mechanics' or 'full'")
+    if update not in ("adaptive", "every-step"):
+        _fail(f"--update {update!r} is not allowed: use 'adaptive' or 'every-step'")
+    result = run_bench(n=n, steps=steps, repeats=repeats, threads=threads, model=model, update=update, quiet=json_output)
     if json_output:
         print(json.dumps(result, indent=2))
         return
@@ -64,6 +70,11 @@ def bench(
         f"steps/s: [bold]{result['steps_per_second']:.0f}[/] (min {result['steps_per_second_min']:.0f}, max {result['steps_per_second_max']:.0f}); "
         f"{result['ns_per_particle_step']:.1f} ns per particle-step"
     )
+    if model == "full":
+        console.print(
+            f"electrostatics ({update}): {result['electrostatics_ms_per_evaluation']:.3f} ms per evaluation, "
+            f"one every {result['electrostatics_interval_steps']:.1f} steps; {result['electrostatics']}"
+        )
     table = Table(title="time per stage (median repeat)")
     table.add_column("stage")
     table.add_column("seconds")

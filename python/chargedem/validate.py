@@ -92,6 +92,42 @@ def _momentum(cfg: Config) -> Iterable[CaseResult]:
     yield CaseResult("periodic frictional gas, 1e5 steps: relative drift of linear momentum", dp, 0.0, 1e-12)
 
 
+@case("electrostatics")
+def _madelung(cfg: Config) -> Iterable[CaseResult]:
+    m_p3m, m_ewald = _core.validation_madelung([0.123, 0.456, 0.789])
+    yield CaseResult("NaCl Madelung constant, periodic P3M (mesh 32^3, order 7)", m_p3m, 1.747564594633, 1e-8)
+    yield CaseResult("NaCl Madelung constant, 3D Ewald", m_ewald, 1.747564594633, 1e-10)
+
+
+@case("electrostatics")
+def _slab(cfg: Config) -> Iterable[CaseResult]:
+    import numpy as np
+
+    from chargedem.electrostatics import slab_forces
+
+    rbar = cfg.particles.radius_mean
+    rng = np.random.default_rng(7)
+    n, lx = 500, 20 * rbar
+    pos = np.column_stack([rng.random(n) * lx, rng.random(n) * lx, rng.random(n) * 10 * rbar])
+    q = np.where(rng.random(n) < 0.5, 5e-14, 1e-13)
+    f_ref, _ = slab_forces(pos, q, (lx, lx), method="ewald2d")
+    rms = float(np.sqrt(np.mean(np.sum(f_ref**2, axis=1))))
+    for acc in (1e-3, 1e-4, 1e-5):
+        f, _ = slab_forces(pos, q, (lx, lx), accuracy=acc)
+        err = float(np.sqrt(np.mean(np.sum((f - f_ref) ** 2, axis=1)))) / rms
+        yield CaseResult(f"slab P3M vs 2D Ewald, rms force error asked {acc:g} (500 charges +q/+2q)", err, 0.0, acc)
+    # A uniform sheet: a test charge far above a square lattice of charges feels sigma/(2 eps0).
+    m = 10
+    a = lx / m
+    sheet = np.array([[(i + 0.5) * a, (j + 0.5) * a, 0.0] for i in range(m) for j in range(m)])
+    probe = np.array([[0.31 * lx, 0.77 * lx, 5 * lx]])
+    qs = np.concatenate([np.full(m * m, 5e-14), [1e-20]])
+    f, _ = slab_forces(np.vstack([sheet, probe]), qs, (lx, lx), method="ewald2d")
+    field = f[-1, 2] / 1e-20
+    expected = 5e-14 * m * m / (lx * lx) / (2 * 8.8541878128e-12)
+    yield CaseResult("field of a charged square-lattice sheet at z = 5 L: sigma/(2 eps0)", field, expected, 1e-9 * expected, "V/m")
+
+
 def run_all(config: Config | None = None) -> list[CaseResult]:
     """Run every registered case on the material of ``config`` (default: the paper's)."""
     cfg = config or Config()

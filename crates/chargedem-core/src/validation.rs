@@ -266,3 +266,50 @@ pub fn periodic_momentum_drift(p: &CaseParams, n: usize, steps: u64, seed: u64) 
     let p1 = momenta(&sys).0;
     Ok((norm([p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]]) / norm(p0), contacts))
 }
+
+/// The NaCl Madelung constant M = 1.747564594633 measured with the fully periodic P3M (tight
+/// settings, mesh 32³, order 7) on the conventional cubic cell shifted to `origin_frac` (in
+/// units of the ion spacing a): E = −(N/2) M k_e q²/a for the 8 ions of the cell.
+///
+/// # Errors
+/// Invalid solver settings.
+pub fn madelung_nacl_p3m(origin_frac: [f64; 3], mesh: usize, order: usize) -> Result<f64> {
+    use crate::electrostatics::p3m::{Geometry, P3m, P3mParams};
+    let (pos, q, a, charge) = nacl_cell(origin_frac);
+    let l = 2.0 * a;
+    let params = P3mParams { alpha: 4.0 / l, r_cut: 1.6 * l, mesh: [mesh; 3], order };
+    let mut p3m = P3m::new(params, Geometry::cubic(l)).map_err(crate::Error::Setup)?;
+    let mut f = vec![[0.0; 3]; 8];
+    let e = p3m.try_compute(&pos, &q, &mut f).map_err(crate::Error::Setup)?;
+    Ok(-e / (0.5 * 8.0 * crate::units::K_E * charge * charge / a))
+}
+
+/// The NaCl Madelung constant from the plain 3D Ewald sum (reference).
+///
+/// # Errors
+/// Invalid solver settings.
+pub fn madelung_nacl_ewald(origin_frac: [f64; 3]) -> Result<f64> {
+    use crate::electrostatics::ewald3d::Ewald3d;
+    let (pos, q, a, charge) = nacl_cell(origin_frac);
+    let l = 2.0 * a;
+    let ew = Ewald3d::with_tolerance([[l, 0.0, 0.0], [0.0, l, 0.0], [0.0, 0.0, l]], 1e-15).map_err(crate::Error::Setup)?;
+    let mut f = vec![[0.0; 3]; 8];
+    let e = ew.compute(&pos, &q, &mut f);
+    Ok(-e / (0.5 * 8.0 * crate::units::K_E * charge * charge / a))
+}
+
+/// Conventional NaCl cell: (positions, charges, spacing a [m], |q| [C]).
+fn nacl_cell(origin_frac: [f64; 3]) -> (Vec<[f64; 3]>, Vec<f64>, f64, f64) {
+    let (a, charge) = (2.5e-4, 3e-14);
+    let mut pos = Vec::new();
+    let mut q = Vec::new();
+    for i in 0..2 {
+        for j in 0..2 {
+            for k in 0..2 {
+                pos.push([a * (origin_frac[0] + i as f64), a * (origin_frac[1] + j as f64), a * (origin_frac[2] + k as f64)]);
+                q.push(if (i + j + k) % 2 == 0 { charge } else { -charge });
+            }
+        }
+    }
+    (pos, q, a, charge)
+}

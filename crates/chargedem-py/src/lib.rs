@@ -19,5 +19,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(validation::validation_sliding, m)?)?;
     m.add_function(wrap_pyfunction!(validation::validation_oblique_impact, m)?)?;
     m.add_function(wrap_pyfunction!(validation::validation_periodic_momentum, m)?)?;
+    m.add_function(wrap_pyfunction!(validation::validation_madelung, m)?)?;
     Ok(())
 }

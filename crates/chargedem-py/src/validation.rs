@@ -55,3 +55,9 @@ pub fn validation_periodic_momentum(py: Python<'_>, n: usize, steps: u64, seed: 
     let p = case(radius, mass, k_load, k_unload, mu, dt);
     py.allow_threads(|| v::periodic_momentum_drift(&p, n, steps, seed)).map_err(to_py)
 }
+
+/// NaCl Madelung constant from P3M (fully periodic) and from 3D Ewald: (p3m, ewald).
+#[pyfunction]
+pub fn validation_madelung(origin_frac: [f64; 3]) -> PyResult<(f64, f64)> {
+    Ok((v::madelung_nacl_p3m(origin_frac, 32, 7).map_err(to_py)?, v::madelung_nacl_ewald(origin_frac).map_err(to_py)?))
+}

@@ -9,7 +9,8 @@
 //! the extended box (as in LAMMPS `kspace_modify slab`).
 //!
 //! References: J. Kolafa, J. W. Perram, Mol. Simul. 9, 351 (1992); M. Deserno, C. Holm,
-//! J. Chem. Phys. 109, 7694 (1998), Table I (the a_m^{(p)}); physics.md §4.
+//! J. Chem. Phys. 109, 7694 (1998), Table I (the a_m^{(p)}; the table below equals the `acons`
+//! table of LAMMPS `pppm.cpp`, checked entry by entry); physics.md §4.
 //! Units: Σq² [C²], lengths [m], α [1/m]; errors [N].
 
 use crate::units::K_E;
