@@ -86,6 +86,46 @@ def bench(
 
 
 @app.command()
+def chain(
+    sites: int = typer.Option(10, "--sites", min=2, help="sites of the chain"),
+    strong: int = typer.Option(5, "--strong", min=0, help="sites with the strong charge +2q"),
+    json_output: bool = typer.Option(False, "--json", help="print every ordering as JSON, sorted by energy"),
+    figure: Optional[Path] = typer.Option(None, "--figure", help="write the paper's Fig. 4a to this PNG"),
+) -> None:
+    """The paper's 1D chain: every ordering of +2q and +q charges, energies in k_e q^2/a."""
+    from chargedem.analysis.chain import chain_json
+    from chargedem.analysis.plots import plot_chain
+
+    if strong > sites:
+        _fail(f"--strong {strong} is not allowed: at most --sites = {sites}")
+    try:
+        result = chain_json(sites, strong)
+    except ValueError as e:
+        _fail(str(e))
+    if figure is not None:
+        plot_chain(result, figure)
+    if json_output:
+        print(json.dumps(result, indent=2))
+        return
+    gs = result["ground_state"]
+    console.print(f"{sites} sites, {strong} x (+2q), {sites - strong} x (+q): {len(result['orderings'])} orderings; energies in k_e q^2/a")
+    console.print(f"ground state E = {gs['energy']:.6f} = {gs['energy_exact']}, {len(gs['sequences'])}-fold: {', '.join(gs['sequences'])}")
+    if result["alternating_energy"] is not None:
+        alt = result["alternating_energy"]
+        console.print(f"alternating {result['alternating_sequence']}: E = {alt:.6f} = {result['alternating_energy_exact']} "
+                      f"(ground state {100 * (gs['energy'] - alt) / alt:+.2f} %)")
+    table = Table(title="lowest orderings")
+    table.add_column("rank")
+    table.add_column("sequence")
+    table.add_column("E [k_e q^2/a]")
+    for k, o in enumerate(result["orderings"][:10], 1):
+        table.add_row(str(k), o["sequence"], f"{o['energy']:.6f}")
+    console.print(table)
+    if figure is not None:
+        console.print(f"figure: {figure}")
+
+
+@app.command()
 def demo(out: Path = typer.Option(Path("demo-output"), "--out", help="output directory"), quiet: bool = typer.Option(False, "--quiet")) -> None:
     """The reference sheared bed on embedded defaults (shortened): prepare, shear, report."""
     from chargedem.demo import run_demo

@@ -40,3 +40,23 @@ def test_bench_reports_rate_and_stages(tmp_path, monkeypatch):
     mtime = cached[0].stat().st_mtime_ns
     run_bench(steps=10, repeats=1, config=small_config())
     assert cached[0].stat().st_mtime_ns == mtime
+
+
+def test_chain_json_gives_the_exact_four_fold_ground_state(tmp_path):
+    fig = tmp_path / "chain.png"
+    p = chargedem("chain", "--sites", "10", "--strong", "5", "--json", "--figure", str(fig))
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    assert len(d["orderings"]) == 252
+    energies = [o["energy"] for o in d["orderings"]]
+    assert energies == sorted(energies)
+    assert d["orderings"][0]["energy_exact"] == "25381/630"
+    ground = {o["sequence"] for o in d["orderings"] if o["energy_exact"] == "25381/630"}
+    assert ground == {"2121121122", "2211211212", "2211121122", "2211211122"}
+    assert d["alternating_energy"] == 21061 / 504
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_chain_refuses_more_strong_sites_than_sites():
+    p = chargedem("chain", "--sites", "4", "--strong", "5")
+    assert p.returncode == 2 and "--strong 5 is not allowed" in p.stderr
