@@ -48,11 +48,17 @@ def bench(
     steps: int = typer.Option(20_000, "--steps", min=1, help="timed steps per repeat"),
     repeats: int = typer.Option(5, "--repeats", min=1, help="repeats (median reported, min-max as noise)"),
     threads: int = typer.Option(1, "--threads", min=1, help="threads of the pair loop"),
+    model: str = typer.Option("mechanics", "--model", help="mechanics | full (with Coulomb forces at 1e-4)"),
+    update: str = typer.Option("adaptive", "--update", help="full model: adaptive | every-step"),
 ) -> None:
     """Steps per second of the production loop of the reference bed, with a per-stage breakdown."""
     from chargedem.bench import run_bench
 
-    result = run_bench(n=n, steps=steps, repeats=repeats, threads=threads, quiet=json_output)
+    if model not in ("mechanics", "full"):
+        _fail(f"--model {model!r} is not allowed: use 'mechanics' or 'full'")
+    if update not in ("adaptive", "every-step"):
+        _fail(f"--update {update!r} is not allowed: use 'adaptive' or 'every-step'")
+    result = run_bench(n=n, steps=steps, repeats=repeats, threads=threads, model=model, update=update, quiet=json_output)
     if json_output:
         print(json.dumps(result, indent=2))
         return
@@ -64,6 +70,11 @@ def bench(
         f"steps/s: [bold]{result['steps_per_second']:.0f}[/] (min {result['steps_per_second_min']:.0f}, max {result['steps_per_second_max']:.0f}); "
         f"{result['ns_per_particle_step']:.1f} ns per particle-step"
     )
+    if model == "full":
+        console.print(
+            f"electrostatics ({update}): {result['electrostatics_ms_per_evaluation']:.3f} ms per evaluation, "
+            f"one every {result['electrostatics_interval_steps']:.1f} steps; {result['electrostatics']}"
+        )
     table = Table(title="time per stage (median repeat)")
     table.add_column("stage")
     table.add_column("seconds")
@@ -150,6 +161,46 @@ def run(
 
 def _fmt(x, spec: str = "+.4f") -> str:
     return "nan" if x is None else format(x, spec)
+
+
+@app.command()
+def chain(
+    sites: int = typer.Option(10, "--sites", min=2, help="sites of the chain"),
+    strong: int = typer.Option(5, "--strong", min=0, help="sites with the strong charge +2q"),
+    json_output: bool = typer.Option(False, "--json", help="print every ordering as JSON, sorted by energy"),
+    figure: Optional[Path] = typer.Option(None, "--figure", help="write the paper's Fig. 4a to this PNG"),
+) -> None:
+    """The paper's 1D chain: every ordering of +2q and +q charges, energies in k_e q^2/a."""
+    from chargedem.analysis.chain import chain_json
+    from chargedem.analysis.plots import plot_chain
+
+    if strong > sites:
+        _fail(f"--strong {strong} is not allowed: at most --sites = {sites}")
+    try:
+        result = chain_json(sites, strong)
+    except ValueError as e:
+        _fail(str(e))
+    if figure is not None:
+        plot_chain(result, figure)
+    if json_output:
+        print(json.dumps(result, indent=2))
+        return
+    gs = result["ground_state"]
+    console.print(f"{sites} sites, {strong} x (+2q), {sites - strong} x (+q): {len(result['orderings'])} orderings; energies in k_e q^2/a")
+    console.print(f"ground state E = {gs['energy']:.6f} = {gs['energy_exact']}, {len(gs['sequences'])}-fold: {', '.join(gs['sequences'])}")
+    if result["alternating_energy"] is not None:
+        alt = result["alternating_energy"]
+        console.print(f"alternating {result['alternating_sequence']}: E = {alt:.6f} = {result['alternating_energy_exact']} "
+                      f"(ground state {100 * (gs['energy'] - alt) / alt:+.2f} %)")
+    table = Table(title="lowest orderings")
+    table.add_column("rank")
+    table.add_column("sequence")
+    table.add_column("E [k_e q^2/a]")
+    for k, o in enumerate(result["orderings"][:10], 1):
+        table.add_row(str(k), o["sequence"], f"{o['energy']:.6f}")
+    console.print(table)
+    if figure is not None:
+        console.print(f"figure: {figure}")
 
 
 @app.command()
