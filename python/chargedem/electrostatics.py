@@ -16,6 +16,21 @@ import numpy as np
 from chargedem import _core
 
 
+def pair_energies(positions, charges, box) -> tuple[float, float]:
+    """The paper's pair-sum energy (k_e/2) Σ_{i≠j} q_i q_j / r_ij [J] in two readings.
+
+    Returns ``(E_MI, E_dir)``: E_MI takes the minimum image in x and y (periods ``box`` =
+    (L_x, L_y) [m]), the quantity comparable to the paper's E/E_ini; E_dir takes no images.
+    Zero charges are skipped. positions (n, 3) [m], charges (n,) [C]. O(N²).
+    """
+    pos = np.ascontiguousarray(positions, dtype=float)
+    q = np.ascontiguousarray(charges, dtype=float)
+    if pos.ndim != 2 or pos.shape[1] != 3 or q.shape != (pos.shape[0],):
+        raise ValueError(f"positions must have shape (n, 3) and charges (n,), got {pos.shape} and {q.shape}")
+    keep = q != 0.0
+    return _core.pair_energies(np.ascontiguousarray(pos[keep]), np.ascontiguousarray(q[keep]), float(box[0]), float(box[1]))
+
+
 def slab_forces(positions, charges, box, accuracy: float = 1e-4, method: Literal["p3m", "ewald2d"] = "p3m") -> tuple[np.ndarray, float]:
     """Coulomb forces and energy of point charges in a slab.
 

@@ -200,42 +200,24 @@ def contacts_per_grain(sim) -> float:
     return float(np.count_nonzero(ends == 0) / n_free)
 
 
-EPSILON_0 = 8.8541878128e-12  # vacuum permittivity [F/m] (CODATA 2018, as in the core)
-K_E = 1.0 / (4.0 * np.pi * EPSILON_0)  # Coulomb constant [N m² C⁻²], 8.98755179e9
-
-
-def pair_energies(positions: np.ndarray, charges: np.ndarray, lx: float, ly: float) -> tuple[float, float]:
-    """E_MI (minimum image in x, y) and E_dir (no images): (k_e/2) Σ_{i≠j} q_i q_j / r_ij [J], O(N²)."""
-    keep = charges != 0.0
-    pos, q = positions[keep], charges[keep]
-    e_mi = e_dir = 0.0
-    for i in range(len(q) - 1):  # row by row: O(N) memory
-        d = pos[i + 1:] - pos[i]
-        qq = q[i] * q[i + 1:]
-        e_dir += float(np.sum(qq / np.sqrt(np.einsum("ij,ij->i", d, d))))
-        d[:, 0] -= lx * np.round(d[:, 0] / lx)
-        d[:, 1] -= ly * np.round(d[:, 1] / ly)
-        e_mi += float(np.sum(qq / np.sqrt(np.einsum("ij,ij->i", d, d))))
-    return K_E * e_mi, K_E * e_dir
-
-
 def electrostatic_energies(sim) -> dict[str, float]:
     """E_MI, E_dir, E_2D [J] of the current charges, whether or not Coulomb forces are on.
 
     With the Coulomb term enabled this is :meth:`Simulation.electrostatic_energies`; with
     ``electrostatics.enabled = false`` the energies are still observables of the configuration:
-    E_MI and E_dir by :func:`pair_energies`, E_2D by :func:`chargedem.electrostatics.slab_forces`.
+    E_MI and E_dir by :func:`chargedem.electrostatics.pair_energies`, E_2D by
+    :func:`chargedem.electrostatics.slab_forces`.
     """
     if sim.electrostatics_info().get("enabled"):
         return sim.electrostatic_energies()
     q = sim.charges
     if not np.any(q != 0.0):
         return {"E_MI": 0.0, "E_dir": 0.0, "E_2D": 0.0}
-    from chargedem.electrostatics import slab_forces
+    from chargedem.electrostatics import pair_energies, slab_forces
 
     lx, ly = sim.box
     pos = sim.positions
-    e_mi, e_dir = pair_energies(pos, q, lx, ly)
+    e_mi, e_dir = pair_energies(pos, q, (lx, ly))
     keep = q != 0.0
     wrapped = pos[keep].copy()
     for axis, length in ((0, lx), (1, ly)):
@@ -294,7 +276,6 @@ __all__ = [
     "structural_observables",
     "contacts_per_grain",
     "sample",
-    "pair_energies",
     "electrostatic_energies",
     "free_z",
 ]

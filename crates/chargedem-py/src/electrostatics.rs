@@ -1,5 +1,6 @@
 //! Coulomb forces of a configuration without a simulation (`chargedem.electrostatics`).
 
+use chargedem_core::electrostatics::direct;
 use chargedem_core::electrostatics::ewald2d::Ewald2d;
 use chargedem_core::electrostatics::p3m::{Geometry, P3m};
 use chargedem_core::electrostatics::tune::{tune, Accuracy};
@@ -41,4 +42,21 @@ pub fn slab_forces<'py>(py: Python<'py>, positions: PyReadonlyArray2<'py, f64>, 
     });
     let energy = energy.map_err(PyRuntimeError::new_err)?;
     Ok((rows_to_py(py, &f)?, energy))
+}
+
+/// Pair-sum energies [J] of charges `q` (n,) [C] at `positions` (n, 3) [m]: (E_MI with the
+/// minimum image in x and y for periods `lx`, `ly` [m], E_dir with no images).
+#[pyfunction]
+pub fn pair_energies(py: Python<'_>, positions: PyReadonlyArray2<'_, f64>, charges: PyReadonlyArray1<'_, f64>, lx: f64, ly: f64) -> PyResult<(f64, f64)> {
+    let a = positions.as_array();
+    let shape = positions.shape();
+    if shape.len() != 2 || shape[1] != 3 {
+        return Err(PyValueError::new_err(format!("positions must have shape (n, 3), got {shape:?}")));
+    }
+    let pos: Vec<[f64; 3]> = (0..shape[0]).map(|i| [a[[i, 0]], a[[i, 1]], a[[i, 2]]]).collect();
+    let q = charges.as_array().to_vec();
+    if q.len() != pos.len() {
+        return Err(PyValueError::new_err(format!("charges have length {}, positions {}", q.len(), pos.len())));
+    }
+    Ok(py.allow_threads(|| (direct::energy_minimum_image(&pos, &q, lx, ly), direct::energy_no_images(&pos, &q))))
 }
