@@ -74,7 +74,7 @@ class IntegratorConfig(_Section):
 class PreparationConfig(_Section):
     """Insertion, settling, compression to φ, hold (physics.md §6.1–6.3)."""
 
-    phi: float = Field(0.55, gt=0, lt=0.64, description="target solid fraction φ = ΣV/(A H_eff) [1]")
+    phi: float = Field(0.55, gt=0, lt=0.9, description="target solid fraction φ = ΣV/(A H_eff) [1] (3D, below 0.64), or area fraction Σ πR²/(L_x H_eff) (2D, below 0.9)")
     phi_insert: float = Field(0.25, gt=0, lt=0.35, description="solid fraction at random insertion [1]")
     g_prep: float = Field(0.1, ge=0, description="gravity during settling [m/s²] (physics.md §1: g would crush these soft grains)")
     drag_time: float = Field(0.05, gt=0, description="preparation drag time τ_d [s], F = −m v/τ_d")
@@ -168,6 +168,7 @@ class Config(_Section):
     """A whole run. Build with ``Config()`` (defaults), ``Config.from_toml(path)`` or keywords."""
 
     seed: int = Field(0, ge=0, lt=2**63, description="seed of every random choice (radii, insertion, charges)")
+    dimension: Literal[2, 3] = Field(3, description="3: spheres in a box periodic in x, y; 2: disks in the x–z plane, periodic in x (z is the gap direction in both)")
     particles: ParticlesConfig = Field(default_factory=ParticlesConfig)
     domain: DomainConfig = Field(default_factory=DomainConfig)
     contact: ContactConfig = Field(default_factory=ContactConfig)
@@ -179,6 +180,12 @@ class Config(_Section):
     protocol: ProtocolConfig = Field(default_factory=ProtocolConfig)
     observables: ObservablesConfig = Field(default_factory=ObservablesConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+
+    @model_validator(mode="after")
+    def _packing_limit(self) -> "Config":
+        if self.dimension == 3 and self.preparation.phi >= 0.64:
+            raise ValueError(f"preparation.phi = {self.preparation.phi!r} must be less than 0.64 in 3D (random close packing of spheres)")
+        return self
 
     # -- construction -------------------------------------------------------------------------
     @classmethod
@@ -238,6 +245,20 @@ class Config(_Section):
     def grain_mass(self) -> float:
         """m = (4/3)π R̄³ ρ [kg]."""
         return 4.0 / 3.0 * math.pi * self.particles.radius_mean**3 * self.particles.density
+
+    def grain_measure(self, radius):
+        """Volume (3D, 4/3 π R³ [m³]) or area (2D, π R² [m²]) of grains of the given radii."""
+        return 4.0 / 3.0 * math.pi * radius**3 if self.dimension == 3 else math.pi * radius**2
+
+    @property
+    def cross_section(self) -> float:
+        """A = L_x L_y [m²] (3D) or L_x [m] (2D): solid fraction = Σ measure / (cross_section H_eff)."""
+        return self.domain.lx * self.domain.ly if self.dimension == 3 else self.domain.lx
+
+    @property
+    def inertia_factor(self) -> float:
+        """I/(m R²): 2/5 for spheres, 1/2 for disks."""
+        return 0.4 if self.dimension == 3 else 0.5
 
     @property
     def wall_speed(self) -> float:

@@ -81,8 +81,10 @@ class _Abort(Exception):
 def _nominal_height(cfg: Config) -> float:
     """H_eff = ΣV/(φA) from the config alone (mean of R³ for normal radii), for the automatic choices."""
     p = cfg.particles
-    volume = p.n * 4.0 / 3.0 * math.pi * p.radius_mean**3 * (1.0 + 3.0 * p.radius_rel_sd**2)
-    return volume / (cfg.preparation.phi * cfg.domain.lx * cfg.domain.ly)
+    # Means of R³ and R² for normal radii (the ±3σ truncation changes them by < 1e-4).
+    moment = 1.0 + 3.0 * p.radius_rel_sd**2 if cfg.dimension == 3 else 1.0 + p.radius_rel_sd**2
+    measure = p.n * cfg.grain_measure(p.radius_mean) * moment
+    return measure / (cfg.preparation.phi * cfg.cross_section)
 
 
 def shear_rate(cfg: Config) -> float:

@@ -66,8 +66,9 @@ class Simulation:
             wall_ny=cfg.domain.wall_ny,
             phi_insert=cfg.preparation.phi_insert,
             seed=cfg.seed,
+            dimension=cfg.dimension,
         )
-        p["inertia_factor"] = 0.4
+        p["inertia_factor"] = cfg.inertia_factor
         try:
             self._system = _core.System(p, d, cfg.core_params())
         except ValueError as e:
@@ -163,10 +164,9 @@ class Simulation:
 
     @property
     def solid_fraction(self) -> float:
-        """φ = Σ V_i / (A H_eff) of the free grains [1]."""
+        """φ = Σ V_i / (A H_eff) of the free grains (2D: Σ π R_i² / (L_x H_eff)) [1]."""
         r = self.radii[self.free]
-        lx, ly = self.box
-        return float(np.sum(4.0 / 3.0 * np.pi * r**3) / (lx * ly * self.effective_height))
+        return float(np.sum(self.config.grain_measure(r)) / (self.config.cross_section * self.effective_height))
 
     def contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """Pairs in contact: ids (k, 2) and their largest overlap δ_max (k,) [m]."""
@@ -246,6 +246,8 @@ class Simulation:
             raise ValueError("wall grains are neutral: charges of wall grains must be 0")
         self._system.set_charges(q.tolist())
         es = self.config.electrostatics
+        if es.enabled and self.config.dimension == 2 and np.any(q != 0.0):
+            raise ConfigError("electrostatics.enabled = true is not available for dimension = 2 yet (the 1D-periodic solver is not wired in); set electrostatics.enabled = false")
         if not es.enabled or not np.any(q != 0.0):
             self._system.disable_coulomb()
             return None
@@ -278,8 +280,9 @@ class Simulation:
         """
         prep = self.config.preparation
         target = prep.phi if phi is None else phi
-        if not (0.0 < target < 0.64):
-            raise ConfigError(f"phi = {target} is not allowed: the solid fraction must lie in (0, 0.64)")
+        limit = 0.64 if self.config.dimension == 3 else 0.9
+        if not (0.0 < target < limit):
+            raise ConfigError(f"phi = {target} is not allowed: the solid fraction must lie in (0, {limit}) in {self.config.dimension}D")
         self.settle(progress=progress)
         self.compress(target, progress=progress)
         self.set_drag_time(prep.drag_time)
@@ -317,9 +320,8 @@ class Simulation:
         H_eff = ΣV/(φA).
         """
         prep = self.config.preparation
-        lx, ly = self.box
-        volume = float(np.sum(4.0 / 3.0 * np.pi * self.radii[self.free] ** 3))
-        target_height = volume / (phi * lx * ly)
+        measure = float(np.sum(self.config.grain_measure(self.radii[self.free])))
+        target_height = measure / (phi * self.config.cross_section)
         travel = self.effective_height - target_height
         self.set_drag_time(prep.drag_time)
         if travel <= 0:

@@ -9,7 +9,7 @@ use chargedem_core::System;
 fn main() {
     let steps: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(20_000);
     let rbar = 5e-4;
-    let p = BedParams { n_free: 1000, radius_mean: rbar, radius_rel_sd: 0.05, density: 2400.0, lx: 20.0 * rbar, ly: 20.0 * rbar, wall_nx: 10, wall_ny: 10, phi_insert: 0.25 };
+    let p = BedParams { n_free: 1000, radius_mean: rbar, radius_rel_sd: 0.05, density: 2400.0, lx: 20.0 * rbar, ly: 20.0 * rbar, wall_nx: 10, wall_ny: 10, phi_insert: 0.25, dimension: 3 };
     let (state, domain) = build_walled_bed(&p, 1).expect("bed");
     let radii: Vec<f64> = (0..state.len()).filter(|&i| state.kind[i] == Kind::Free).map(|i| state.radius[i]).collect();
     let target = height_for_phi(&radii, p.lx * p.ly, 0.55);

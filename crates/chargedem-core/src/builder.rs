@@ -6,6 +6,13 @@
 //! Wall grains of radius R̄ sit on a square grid (spacing L_x/n_x, L_y/n_y) in two planes.
 //! The effective height between the inner tangent planes of the wall-grain layers is
 //! H_eff = z_top − z_bot − 2R̄, and the solid fraction is φ = Σ V_i/(A H_eff).
+//!
+//! Two-dimensional beds (disks, `dimension = 2`) lie in the x–z plane y = L_y/2, so that z is
+//! the gap direction in both cases and the same engine, walls and observables serve both: the
+//! walls are rows of wall disks along x, the disks have I_i = (1/2) m R_i² and the area
+//! fraction is φ = Σ π R_i² / (L_x H_eff). Forces and velocities stay in the plane exactly
+//! (every separation has a zero y component). L_y is then only the out-of-plane period of
+//! the cell grid and has no physical meaning.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -36,6 +43,8 @@ pub struct BedParams {
     pub wall_ny: usize,
     /// Solid fraction at insertion [1] (physics.md §6.1: 0.25).
     pub phi_insert: f64,
+    /// 3 for spheres in a box, 2 for disks in the x–z plane.
+    pub dimension: u8,
 }
 
 /// Grain mass m = (4/3)π R̄³ ρ [kg].
@@ -67,6 +76,13 @@ pub fn height_for_phi(radius: &[f64], area: f64, phi: f64) -> f64 {
     volume / (phi * area)
 }
 
+/// Height H_eff [m] between the inner tangent lines of the walls that gives area fraction
+/// `phi` for disks of the given radii in a strip of length `lx` [m].
+pub fn height_for_area_fraction(radius: &[f64], lx: f64, phi: f64) -> f64 {
+    let area: f64 = radius.iter().map(|r| std::f64::consts::PI * r * r).sum();
+    area / (phi * lx)
+}
+
 /// Build the walled bed: free grains (ids 0..n_free) inserted at random without overlap,
 /// then the bottom and top wall grains. Deterministic for a given `seed`.
 ///
@@ -80,16 +96,21 @@ pub fn build_walled_bed(p: &BedParams, seed: u64) -> Result<(ParticleState, Doma
     let mass = grain_mass(rbar, p.density);
     let r_max = radii.iter().cloned().fold(rbar, f64::max);
     // A few grains at low phi would give a gap thinner than a grain: keep room for one layer.
-    let h0 = height_for_phi(&radii, p.lx * p.ly, p.phi_insert).max(3.0 * r_max);
+    let planar = p.dimension == 2;
+    let h_phi = if planar { height_for_area_fraction(&radii, p.lx, p.phi_insert) } else { height_for_phi(&radii, p.lx * p.ly, p.phi_insert) };
+    let h0 = h_phi.max(3.0 * r_max);
     let z_bot = rbar;
     let z_top = z_bot + h0 + 2.0 * rbar;
     let domain = Domain::slab(p.lx, p.ly, [z_bot, z_top])?;
+    let plane_y = 0.5 * p.ly;
+    let wall_ny = if planar { 1 } else { p.wall_ny };
 
-    let mut walls: Vec<[f64; 3]> = Vec::with_capacity(2 * p.wall_nx * p.wall_ny);
+    let mut walls: Vec<[f64; 3]> = Vec::with_capacity(2 * p.wall_nx * wall_ny);
     for &z in &[z_bot, z_top] {
         for ix in 0..p.wall_nx {
-            for iy in 0..p.wall_ny {
-                walls.push([(ix as f64 + 0.5) * p.lx / p.wall_nx as f64, (iy as f64 + 0.5) * p.ly / p.wall_ny as f64, z]);
+            for iy in 0..wall_ny {
+                let y = if planar { plane_y } else { (iy as f64 + 0.5) * p.ly / p.wall_ny as f64 };
+                walls.push([(ix as f64 + 0.5) * p.lx / p.wall_nx as f64, y, z]);
             }
         }
     }
@@ -131,7 +152,8 @@ pub fn build_walled_bed(p: &BedParams, seed: u64) -> Result<(ParticleState, Doma
             }
             let zlo = z_bot + rbar + r;
             let zhi = z_top - rbar - r;
-            let x = [rng.gen::<f64>() * p.lx, rng.gen::<f64>() * p.ly, zlo + rng.gen::<f64>() * (zhi - zlo)];
+            let (u, v, w) = (rng.gen::<f64>(), rng.gen::<f64>(), rng.gen::<f64>());
+            let x = [u * p.lx, if planar { plane_y } else { v * p.ly }, zlo + w * (zhi - zlo)];
             let b = bucket_of(&x);
             let mut ok = true;
             'search: for dx in -1i64..=1 {
@@ -167,14 +189,15 @@ pub fn build_walled_bed(p: &BedParams, seed: u64) -> Result<(ParticleState, Doma
         }
     }
 
+    let moment_factor = if planar { 0.5 } else { 0.4 };
     let mut state = ParticleState::default();
     for (i, (x, r)) in free_pos.iter().zip(&radii).enumerate() {
-        state.push(i as u32, Kind::Free, *x, [0.0; 3], *r, mass, 0.4);
+        state.push(i as u32, Kind::Free, *x, [0.0; 3], *r, mass, moment_factor);
     }
-    let per_wall = p.wall_nx * p.wall_ny;
+    let per_wall = p.wall_nx * wall_ny;
     for (k, w) in walls.iter().enumerate() {
         let kind = if k < per_wall { Kind::WallBottom } else { Kind::WallTop };
-        state.push((p.n_free + k) as u32, kind, *w, [0.0; 3], rbar, mass, 0.4);
+        state.push((p.n_free + k) as u32, kind, *w, [0.0; 3], rbar, mass, moment_factor);
     }
     Ok((state, domain))
 }
@@ -196,6 +219,9 @@ fn check(p: &BedParams) -> Result<()> {
     pos("domain.ly", p.ly, "m")?;
     if !(p.radius_rel_sd.is_finite() && (0.0..0.3).contains(&p.radius_rel_sd)) {
         return Err(Error::invalid("particles.radius_rel_sd", p.radius_rel_sd, "must lie in [0, 0.3)"));
+    }
+    if p.dimension != 2 && p.dimension != 3 {
+        return Err(Error::invalid("dimension", p.dimension, "must be 2 (disks) or 3 (spheres)"));
     }
     if p.wall_nx == 0 || p.wall_ny == 0 {
         return Err(Error::invalid("walls.grid", format!("{}x{}", p.wall_nx, p.wall_ny), "needs at least 1x1 wall grains"));

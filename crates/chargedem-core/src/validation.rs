@@ -23,13 +23,15 @@ pub struct CaseParams {
     pub mu: f64,
     /// Time step [s].
     pub dt: f64,
+    /// Moment of inertia factor I/(m R²): 2/5 for spheres, 1/2 for disks.
+    pub moment_factor: f64,
 }
 
 impl CaseParams {
     /// The paper's grains: R̄ = 0.5 mm, ρ = 2400 kg/m³, k_l = 0.07, k_u = 0.08 N/m, μ = 0.4, dt = 50 µs.
     pub fn paper() -> Self {
         let radius = 5e-4;
-        CaseParams { radius, mass: crate::builder::grain_mass(radius, 2400.0), k_load: 0.07, k_unload: 0.08, mu: 0.4, dt: 5e-5 }
+        CaseParams { radius, mass: crate::builder::grain_mass(radius, 2400.0), k_load: 0.07, k_unload: 0.08, mu: 0.4, dt: 5e-5, moment_factor: 0.4 }
     }
 
     /// System parameters with Haff–Werner friction, γ_t = 0.2 m_t/dt.
@@ -51,7 +53,7 @@ impl CaseParams {
     fn state(&self, grains: &[(Kind, [f64; 3], [f64; 3], f64)]) -> ParticleState {
         let mut s = ParticleState::default();
         for (k, g) in grains.iter().enumerate() {
-            s.push(k as u32, g.0, g.1, g.2, g.3, self.mass, 0.4);
+            s.push(k as u32, g.0, g.1, g.2, g.3, self.mass, self.moment_factor);
         }
         s
     }
@@ -178,7 +180,7 @@ pub fn sliding_under_load(p: &CaseParams, load: f64, v_slide: f64, steps: u32) -
         acceleration: (sys.state.velocity[0][0] - v0) / t,
         expected_acceleration: p.mu * load / p.mass,
         spin_up: ((sys.state.omega[0][1] - w0) / t).abs(),
-        expected_spin_up: lever * p.mu * load / (0.4 * p.mass * r * r),
+        expected_spin_up: lever * p.mu * load / (p.moment_factor * p.mass * r * r),
     })
 }
 

@@ -18,7 +18,7 @@ fn periodic_box_conserves_linear_momentum() {
 }
 
 fn sheared_bed(threads: usize) -> System {
-    let p = BedParams { n_free: 300, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: 14.0 * RBAR, ly: 14.0 * RBAR, wall_nx: 7, wall_ny: 7, phi_insert: 0.25 };
+    let p = BedParams { n_free: 300, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: 14.0 * RBAR, ly: 14.0 * RBAR, wall_nx: 7, wall_ny: 7, phi_insert: 0.25, dimension: 3 };
     let (s, d) = build_walled_bed(&p, 42).unwrap();
     let mut params = params(threads);
     params.gravity = [0.0, 0.0, -0.1];
@@ -66,4 +66,28 @@ fn time_step_above_tc_over_20_is_refused() {
     p.dt = 1e-3;
     let err = System::new(s, d, p).err().expect("must refuse").to_string();
     assert!(err.contains("dt = 1.0000e-3 s") && err.contains("t_c/20 = 4.55"), "{err}");
+}
+
+/// A bed of disks in the x–z plane stays exactly in its plane under gravity, compression and
+/// shear: every y equals the plane, v_y = 0, and spins are about y only.
+#[test]
+fn planar_bed_stays_in_its_plane() {
+    let p = BedParams { n_free: 120, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: 30.0 * RBAR, ly: 20.0 * RBAR, wall_nx: 15, wall_ny: 1, phi_insert: 0.25, dimension: 2 };
+    let (s, d) = build_walled_bed(&p, 9).unwrap();
+    let plane = 10.0 * RBAR;
+    assert!(s.position.iter().all(|x| x[1] == plane));
+    let mut params = params(1);
+    params.gravity = [0.0, 0.0, -0.1];
+    let mut sys = System::new(s, d, params).unwrap();
+    sys.set_wall_velocity(0, [-0.01, 0.0, 0.0]);
+    sys.set_wall_velocity(1, [0.01, 0.0, -2e-3]);
+    sys.step(6_000).unwrap();
+    assert!(sys.contact_count() > 20, "the disks must touch ({})", sys.contact_count());
+    for i in 0..sys.state.len() {
+        assert_eq!(sys.state.position[i][1], plane, "grain {i} left the plane");
+        assert_eq!(sys.state.velocity[i][1], 0.0);
+        assert_eq!(sys.state.omega[i][0], 0.0);
+        assert_eq!(sys.state.omega[i][2], 0.0);
+    }
+    assert!(sys.state.omega.iter().any(|w| w[1] != 0.0), "friction must spin the disks about y");
 }

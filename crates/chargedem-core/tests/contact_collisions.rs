@@ -31,3 +31,19 @@ fn sliding_under_load_gives_mu_fn_and_matching_torque() {
     assert!((s.acceleration / s.expected_acceleration - 1.0).abs() < 1e-2, "{s:?}");
     assert!((s.spin_up / s.expected_spin_up - 1.0).abs() < 1e-2, "{s:?}");
 }
+
+/// Disks (2D beds): the same laws with I = (1/2) m R²; the collision happens in the x–z plane
+/// and the spin-up under sliding follows l μ F_n / I with the disk's inertia.
+#[test]
+fn disks_restitution_and_sliding() {
+    let p = CaseParams { moment_factor: 0.5, ..CaseParams::paper() };
+    for &v in &[1e-3, 60e-3] {
+        let c = head_on_collision(&p, v, true).unwrap();
+        assert!((c.restitution / c.expected_restitution - 1.0).abs() < 5e-3, "{c:?}");
+        assert!((c.duration / c.expected_duration - 1.0).abs() < 0.02, "{c:?}");
+    }
+    let s = sliding_under_load(&p, 1e-6, 5e-3, 10).unwrap();
+    assert!(s.worst_friction_ratio_error < 1e-2, "{s:?}");
+    assert!((s.spin_up / s.expected_spin_up - 1.0).abs() < 1e-2, "{s:?}");
+    assert!((s.acceleration / s.expected_acceleration - 1.0).abs() < 1e-2, "{s:?}");
+}

@@ -34,7 +34,7 @@ fn state_dict<'py>(py: Python<'py>, s: &ParticleState) -> PyResult<Bound<'py, Py
 
 /// Build the walled bed of the study; returns (particles dict, domain dict).
 #[pyfunction]
-#[pyo3(signature = (*, n_free, radius_mean, radius_rel_sd, density, lx, ly, wall_nx, wall_ny, phi_insert, seed))]
+#[pyo3(signature = (*, n_free, radius_mean, radius_rel_sd, density, lx, ly, wall_nx, wall_ny, phi_insert, seed, dimension=3))]
 #[allow(clippy::too_many_arguments)]
 pub fn build_walled_bed<'py>(
     py: Python<'py>,
@@ -48,8 +48,9 @@ pub fn build_walled_bed<'py>(
     wall_ny: usize,
     phi_insert: f64,
     seed: u64,
+    dimension: u8,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
-    let p = BedParams { n_free, radius_mean, radius_rel_sd, density, lx, ly, wall_nx, wall_ny, phi_insert };
+    let p = BedParams { n_free, radius_mean, radius_rel_sd, density, lx, ly, wall_nx, wall_ny, phi_insert, dimension };
     let (s, dom) = py.allow_threads(|| core_build(&p, seed)).map_err(to_py)?;
     let sd = state_dict(py, &s)?;
     let dd = domain_dict(py, &dom)?;

@@ -7,7 +7,7 @@ use pyo3::types::PyDict;
 use crate::conv::to_py;
 
 fn case(radius: f64, mass: f64, k_load: f64, k_unload: f64, mu: f64, dt: f64) -> CaseParams {
-    CaseParams { radius, mass, k_load, k_unload, mu, dt }
+    CaseParams { radius, mass, k_load, k_unload, mu, dt, moment_factor: 0.4 }
 }
 
 /// Head-on collision: restitution and duration with their analytic values.
