@@ -14,6 +14,7 @@
 //!   Ballenegger–Arnold–Cerdà correction for a non-neutral slab, or fully periodic.
 //! - [`tune`]: picks α, r_c, mesh and assignment order from a-priori error estimates.
 //! - [`special`]: erf, erfc and erfcx (the standard library has no erfc).
+//! - [`line`]: 1D-periodic (x) 3D Coulomb for the 2D bed: the exact Ewald1d oracle and MMM1D.
 //!
 //! Energy conventions. E_MI and E_dir are plain pair sums. E_2D (returned by
 //! [`ewald2d::Ewald2d::compute`] and by [`p3m::P3m::compute`] in slab geometry) is the
@@ -24,6 +25,7 @@ pub mod cell;
 pub mod direct;
 pub mod ewald2d;
 pub mod ewald3d;
+pub mod line;
 pub mod p3m;
 pub mod special;
 pub mod term;

@@ -1,0 +1,418 @@
+//! MMM1D: Coulomb forces and energy of point charges periodic along x (period L), open in
+//! y, z, net charge allowed; O(N²) with a-priori error control. The production solver
+//! for the 2D bed (its oracle is [`super::ewald1d`]).
+//!
+//! Reference: A. Arnold, C. Holm, "MMM1D: A method for calculating electrostatic
+//! interactions in one-dimensional periodic geometries", J. Chem. Phys. 123, 144103
+//! (2005), doi:10.1063/1.2052647. The near formula here sums N ≥ 1 images per side
+//! explicitly (ESPResSo's `mmm1d.cpp` uses N = 1) and expands the rest about n₀ = N + 1.
+//!
+//! Pair function (k_e = 1, dimensionless x̂ = x/L ∈ [−½, ½), ρ̂ = ρ/L, ρ² = y² + z²):
+//! φ = (1/L) φ̂ with φ̂ = lim_M [Σ_{|n|≤M} 1/|r̂_n| − 2H_M], the harmonic convention of
+//! [`super::ewald1d`] (same energy, not just the same differences).
+//!
+//! Far formula (ρ ≥ ρ_s), exact as P → ∞ (Poisson summation along x):
+//!   φ̂ = 4 Σ_{p=1}^{P} K₀(2πpρ̂) cos(2πpx̂) − 2[ln(ρ̂/2) + γ],
+//!   F̂_x = 8π Σ p K₀(2πpρ̂) sin(2πpx̂),  F̂_ρ = 8π Σ p K₁(2πpρ̂) cos(2πpx̂) + 2/ρ̂.
+//! The −2 ln ρ̂ term is the m = 0 (line-charge) term: it carries the net charge exactly;
+//! its field 2/ρ̂ is the field 2k_eλ/ρ of a line of density λ = q/L.
+//!
+//! Near formula (ρ < ρ_s), exact as the series is extended:
+//!   φ̂ = Σ_{|n|≤N} 1/|r̂_n| − 2H_N + Σ_{k,j≥0} d_kj ρ̂^{2k} x̂^{2j},
+//!   d_kj = 2 (−½ choose k) (2k+2j choose 2j) ζ(2k+2j+1, n₀), d₀₀ = 0,
+//! from 1/√(u² + ρ²) = Σ_k (−½ choose k) ρ^{2k} u^{−2k−1} for the images |n| ≥ n₀ and the
+//! Taylor series of ζ(s, n₀ ± x̂) in x̂ (its k = 0 part is the polygamma combination
+//! 2ψ(n₀) − ψ(n₀+x̂) − ψ(n₀−x̂) of the paper). It converges absolutely for ρ̂ + |x̂| < n₀;
+//! the code restricts ρ̂_s ≤ N.
+//!
+//! Error control (all bounds per pair, on the dimensionless force F̂, i.e. in units of
+//! k_e q_i q_j / L²):
+//! - Far: for ρ ≥ ρ_s, |δF̂| ≤ 8π Σ_{p>P} p [K₀ + K₁](2πpρ̂_s) (K_ν decreasing).
+//! - Near: with T_kj = |d_kj| ρ̂_s^{2k} 4^{−j} (|x̂| ≤ ½), a term contributes at most
+//!   F_kj = T_kj (4j + 2k/ρ̂_s) to |F̂| and T_kj to φ̂; the code keeps, for each k, all
+//!   j ≤ J_k with J_k the last j where max(F_kj, T_kj) > τ, and the bound is the sum of
+//!   the F_kj left out (scanned to k, j < 120; the rest is below 1e-30).
+//! - Bessel functions in the hot loop: K_ν(w) = √(π/2w) e^{−w} G_ν(w) with
+//!   e^{−pw₁} = (e^{−w₁})^p and G_ν fitted by a Chebyshev series in t = 2πρ̂_s/w ∈ (0, 1],
+//!   its degree raised until the fit error costs < 1 % of τ (checked on 257 points
+//!   against [`super::special::bessel_k01_scaled`], ≈ 1e-15).
+//! - [`Mmm1d::tune`] turns a requested relative rms force error into (ρ_s, P, N, τ):
+//!   it evaluates, for the configuration, the leading omitted terms of both series pair by
+//!   pair (far: p = P+1..P+4; near: the omitted terms within 10⁴ of τ) summed per charge
+//!   with signs, and reports their rms over charges relative to F_rms.
+//!
+//! Parameters ([`Mmm1dParams`]): `switch_radius` ρ_s [m]; `far_terms` P; `near_images` N;
+//! `pair_tolerance` τ (dimensionless, units of k_e q_i q_j / L²). Positions [m] (n, 3),
+//! charges [C], energy [J] (physical up to a configuration-independent constant when
+//! Σq ≠ 0; identical to [`super::ewald1d`]), forces [N]. Deterministic; the hot loop does
+//! not allocate.
+
+use super::special::{bessel_k01, bessel_k01_scaled, chebyshev_eval, chebyshev_fit, hurwitz_zeta_int, EULER_GAMMA};
+use crate::units::K_E;
+use std::f64::consts::PI;
+
+const SCAN: usize = 120;
+
+/// MMM1D parameters (see the module doc).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Mmm1dParams {
+    /// Switching radius ρ_s [m] between the near (ρ < ρ_s) and far (ρ ≥ ρ_s) formulas,
+    /// with 0.05 L ≤ ρ_s ≤ N L.
+    pub switch_radius: f64,
+    /// Number P ≥ 1 of Bessel terms in the far formula.
+    pub far_terms: usize,
+    /// Number N ≥ 1 of images per side summed explicitly in the near formula.
+    pub near_images: usize,
+    /// Near-series truncation τ > 0 (dimensionless pairwise force, units k_e q_i q_j / L²).
+    pub pair_tolerance: f64,
+}
+
+/// The MMM1D solver for one period L.
+#[derive(Clone, Debug)]
+pub struct Mmm1d {
+    params: Mmm1dParams,
+    lx: f64,
+    /// ρ̂_s and ρ̂_s².
+    rs: f64,
+    rs2: f64,
+    /// 2 H_N.
+    harm: f64,
+    /// Near coefficients d_kj, k = 0..=K, j = 0..=J_k, flattened; offsets per k.
+    koff: Vec<usize>,
+    coef: Vec<f64>,
+    /// Chebyshev series of G₀, G₁ in t.
+    cheb0: Vec<f64>,
+    cheb1: Vec<f64>,
+    /// 1/p and 1/√p for p = 1..=P.
+    inv_p: Vec<f64>,
+    inv_sqrt_p: Vec<f64>,
+    near_bound: f64,
+    far_bound: f64,
+}
+
+/// Near-series data for (ρ̂_s, N, τ): per k the last kept j, the kept coefficient list,
+/// the omitted bound, and the omitted terms within 1e4 of τ (k, j, d_kj).
+struct NearSeries {
+    koff: Vec<usize>,
+    coef: Vec<f64>,
+    bound: f64,
+    band: Vec<(usize, usize, f64)>,
+}
+
+fn near_series(rs: f64, n_img: usize, tau: f64, with_band: bool) -> NearSeries {
+    let n0 = (n_img + 1) as u32;
+    let zeta: Vec<f64> = (0..=(4 * SCAN + 2))
+        .map(|s| if s >= 2 { hurwitz_zeta_int(s as f64, n0) } else { 0.0 })
+        .collect();
+    let rs2 = rs * rs;
+    let mut koff = vec![0];
+    let mut coef = Vec::new();
+    let mut bound = 0.0;
+    let mut band = Vec::new();
+    let mut ck = 1.0; // (−½ choose k)
+    let mut wk = 1.0; // ρ̂_s^{2k}
+    let mut kept_any = true;
+    for k in 0..SCAN {
+        if k > 0 {
+            ck *= -((2 * k - 1) as f64) / ((2 * k) as f64);
+            wk *= rs2;
+        }
+        let mut d = vec![0.0; SCAN];
+        let mut tb = vec![0.0; SCAN];
+        let mut binom = 1.0; // (2k+2j choose 2j)
+        let mut uj = 1.0; // 4^{−j}
+        let mut last = None;
+        for j in 0..SCAN {
+            if j > 0 {
+                let (a, b) = ((2 * k + 2 * j) as f64, (2 * j) as f64);
+                binom *= a * (a - 1.0) / (b * (b - 1.0));
+                uj *= 0.25;
+            }
+            if k == 0 && j == 0 {
+                continue;
+            }
+            d[j] = 2.0 * ck * binom * zeta[2 * k + 2 * j + 1];
+            let t = d[j].abs() * wk * uj;
+            let f = t * (4.0 * j as f64 + 2.0 * k as f64 / rs);
+            tb[j] = f.max(t);
+            if tb[j] > tau {
+                last = Some(j);
+            }
+        }
+        match last {
+            Some(jl) if kept_any => {
+                coef.extend_from_slice(&d[..=jl]);
+                koff.push(coef.len());
+                for j in (jl + 1)..SCAN {
+                    bound += tb[j];
+                    if with_band && tb[j] > 1e-4 * tau {
+                        band.push((k, j, d[j]));
+                    }
+                }
+            }
+            _ => {
+                kept_any = false;
+                for j in 0..SCAN {
+                    bound += tb[j];
+                    if with_band && tb[j] > 1e-4 * tau {
+                        band.push((k, j, d[j]));
+                    }
+                }
+            }
+        }
+    }
+    NearSeries { koff, coef, bound, band }
+}
+
+/// 8π Σ_{p>P} p [K₀ + K₁](2πpρ̂) (pairwise far-formula force bound).
+fn far_bound(rs: f64, p_terms: usize) -> f64 {
+    let z = 2.0 * PI * rs;
+    let mut s = 0.0;
+    for p in (p_terms + 1)..(p_terms + 400) {
+        let (k0, k1) = bessel_k01(p as f64 * z);
+        let t = p as f64 * (k0 + k1);
+        s += t;
+        if t < 1e-20 * s {
+            break;
+        }
+    }
+    8.0 * PI * s
+}
+
+/// Round to nearest (ties to even) for |x| < 2^51 without a libm call.
+#[inline(always)]
+fn round_fast(x: f64) -> f64 {
+    const M: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
+    (x + M) - M
+}
+
+impl Mmm1d {
+    /// Builds the solver for period `lx` [m].
+    ///
+    /// # Errors
+    /// If `lx` or a parameter is out of range (see [`Mmm1dParams`]).
+    pub fn new(params: Mmm1dParams, lx: f64) -> Result<Self, String> {
+        if !(lx.is_finite() && lx > 0.0) {
+            return Err(format!("Mmm1d: lx must be finite and positive, got {lx}"));
+        }
+        let p = params;
+        if p.near_images < 1 || p.near_images > 8 {
+            return Err(format!("Mmm1d: near_images must be in 1..=8, got {}", p.near_images));
+        }
+        let rs = p.switch_radius / lx;
+        if !(rs >= 0.05 - 1e-12 && rs <= p.near_images as f64 + 1e-12) {
+            return Err(format!(
+                "Mmm1d: switch_radius/lx must be in [0.05, near_images = {}], got {rs}",
+                p.near_images
+            ));
+        }
+        if p.far_terms < 1 || p.far_terms > 400 {
+            return Err(format!("Mmm1d: far_terms must be in 1..=400, got {}", p.far_terms));
+        }
+        if !(p.pair_tolerance.is_finite() && p.pair_tolerance > 0.0) {
+            return Err(format!("Mmm1d: pair_tolerance must be positive, got {}", p.pair_tolerance));
+        }
+        let ns = near_series(rs, p.near_images, p.pair_tolerance, false);
+        let harm: f64 = (1..=p.near_images).map(|n| 2.0 / n as f64).sum();
+        // Bessel fits.
+        let zs = 2.0 * PI * rs;
+        let mut fscale = 0.0;
+        for pp in 1..=p.far_terms {
+            let (k0, k1) = bessel_k01(pp as f64 * zs);
+            fscale += 8.0 * PI * pp as f64 * (k0 + k1);
+        }
+        let fit_tol = (0.01 * p.pair_tolerance / fscale.max(1e-300)).max(2e-15);
+        let g = |t: f64, nu: usize| -> f64 {
+            if t <= 0.0 {
+                1.0
+            } else {
+                let (a, b) = bessel_k01_scaled(zs / t);
+                if nu == 0 {
+                    a
+                } else {
+                    b
+                }
+            }
+        };
+        let test: Vec<(f64, f64, f64)> = (0..=256)
+            .map(|i| {
+                let t = i as f64 / 256.0;
+                (t, g(t, 0), g(t, 1))
+            })
+            .collect();
+        let mut fit = None;
+        for n in 3..=60 {
+            let c0 = chebyshev_fit(|t| g(t, 0), n);
+            let c1 = chebyshev_fit(|t| g(t, 1), n);
+            let err = test
+                .iter()
+                .map(|&(t, a, b)| (chebyshev_eval(&c0, t) - a).abs().max((chebyshev_eval(&c1, t) - b).abs()))
+                .fold(0.0, f64::max);
+            if err <= fit_tol || n == 60 {
+                fit = Some((c0, c1));
+                break;
+            }
+        }
+        let (cheb0, cheb1) = fit.unwrap();
+        let inv_p = (1..=p.far_terms).map(|k| 1.0 / k as f64).collect();
+        let inv_sqrt_p = (1..=p.far_terms).map(|k| 1.0 / (k as f64).sqrt()).collect();
+        Ok(Mmm1d {
+            params: p,
+            lx,
+            rs,
+            rs2: rs * rs,
+            harm,
+            koff: ns.koff,
+            coef: ns.coef,
+            cheb0,
+            cheb1,
+            inv_p,
+            inv_sqrt_p,
+            near_bound: ns.bound,
+            far_bound: far_bound(rs, p.far_terms),
+        })
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> Mmm1dParams {
+        self.params
+    }
+
+    /// Rigorous pairwise force bounds (near, far), dimensionless (units k_e q_i q_j / L²).
+    pub fn pair_bounds(&self) -> (f64, f64) {
+        (self.near_bound, self.far_bound)
+    }
+
+    /// Work counts: (near coefficients, highest k, Chebyshev length, far terms).
+    pub fn work(&self) -> (usize, usize, usize, usize) {
+        (self.coef.len(), self.koff.len() - 1, self.cheb0.len(), self.params.far_terms)
+    }
+
+    /// Near formula: (φ̂, F̂_x, c) with F̂_⊥ = c ρ⃗̂.
+    #[inline(always)]
+    fn near(&self, xh: f64, w: f64) -> (f64, f64, f64) {
+        let u = xh * xh;
+        let mut phi = -self.harm;
+        let mut fx = 0.0;
+        let mut fr = 0.0;
+        let n = self.params.near_images as i32;
+        for m in -n..=n {
+            let xn = xh + m as f64;
+            let r2 = xn * xn + w;
+            let ir = 1.0 / r2.sqrt();
+            let ir3 = ir * ir * ir;
+            phi += ir;
+            fx += xn * ir3;
+            fr += ir3;
+        }
+        let (mut r, mut ru, mut rw) = (0.0, 0.0, 0.0);
+        let nk = self.koff.len() - 1;
+        for k in (0..nk).rev() {
+            let c = &self.coef[self.koff[k]..self.koff[k + 1]];
+            let (mut s, mut sd) = (0.0, 0.0);
+            for &cj in c.iter().rev() {
+                sd = sd * u + s;
+                s = s * u + cj;
+            }
+            rw = rw * w + r;
+            r = r * w + s;
+            ru = ru * w + sd;
+        }
+        (phi + r, fx - 2.0 * xh * ru, fr - 2.0 * rw)
+    }
+
+    /// Far formula: (φ̂, F̂_x, c) with F̂_⊥ = c ρ⃗̂.
+    #[inline(always)]
+    fn far(&self, xh: f64, w: f64) -> (f64, f64, f64) {
+        let rho = w.sqrt();
+        let z = 2.0 * PI * rho;
+        let e1 = (-z).exp();
+        let hs = 0.5 / rho.sqrt();
+        let t1 = self.rs / rho;
+        let (s1, c1) = (2.0 * PI * xh).sin_cos();
+        let (mut sp, mut cp, mut ep) = (0.0, 1.0, hs);
+        let (mut e, mut fx, mut fr) = (0.0, 0.0, 0.0);
+        for p in 0..self.params.far_terms {
+            let t = sp * c1 + cp * s1;
+            cp = cp * c1 - sp * s1;
+            sp = t;
+            ep *= e1;
+            let tp = t1 * self.inv_p[p];
+            let pre = ep * self.inv_sqrt_p[p];
+            let k0 = pre * chebyshev_eval(&self.cheb0, tp);
+            let k1 = pre * chebyshev_eval(&self.cheb1, tp);
+            let pf = (p + 1) as f64;
+            e += k0 * cp;
+            fx += pf * k0 * sp;
+            fr += pf * k1 * cp;
+        }
+        let phi = 4.0 * e - 2.0 * ((0.5 * rho).ln() + EULER_GAMMA);
+        let irho = 1.0 / rho;
+        (phi, 8.0 * PI * fx, (8.0 * PI * fr + 2.0 * irho) * irho)
+    }
+
+    /// Dimensionless pair kernel for separation `d` = r_i − r_j [m]: (φ̂, F̂) with
+    /// φ = φ̂/L [1/m] and −∇φ = F̂/L² [1/m²].
+    pub fn pair(&self, d: [f64; 3]) -> (f64, [f64; 3]) {
+        let il = 1.0 / self.lx;
+        let xh0 = d[0] * il;
+        let xh = xh0 - round_fast(xh0);
+        let (yh, zh) = (d[1] * il, d[2] * il);
+        let w = yh * yh + zh * zh;
+        let (phi, fx, c) = if w < self.rs2 { self.near(xh, w) } else { self.far(xh, w) };
+        (phi, [fx, c * yh, c * zh])
+    }
+
+    /// Computes the Coulomb forces [N] (overwriting `forces`) and returns the energy [J]
+    /// (same convention and value as [`super::ewald1d::Ewald1d::compute`]).
+    ///
+    /// `pos` (n, 3) [m]: any x (periodic), any y, z; `q` (n) [C]. Two charges must not
+    /// coincide (modulo L).
+    ///
+    /// # Panics
+    /// If the slice lengths differ.
+    pub fn compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> f64 {
+        let n = pos.len();
+        assert_eq!(q.len(), n, "q must have the length of pos");
+        assert_eq!(forces.len(), n, "forces must have the length of pos");
+        for f in forces.iter_mut() {
+            *f = [0.0; 3];
+        }
+        let il = 1.0 / self.lx;
+        let mut e = 0.0;
+        for i in 0..n {
+            let pi = [pos[i][0] * il, pos[i][1] * il, pos[i][2] * il];
+            let qi = q[i];
+            let (mut fxi, mut fyi, mut fzi) = (0.0, 0.0, 0.0);
+            let mut ei = 0.0;
+            for j in (i + 1)..n {
+                let xh0 = pi[0] - pos[j][0] * il;
+                let xh = xh0 - round_fast(xh0);
+                let yh = pi[1] - pos[j][1] * il;
+                let zh = pi[2] - pos[j][2] * il;
+                let w = yh * yh + zh * zh;
+                let (phi, fx, c) = if w < self.rs2 { self.near(xh, w) } else { self.far(xh, w) };
+                let qj = q[j];
+                ei += qj * phi;
+                let (gx, gy, gz) = (qj * fx, qj * c * yh, qj * c * zh);
+                fxi += gx;
+                fyi += gy;
+                fzi += gz;
+                forces[j][0] -= qi * gx;
+                forces[j][1] -= qi * gy;
+                forces[j][2] -= qi * gz;
+            }
+            forces[i][0] += qi * fxi;
+            forces[i][1] += qi * fyi;
+            forces[i][2] += qi * fzi;
+            e += qi * ei;
+        }
+        let fs = K_E * il * il;
+        for f in forces.iter_mut() {
+            f[0] *= fs;
+            f[1] *= fs;
+            f[2] *= fs;
+        }
+        K_E * il * e
+    }
+}
