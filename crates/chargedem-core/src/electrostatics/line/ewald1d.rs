@@ -37,9 +37,10 @@
 //!
 //! Γ(0, a; b) and Γ(−1, a; b) are evaluated by composite Gauss–Legendre quadrature
 //! (12 nodes per panel): in σ = ln u on [a, 1] if a < 1 (panels of width ≤ ln 2), then in u
-//! on panels of width ≤ 4 up to u_peak + 40 + 10 b^{1/4}, u_peak = max(a, √b), beyond which
-//! the integrand is below e^{−40} of its peak. The panel error for e^{−u} at width 4 is
-//! below 1e-13 relative; a test checks the quadrature against mpmath and E₁, 2K₀ limits.
+//! on panels [u, u + min(4, u/2)] up to u_peak + 40 + 10 b^{1/4}, u_peak = max(a, √b), beyond which
+//! the integrand is below e^{−40} of its peak. The singularity at u = 0 stays ≥ 5
+//! half-widths from every panel centre, so the
+//! 12-point rule errs by < 1e-20 per panel; a test checks it against mpmath and E₁.
 //!
 //! References: M. Porto, J. Phys. A 33, 6211 (2000), doi:10.1088/0305-4470/33/35/309;
 //! A. Bródka, Chem. Phys. Lett. 363, 604 (2002), doi:10.1016/S0009-2614(02)01245-3;
@@ -81,16 +82,16 @@ impl GammaRule {
             }
             lo = 1.0;
         }
-        if u_max > lo {
-            let np = ((u_max - lo) / 4.0).ceil().max(1.0) as usize;
-            let h = (u_max - lo) / np as f64;
-            for p in 0..np {
-                let c = lo + (p as f64 + 0.5) * h;
-                for (x, w) in xg.iter().zip(wg) {
-                    let u = c + 0.5 * h * x;
-                    nodes.push((u, 0.5 * h * w / u));
-                }
+        // Panels [u, u + min(4, u/2)]: the singularity of the integrand at u = 0 stays
+        // at ≥ 5 half-widths from each panel centre (Bernstein ellipse ρ ≥ 9.9).
+        while lo < u_max {
+            let h = (0.5 * lo).min(4.0).min(u_max - lo).max(1e-3);
+            let c = lo + 0.5 * h;
+            for (x, w) in xg.iter().zip(wg) {
+                let u = c + 0.5 * h * x;
+                nodes.push((u, 0.5 * h * w / u));
             }
+            lo += h;
         }
         GammaRule { nodes }
     }
@@ -253,6 +254,12 @@ impl Ewald1d {
         (phi, f)
     }
 
+    /// Energy E [J] only (forces computed and discarded).
+    pub fn energy(&self, pos: &[[f64; 3]], q: &[f64]) -> f64 {
+        let mut f = vec![[0.0; 3]; pos.len()];
+        self.compute(pos, q, &mut f)
+    }
+
     /// Computes the Coulomb forces [N] (overwriting `forces`) and returns the energy E [J]
     /// (module doc: physical up to a configuration-independent constant).
     ///
@@ -283,6 +290,69 @@ impl Ewald1d {
         let q2: f64 = q.iter().map(|x| x * x).sum();
         K_E * (e + 0.5 * self.phi_self * q2)
     }
+}
+
+/// Independent reference: the explicit image sum over |n| ≤ M plus the analytic tail of
+/// the two semi-infinite lines of images beyond, for the pair separation `d` = r_i − r_j
+/// [m] in period `lx` [m]. Returns (φ [1/m], −∇φ [1/m²]) in the harmonic convention of
+/// the module doc (exact as M → ∞).
+///
+/// Tail correction and its proof. Write s for the distance along x from charge i to an
+/// image, so the images with n > M (on either side) sit at s = nL ∓ x̄, x̄ = x reduced.
+/// Their force on i per k_e q_i q_j is Σ_{n>M} f(nL ∓ x̄) with f_ρ(s) = ρ/(s²+ρ²)^{3/2}
+/// (transverse) and f_x(s) = s/(s²+ρ²)^{3/2} (along x, pointing away from each image).
+/// Replace each sum by the integral over n from M + ½ (midpoint rule, spacing L):
+/// Σ_{n>M} f(nL ∓ x̄) ≈ (1/L) ∫_{A∓}^∞ f(s) ds with A∓ = (M + ½)L ∓ x̄, which gives
+/// - transverse: (1/(Lρ)) [1 − A/√(A² + ρ²)] per side, i.e. together the field
+///   2k_eλ/ρ of an infinite line of density λ = q_j/L less the segment |s| < A that the
+///   explicit sum has already counted;
+/// - along x: (1/L) [1/√(A₊² + ρ²) − 1/√(A₋² + ρ²)] (the two sides nearly cancel).
+///
+/// On each cell [n − ½, n + ½] the midpoint rule errs by L² f''(ξ)/24 (Taylor with
+/// remainder; the L² is d²/dn² = L² d²/ds²). For s ≥ ρ, |f_ρ''| ≤ 15ρ/s⁵ and
+/// |f_x''| ≤ 15/s⁴ (f_ρ'' = 3ρ(4s² − ρ²)(s²+ρ²)^{−7/2}, f_x'' = s(6s² − 9ρ²)(s²+ρ²)^{−7/2}),
+/// so with A ≥ ρ the error per side is at most (L/24)∫_A^∞ 15ρ/s⁵ ds = 5ρL/(32A⁴)
+/// (transverse) and (L/24)∫_A^∞ 15/s⁴ ds = 5L/(24A³) (along x): relative to the force
+/// scale 1/L², O(M⁻³). The energy uses the same midpoint tail for
+/// Σ_{n>M} [1/r_n + 1/r_{−n} − 2/(nL)], whose integrand decays like 1/n³ (the 1/n² parts of
+/// the two sides cancel), giving
+/// (1/L)[2 ln(2L(M+½)) − ln(A₋ + √(A₋²+ρ²)) − ln(A₊ + √(A₊²+ρ²))], error O(M⁻²)/L.
+///
+/// Cost O(M); M ≈ 10⁵ gives ~1e-13 relative. Needs ρ > 0 or x̄ ≠ 0.
+pub fn image_sum_pair(lx: f64, d: [f64; 3], m_images: usize) -> (f64, [f64; 3]) {
+    let x = d[0] - lx * (d[0] / lx).round();
+    let rho2 = d[1] * d[1] + d[2] * d[2];
+    let m = m_images as i64;
+    let (mut phi, mut fx, mut fp) = (0.0, 0.0, 0.0);
+    // Smallest terms first.
+    for n in (1..=m).rev() {
+        for sgn in [-1.0, 1.0] {
+            let dx = x + sgn * n as f64 * lx;
+            let r2 = dx * dx + rho2;
+            let r = r2.sqrt();
+            phi += 1.0 / r;
+            let ir3 = 1.0 / (r2 * r);
+            fx += dx * ir3;
+            fp += ir3;
+        }
+        phi -= 2.0 / (n as f64 * lx);
+    }
+    let r2 = x * x + rho2;
+    let r = r2.sqrt();
+    phi += 1.0 / r;
+    fx += x / (r2 * r);
+    fp += 1.0 / (r2 * r);
+    // Tails.
+    let u0 = m as f64 + 0.5;
+    let am = u0 * lx - x;
+    let ap = u0 * lx + x;
+    let (sm, sp) = ((am * am + rho2).sqrt(), (ap * ap + rho2).sqrt());
+    // transverse: (1/(Lρ))[2 − A₋/√ − A₊/√] → as a coefficient of ρ⃗: divide by ρ once more,
+    // using 1 − A/√(A²+ρ²) = ρ²/(√(A²+ρ²)(√(A²+ρ²) + A)).
+    fp += (1.0 / lx) * (1.0 / (sm * (sm + am)) + 1.0 / (sp * (sp + ap)));
+    fx += (1.0 / lx) * (1.0 / sp - 1.0 / sm);
+    phi += (1.0 / lx) * (2.0 * (2.0 * lx * u0).ln() - (am + sm).ln() - (ap + sp).ln());
+    (phi, [fx, fp * d[1], fp * d[2]])
 }
 
 #[cfg(test)]

@@ -99,11 +99,13 @@ struct NearSeries {
     band: Vec<(usize, usize, f64)>,
 }
 
-fn near_series(rs: f64, n_img: usize, tau: f64, with_band: bool) -> NearSeries {
+/// ζ(s, N + 1) for s = 0..=4·SCAN+2 (entries below s = 2 unused).
+fn zeta_table(n_img: usize) -> Vec<f64> {
     let n0 = (n_img + 1) as u32;
-    let zeta: Vec<f64> = (0..=(4 * SCAN + 2))
-        .map(|s| if s >= 2 { hurwitz_zeta_int(s as f64, n0) } else { 0.0 })
-        .collect();
+    (0..=(4 * SCAN + 2)).map(|s| if s >= 2 { hurwitz_zeta_int(s as f64, n0) } else { 0.0 }).collect()
+}
+
+fn near_series(rs: f64, zeta: &[f64], tau: f64, with_band: bool) -> NearSeries {
     let rs2 = rs * rs;
     let mut koff = vec![0];
     let mut coef = Vec::new();
@@ -212,7 +214,7 @@ impl Mmm1d {
         if !(p.pair_tolerance.is_finite() && p.pair_tolerance > 0.0) {
             return Err(format!("Mmm1d: pair_tolerance must be positive, got {}", p.pair_tolerance));
         }
-        let ns = near_series(rs, p.near_images, p.pair_tolerance, false);
+        let ns = near_series(rs, &zeta_table(p.near_images), p.pair_tolerance, false);
         let harm: f64 = (1..=p.near_images).map(|n| 2.0 / n as f64).sum();
         // Bessel fits.
         let zs = 2.0 * PI * rs;
@@ -414,5 +416,198 @@ impl Mmm1d {
             f[2] *= fs;
         }
         K_E * il * e
+    }
+}
+
+/// Cost model of one pair evaluation (arbitrary units ≈ cycles; deterministic, no timing).
+fn cost_near(n_img: usize, n_coef: usize, n_k: usize) -> f64 {
+    12.0 + 7.0 * (2 * n_img + 1) as f64 + 2.0 * n_coef as f64 + 3.0 * n_k as f64
+}
+fn cost_far(p_terms: usize) -> f64 {
+    90.0 + 45.0 * p_terms as f64
+}
+
+/// Leading omitted terms of the far formula, p = P+1..=P+4, for one far pair:
+/// (δF̂_x, c) with δF̂_⊥ = c ρ⃗̂.
+fn far_omitted(p_terms: usize, xh: f64, rho: f64) -> (f64, f64) {
+    let (mut fx, mut fr) = (0.0, 0.0);
+    for p in (p_terms + 1)..=(p_terms + 4) {
+        let pf = p as f64;
+        let (k0, k1) = bessel_k01(2.0 * PI * pf * rho);
+        let (sn, cs) = (2.0 * PI * pf * xh).sin_cos();
+        fx += pf * k0 * sn;
+        fr += pf * k1 * cs;
+    }
+    (8.0 * PI * fx, 8.0 * PI * fr / rho)
+}
+
+impl Mmm1d {
+    /// Picks parameters for a requested relative rms force error `accuracy_relative`
+    /// (‖F − F_exact‖_rms / ‖F_exact‖_rms, e.g. 1e-4) for this configuration (`pos` (n, 3)
+    /// [m], `q` [C]) and period `lx` [m]. Returns the solver and the predicted relative
+    /// rms error.
+    ///
+    /// Method: (1) F_rms from an evaluation with τ = 1e-13 (bounds below 1e-13).
+    /// (2) For a pairwise tolerance ε, every (N ∈ {1, 2, 3}, ρ̂_s on a 0.05 grid in
+    /// [0.1, N]) gets the least P with far bound ≤ ε and the near truncation τ = ε; the
+    /// cheapest by the operation-count model (pair counts of this configuration) wins.
+    /// (3) The predicted error is the configuration sum, with signs, of the leading omitted
+    /// terms of both series (module doc); ε is rescaled by target/predicted until the
+    /// prediction is within the target (at most 12 rounds), keeping the cheapest feasible.
+    ///
+    /// # Errors
+    /// If the inputs are invalid, fewer than two charges are given, the forces vanish,
+    /// or no parameters meet the target.
+    pub fn tune(accuracy_relative: f64, pos: &[[f64; 3]], q: &[f64], lx: f64) -> Result<(Self, f64), String> {
+        if !(accuracy_relative > 0.0 && accuracy_relative < 1.0) {
+            return Err(format!("Mmm1d::tune: accuracy must be in (0, 1), got {accuracy_relative}"));
+        }
+        if !(lx.is_finite() && lx > 0.0) {
+            return Err(format!("Mmm1d::tune: lx must be finite and positive, got {lx}"));
+        }
+        if pos.len() != q.len() || pos.len() < 2 {
+            return Err("Mmm1d::tune: need pos and q of equal length ≥ 2".into());
+        }
+        let n = pos.len();
+        let il = 1.0 / lx;
+        // Sorted ρ̂² of all pairs, for the pair counts.
+        let mut w_all: Vec<f64> = Vec::with_capacity(n * (n - 1) / 2);
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let (y, z) = ((pos[i][1] - pos[j][1]) * il, (pos[i][2] - pos[j][2]) * il);
+                w_all.push(y * y + z * z);
+            }
+        }
+        w_all.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let n_pairs = w_all.len() as f64;
+        let zetas: Vec<Vec<f64>> = (1..=3).map(zeta_table).collect();
+        // Far-term table per grid radius: suffix sums of 8π p (K0 + K1)(2πpρ̂_s).
+        let grid: Vec<f64> = (2..=60).map(|i| 0.05 * i as f64).collect();
+        let far_tail: Vec<Vec<f64>> = grid
+            .iter()
+            .map(|&rs| {
+                let mut t = Vec::new();
+                for p in 1..=400 {
+                    let (k0, k1) = bessel_k01(2.0 * PI * p as f64 * rs);
+                    let v = 8.0 * PI * p as f64 * (k0 + k1);
+                    t.push(v);
+                    if v < 1e-30 {
+                        break;
+                    }
+                }
+                // tail[P] = Σ_{p>P} t_p
+                let mut tail = vec![0.0; t.len() + 1];
+                for p in (0..t.len()).rev() {
+                    tail[p] = tail[p + 1] + t[p];
+                }
+                tail
+            })
+            .collect();
+        let select = |eps: f64| -> (Mmm1dParams, f64) {
+            let mut best: Option<(Mmm1dParams, f64)> = None;
+            for n_img in 1..=3usize {
+                for (g, &rs) in grid.iter().enumerate() {
+                    if rs > n_img as f64 + 1e-9 {
+                        break;
+                    }
+                    let tail = &far_tail[g];
+                    let Some(pt) = (1..tail.len()).find(|&p| tail[p] <= eps) else { continue };
+                    let ns = near_series(rs, &zetas[n_img - 1], eps, false);
+                    let n_near = w_all.partition_point(|&w| w < rs * rs) as f64;
+                    let cost = n_near * cost_near(n_img, ns.coef.len(), ns.koff.len() - 1)
+                        + (n_pairs - n_near) * cost_far(pt);
+                    if best.map_or(true, |b| cost < b.1) {
+                        let params =
+                            Mmm1dParams { switch_radius: rs * lx, far_terms: pt, near_images: n_img, pair_tolerance: eps };
+                        best = Some((params, cost));
+                    }
+                }
+            }
+            best.expect("a far bound is always reachable")
+        };
+        // (1) F_rms.
+        let (hi, _) = select(1e-13);
+        let mut f_ref = vec![[0.0; 3]; n];
+        Mmm1d::new(hi, lx)?.compute(pos, q, &mut f_ref);
+        let f_rms = (f_ref.iter().map(|f| f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sum::<f64>() / n as f64).sqrt();
+        if !(f_rms > 0.0) {
+            return Err("Mmm1d::tune: the forces vanish; a relative accuracy is undefined".into());
+        }
+        // (2)-(3).
+        let q_rms2 = q.iter().map(|x| x * x).sum::<f64>() / n as f64;
+        let f_hat = f_rms / (K_E * il * il * q_rms2);
+        let mut eps = accuracy_relative * f_hat / (n as f64).sqrt();
+        let mut feasible: Option<(Mmm1dParams, f64, f64)> = None;
+        for _ in 0..12 {
+            let (params, cost) = select(eps);
+            let pred = Self::predict(params, pos, q, lx, f_rms, &zetas[params.near_images - 1]);
+            if pred <= accuracy_relative && feasible.map_or(true, |f| cost < f.2) {
+                feasible = Some((params, pred, cost));
+            }
+            let ratio = accuracy_relative / pred.max(1e-300);
+            if (0.3..=1.0).contains(&ratio) && feasible.is_some() {
+                break;
+            }
+            eps *= (0.7 * ratio).clamp(0.01, 30.0);
+        }
+        let (params, pred, _) = feasible.ok_or("Mmm1d::tune: no parameters meet the requested accuracy")?;
+        Ok((Mmm1d::new(params, lx)?, pred))
+    }
+
+    /// Predicted relative rms force error of `params` for this configuration (see
+    /// [`Mmm1d::tune`]); `f_rms` [N] the rms of the exact forces.
+    pub fn predicted_error(params: Mmm1dParams, pos: &[[f64; 3]], q: &[f64], lx: f64, f_rms: f64) -> f64 {
+        Self::predict(params, pos, q, lx, f_rms, &zeta_table(params.near_images))
+    }
+
+    fn predict(params: Mmm1dParams, pos: &[[f64; 3]], q: &[f64], lx: f64, f_rms: f64, zeta: &[f64]) -> f64 {
+        let n = pos.len();
+        let il = 1.0 / lx;
+        let rs = params.switch_radius * il;
+        let ns = near_series(rs, zeta, params.pair_tolerance, true);
+        let kmax = ns.band.iter().map(|b| b.0).max().unwrap_or(0) + 1;
+        let jmax = ns.band.iter().map(|b| b.1).max().unwrap_or(0) + 1;
+        let mut wp = vec![0.0; kmax + 1];
+        let mut up = vec![0.0; jmax + 1];
+        let mut df = vec![[0.0; 3]; n];
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let xh0 = (pos[i][0] - pos[j][0]) * il;
+                let xh = xh0 - round_fast(xh0);
+                let (yh, zh) = ((pos[i][1] - pos[j][1]) * il, (pos[i][2] - pos[j][2]) * il);
+                let w = yh * yh + zh * zh;
+                let (fx, c) = if w < rs * rs {
+                    let u = xh * xh;
+                    wp[0] = 1.0;
+                    up[0] = 1.0;
+                    for k in 1..=kmax {
+                        wp[k] = wp[k - 1] * w;
+                    }
+                    for k in 1..=jmax {
+                        up[k] = up[k - 1] * u;
+                    }
+                    let (mut gx, mut gr) = (0.0, 0.0);
+                    for &(k, jj, d) in &ns.band {
+                        if jj > 0 {
+                            gx += jj as f64 * d * wp[k] * up[jj - 1];
+                        }
+                        if k > 0 {
+                            gr += k as f64 * d * wp[k - 1] * up[jj];
+                        }
+                    }
+                    (-2.0 * xh * gx, -2.0 * gr)
+                } else {
+                    far_omitted(params.far_terms, xh, w.sqrt())
+                };
+                let qq = q[i] * q[j];
+                let g = [qq * fx, qq * c * yh, qq * c * zh];
+                for a in 0..3 {
+                    df[i][a] += g[a];
+                    df[j][a] -= g[a];
+                }
+            }
+        }
+        let s = df.iter().map(|f| f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sum::<f64>() / n as f64;
+        K_E * il * il * s.sqrt() / f_rms
     }
 }

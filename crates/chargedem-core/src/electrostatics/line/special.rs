@@ -283,7 +283,7 @@ mod tests {
             (0.5, 0.559_773_594_776_160_8),
             (1.0, 0.219_383_934_395_520_3),
             (1.5, 0.100_019_582_406_632_6),
-            (7.0, 1.154_817_316_103_378e-4),
+            (7.0, 1.154_817_316_103_382_2e-4),
         ] {
             assert!(rel(expint_e1(v), e) < 2e-15, "E1({v}) = {} vs {e}", expint_e1(v));
             assert!(rel(ln_plus_e1(v), v.ln() + e) < 2e-14);
@@ -292,7 +292,7 @@ mod tests {
         // ζ(3) = 1.2020569031595942853997, ζ(2, 2) = π²/6 − 1.
         assert!(rel(hurwitz_zeta_int(3.0, 1), 1.202_056_903_159_594_3) < 1e-15);
         assert!(rel(hurwitz_zeta_int(2.0, 2), std::f64::consts::PI.powi(2) / 6.0 - 1.0) < 1e-15);
-        assert!(rel(hurwitz_zeta_int(41.0, 3), 3f64.powi(-41) * (1.0 + (0.75f64).powi(41))) < 1e-10);
+        assert!(rel(hurwitz_zeta_int(41.0, 3), 3f64.powi(-41) * (1.0 + 0.75f64.powi(41) + 0.6f64.powi(41) + 0.5f64.powi(41))) < 1e-13);
         let (x, w) = gauss_legendre(12);
         let s: f64 = x.iter().zip(&w).map(|(x, w)| w * x.powi(22)).sum();
         assert!(rel(s, 2.0 / 23.0) < 1e-14);
