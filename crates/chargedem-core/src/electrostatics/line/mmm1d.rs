@@ -88,6 +88,39 @@ pub struct Mmm1d {
     inv_sqrt_p: Vec<f64>,
     near_bound: f64,
     far_bound: f64,
+    /// Per-i pair scratch (structure of arrays), sized to the charge count on first use.
+    scratch: Scratch,
+}
+
+/// Scratch arrays for one row i of the pair loop: compacted near and far pairs
+/// (structure of arrays) and `NTMP` temporaries of the same length in one buffer.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    cap: usize,
+    idx: Vec<usize>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    w: Vec<f64>,
+    phi: Vec<f64>,
+    fx: Vec<f64>,
+    c: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+const NTMP: usize = 16;
+
+impl Scratch {
+    fn ensure(&mut self, n: usize) {
+        if self.cap < n {
+            self.cap = n;
+            for v in [&mut self.x, &mut self.y, &mut self.z, &mut self.w, &mut self.phi, &mut self.fx, &mut self.c] {
+                v.resize(n, 0.0);
+            }
+            self.idx.resize(n, 0);
+            self.tmp.resize(NTMP * n, 0.0);
+        }
+    }
 }
 
 /// Near-series data for (ρ̂_s, N, τ): per k the last kept j, the kept coefficient list,
@@ -272,6 +305,7 @@ impl Mmm1d {
             inv_sqrt_p,
             near_bound: ns.bound,
             far_bound: far_bound(rs, p.far_terms),
+            scratch: Scratch::default(),
         })
     }
 
@@ -371,6 +405,11 @@ impl Mmm1d {
     /// `pos` (n, 3) [m]: any x (periodic), any y, z; `q` (n) [C]. Two charges must not
     /// coincide (modulo L).
     ///
+    /// Row by row (charge i), the pairs j > i are split branch-free into compacted near
+    /// and far lists, and each list is evaluated as structure of arrays (the Horner and
+    /// Clenshaw steps run across pairs, so they pipeline and vectorise). The scratch
+    /// arrays are allocated once per charge count, outside the loops.
+    ///
     /// # Panics
     /// If the slice lengths differ.
     pub fn compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> f64 {
@@ -380,23 +419,40 @@ impl Mmm1d {
         for f in forces.iter_mut() {
             *f = [0.0; 3];
         }
+        let mut sc = std::mem::take(&mut self.scratch);
+        sc.ensure(n);
         let il = 1.0 / self.lx;
+        let rs2 = self.rs2;
         let mut e = 0.0;
         for i in 0..n {
             let pi = [pos[i][0] * il, pos[i][1] * il, pos[i][2] * il];
             let qi = q[i];
-            let (mut fxi, mut fyi, mut fzi) = (0.0, 0.0, 0.0);
-            let mut ei = 0.0;
+            // Branch-free split: near pairs fill the arrays from the front, far pairs from the back.
+            let (mut nn, mut nf) = (0usize, n);
             for j in (i + 1)..n {
                 let xh0 = pi[0] - pos[j][0] * il;
                 let xh = xh0 - round_fast(xh0);
                 let yh = pi[1] - pos[j][1] * il;
                 let zh = pi[2] - pos[j][2] * il;
                 let w = yh * yh + zh * zh;
-                let (phi, fx, c) = if w < self.rs2 { self.near(xh, w) } else { self.far(xh, w) };
+                let is_near = w < rs2;
+                let slot = if is_near { nn } else { nf - 1 };
+                sc.idx[slot] = j;
+                sc.x[slot] = xh;
+                sc.y[slot] = yh;
+                sc.z[slot] = zh;
+                sc.w[slot] = w;
+                nn += is_near as usize;
+                nf -= (!is_near) as usize;
+            }
+            self.near_soa(&mut sc, 0, nn);
+            self.far_soa(&mut sc, nf, n);
+            let (mut fxi, mut fyi, mut fzi, mut ei) = (0.0, 0.0, 0.0, 0.0);
+            for s in (0..nn).chain(nf..n) {
+                let j = sc.idx[s];
                 let qj = q[j];
-                ei += qj * phi;
-                let (gx, gy, gz) = (qj * fx, qj * c * yh, qj * c * zh);
+                ei += qj * sc.phi[s];
+                let (gx, gy, gz) = (qj * sc.fx[s], qj * sc.c[s] * sc.y[s], qj * sc.c[s] * sc.z[s]);
                 fxi += gx;
                 fyi += gy;
                 fzi += gz;
@@ -409,6 +465,7 @@ impl Mmm1d {
             forces[i][2] += qi * fzi;
             e += qi * ei;
         }
+        self.scratch = sc;
         let fs = K_E * il * il;
         for f in forces.iter_mut() {
             f[0] *= fs;
@@ -416,6 +473,138 @@ impl Mmm1d {
             f[2] *= fs;
         }
         K_E * il * e
+    }
+
+    /// Near formula on scratch slots lo..hi (structure of arrays): fills phi, fx, c.
+    fn near_soa(&self, sc: &mut Scratch, lo: usize, hi: usize) {
+        if lo >= hi {
+            return;
+        }
+        let m = hi - lo;
+        let (x, w) = (&sc.x[lo..hi], &sc.w[lo..hi]);
+        let (phi, fx, c) = (&mut sc.phi[lo..hi], &mut sc.fx[lo..hi], &mut sc.c[lo..hi]);
+        let mut it = sc.tmp.chunks_mut(sc.cap);
+        let mut take = || &mut it.next().unwrap()[lo..hi];
+        let (r, ru, rw, s, sd, u) = (take(), take(), take(), take(), take(), take());
+        for p in 0..m {
+            phi[p] = -self.harm;
+            fx[p] = 0.0;
+            c[p] = 0.0;
+            u[p] = x[p] * x[p];
+            r[p] = 0.0;
+            ru[p] = 0.0;
+            rw[p] = 0.0;
+        }
+        let nimg = self.params.near_images as i32;
+        for img in -nimg..=nimg {
+            let sh = img as f64;
+            for p in 0..m {
+                let xn = x[p] + sh;
+                let r2 = xn * xn + w[p];
+                let ir = 1.0 / r2.sqrt();
+                let ir3 = ir * ir * ir;
+                phi[p] += ir;
+                fx[p] += xn * ir3;
+                c[p] += ir3;
+            }
+        }
+        let nk = self.koff.len() - 1;
+        for k in (0..nk).rev() {
+            let cf = &self.coef[self.koff[k]..self.koff[k + 1]];
+            let top = cf[cf.len() - 1];
+            for p in 0..m {
+                s[p] = top;
+                sd[p] = 0.0;
+            }
+            for &cj in cf[..cf.len() - 1].iter().rev() {
+                for p in 0..m {
+                    sd[p] = sd[p] * u[p] + s[p];
+                    s[p] = s[p] * u[p] + cj;
+                }
+            }
+            for p in 0..m {
+                rw[p] = rw[p] * w[p] + r[p];
+                r[p] = r[p] * w[p] + s[p];
+                ru[p] = ru[p] * w[p] + sd[p];
+            }
+        }
+        for p in 0..m {
+            phi[p] += r[p];
+            fx[p] -= 2.0 * x[p] * ru[p];
+            c[p] -= 2.0 * rw[p];
+        }
+    }
+
+    /// Far formula on scratch slots lo..hi (structure of arrays): fills phi, fx, c.
+    /// Same arithmetic as [`Mmm1d::far`], with the Clenshaw steps run across pairs.
+    fn far_soa(&self, sc: &mut Scratch, lo: usize, hi: usize) {
+        if lo >= hi {
+            return;
+        }
+        let m = hi - lo;
+        let (x, w) = (&sc.x[lo..hi], &sc.w[lo..hi]);
+        let (phi, fx, c) = (&mut sc.phi[lo..hi], &mut sc.fx[lo..hi], &mut sc.c[lo..hi]);
+        let mut it = sc.tmp.chunks_mut(sc.cap);
+        let mut take = || &mut it.next().unwrap()[lo..hi];
+        let (rho, e1, ep, s1, c1, sp, cp, t1) = (take(), take(), take(), take(), take(), take(), take(), take());
+        let (fr, ek, y2, a1, a2, b1, b2) = (take(), take(), take(), take(), take(), take(), take());
+        for p in 0..m {
+            let r = w[p].sqrt();
+            rho[p] = r;
+            e1[p] = (-2.0 * PI * r).exp();
+            ep[p] = 0.5 / r.sqrt();
+            let (sn, cs) = (2.0 * PI * x[p]).sin_cos();
+            s1[p] = sn;
+            c1[p] = cs;
+            sp[p] = 0.0;
+            cp[p] = 1.0;
+            t1[p] = self.rs / r;
+            phi[p] = -2.0 * ((0.5 * r).ln() + EULER_GAMMA);
+            fx[p] = 0.0;
+            fr[p] = 0.0;
+            ek[p] = 0.0;
+        }
+        let (ch0, ch1) = (&self.cheb0, &self.cheb1);
+        let nc = ch0.len();
+        for t in 0..self.params.far_terms {
+            let (ip, isp, pf) = (self.inv_p[t], self.inv_sqrt_p[t], (t + 1) as f64);
+            for p in 0..m {
+                let ns = sp[p] * c1[p] + cp[p] * s1[p];
+                cp[p] = cp[p] * c1[p] - sp[p] * s1[p];
+                sp[p] = ns;
+                ep[p] *= e1[p];
+                y2[p] = 2.0 * (2.0 * t1[p] * ip - 1.0);
+                a1[p] = 0.0;
+                a2[p] = 0.0;
+                b1[p] = 0.0;
+                b2[p] = 0.0;
+            }
+            for k in (1..nc).rev() {
+                let (k0, k1) = (ch0[k], ch1[k]);
+                for p in 0..m {
+                    let a0 = k0 + y2[p] * a1[p] - a2[p];
+                    a2[p] = a1[p];
+                    a1[p] = a0;
+                    let b0 = k1 + y2[p] * b1[p] - b2[p];
+                    b2[p] = b1[p];
+                    b1[p] = b0;
+                }
+            }
+            for p in 0..m {
+                let pre = ep[p] * isp;
+                let k0 = pre * (0.5 * ch0[0] + 0.5 * y2[p] * a1[p] - a2[p]);
+                let k1 = pre * (0.5 * ch1[0] + 0.5 * y2[p] * b1[p] - b2[p]);
+                ek[p] += k0 * cp[p];
+                fx[p] += pf * k0 * sp[p];
+                fr[p] += pf * k1 * cp[p];
+            }
+        }
+        for p in 0..m {
+            phi[p] += 4.0 * ek[p];
+            fx[p] *= 8.0 * PI;
+            let ir = 1.0 / rho[p];
+            c[p] = (8.0 * PI * fr[p] + 2.0 * ir) * ir;
+        }
     }
 }
 
