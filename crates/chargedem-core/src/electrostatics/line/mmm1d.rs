@@ -38,7 +38,7 @@
 //!   against [`super::special::bessel_k01_scaled`], ≈ 1e-15).
 //! - [`Mmm1d::tune`] turns a requested relative rms force error into (ρ_s, P, N, τ):
 //!   it evaluates, for the configuration, the leading omitted terms of both series pair by
-//!   pair (far: p = P+1..P+4; near: the omitted terms within 10⁴ of τ) summed per charge
+//!   pair (far: p = P+1..P+4; near: the omitted terms within 10³ of τ) summed per charge
 //!   with signs, and reports their rms over charges relative to F_rms.
 //!
 //! Parameters ([`Mmm1dParams`]): `switch_radius` ρ_s [m]; `far_terms` P; `near_images` N;
@@ -180,7 +180,7 @@ fn near_series(rs: f64, zeta: &[f64], tau: f64, with_band: bool) -> NearSeries {
                 koff.push(coef.len());
                 for j in (jl + 1)..SCAN {
                     bound += tb[j];
-                    if with_band && tb[j] > 1e-4 * tau {
+                    if with_band && tb[j] > 1e-3 * tau {
                         band.push((k, j, d[j]));
                     }
                 }
@@ -189,7 +189,7 @@ fn near_series(rs: f64, zeta: &[f64], tau: f64, with_band: bool) -> NearSeries {
                 kept_any = false;
                 for j in 0..SCAN {
                     bound += tb[j];
-                    if with_band && tb[j] > 1e-4 * tau {
+                    if with_band && tb[j] > 1e-3 * tau {
                         band.push((k, j, d[j]));
                     }
                 }
@@ -642,7 +642,8 @@ impl Mmm1d {
     /// cheapest by the operation-count model (pair counts of this configuration) wins.
     /// (3) The predicted error is the configuration sum, with signs, of the leading omitted
     /// terms of both series (module doc); ε is rescaled by target/predicted until the
-    /// prediction is within the target (at most 12 rounds), keeping the cheapest feasible.
+    /// prediction lands in [target/3, target] (at most 10 rounds), keeping the cheapest
+    /// feasible set.
     ///
     /// # Errors
     /// If the inputs are invalid, fewer than two charges are given, the forces vanish,
@@ -727,17 +728,18 @@ impl Mmm1d {
         let f_hat = f_rms / (K_E * il * il * q_rms2);
         let mut eps = accuracy_relative * f_hat / (n as f64).sqrt();
         let mut feasible: Option<(Mmm1dParams, f64, f64)> = None;
-        for _ in 0..12 {
+        for _ in 0..10 {
             let (params, cost) = select(eps);
             let pred = Self::predict(params, pos, q, lx, f_rms, &zetas[params.near_images - 1]);
             if pred <= accuracy_relative && feasible.map_or(true, |f| cost < f.2) {
                 feasible = Some((params, pred, cost));
             }
             let ratio = accuracy_relative / pred.max(1e-300);
-            if (0.3..=1.0).contains(&ratio) && feasible.is_some() {
+            // Stop once a prediction lands in [target/3, target].
+            if (1.0..=3.0).contains(&ratio) {
                 break;
             }
-            eps *= (0.7 * ratio).clamp(0.01, 30.0);
+            eps *= (0.8 * ratio).clamp(0.01, 30.0);
         }
         let (params, pred, _) = feasible.ok_or("Mmm1d::tune: no parameters meet the requested accuracy")?;
         Ok((Mmm1d::new(params, lx)?, pred))
