@@ -23,6 +23,7 @@ fn thread_cpu_seconds() -> f64 {
 }
 
 #[test]
+#[ignore = "timing harness (speed is measured by chargedem bench, not by tests); run with --release -- --ignored --nocapture"]
 fn mmm1d_timing_400_charges() {
     let (lx, h) = (40.0 * RBAR, 20.0 * RBAR);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
