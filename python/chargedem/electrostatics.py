@@ -16,6 +16,38 @@ import numpy as np
 from chargedem import _core
 
 
+def line_forces(positions, charges, period: float, accuracy: float = 1e-4, method: Literal["mmm1d", "ewald1d"] = "mmm1d") -> tuple[np.ndarray, float]:
+    """Coulomb forces and energy of point charges periodic along x only (the 2D bed).
+
+    The field is three-dimensional (1/r); the charges may lie anywhere, e.g. in the x–z plane
+    of a 2D bed. A net charge is allowed: the energy is physical up to a configuration-
+    independent constant (the charged line's logarithm is subtracted), so differences are meaningful.
+
+    positions (n, 3) [m] with x in [0, period); charges (n,) [C]; period L_x [m];
+    accuracy: relative rms force error [1]; method ``"mmm1d"`` (Arnold–Holm, tuned) or
+    ``"ewald1d"`` (exact reference). Returns forces (n, 3) [N] and energy [J].
+    """
+    pos = np.ascontiguousarray(positions, dtype=float)
+    q = np.ascontiguousarray(charges, dtype=float)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"positions must have shape (n, 3), got {pos.shape}")
+    if q.shape != (pos.shape[0],):
+        raise ValueError(f"charges must have shape ({pos.shape[0]},) to match positions, got {q.shape}")
+    if not (np.isfinite(period) and period > 0):
+        raise ValueError(f"period = {period} is not allowed: a finite length > 0 m")
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q))):
+        raise ValueError("positions and charges must be finite")
+    bad = np.flatnonzero((pos[:, 0] < 0) | (pos[:, 0] >= period))
+    if bad.size:
+        raise ValueError(f"positions[{bad[0]}, 0] = {pos[bad[0], 0]!r} lies outside [0, L_x) = [0, {period!r})")
+    if not (0.0 < accuracy < 1.0):
+        raise ValueError(f"accuracy = {accuracy} is not allowed: a relative rms force error in (0, 1)")
+    if pos.shape[0] < 2:
+        return np.zeros_like(pos), 0.0
+    forces, energy = _core.line_forces(pos, q, float(period), float(accuracy), method)
+    return np.asarray(forces), float(energy)
+
+
 def pair_energies(positions, charges, box) -> tuple[float, float]:
     """The paper's pair-sum energy (k_e/2) Σ_{i≠j} q_i q_j / r_ij [J] in two readings.
 

@@ -65,12 +65,38 @@ def plot_snapshot(trajectory: Path, path: Path, frame_index: int = -1, dpi: int 
     typeid = np.asarray(fr.particles.typeid)
     diam = np.asarray(fr.particles.diameter, dtype=float)
     box = fr.configuration.box
+    styles = {TYPE_WALL: ("0.55", 0.3), TYPE_WEAK: ("tab:blue", 0.12), TYPE_STRONG: ("tab:red", 1.0)}
+    t = fr.log.get("chargedem/time", np.array([np.nan]))[0]
+    title = f"t = {t:.3g} s: strong (red), weak (faint blue), walls (grey)"
+    if fr.configuration.dimensions == 2:
+        # Disks in the plane of the frame: true-size circles in data coordinates.
+        from matplotlib.collections import EllipseCollection
+
+        fig = Figure(figsize=(7.0, 7.0 * box[1] / box[0] + 0.8))
+        ax = fig.add_subplot()
+        for tid in (TYPE_WALL, TYPE_WEAK, TYPE_STRONG):
+            sel = typeid == tid
+            colour, alpha = styles[tid]
+            d = 1e3 * diam[sel]
+            ax.add_collection(EllipseCollection(d, d, np.zeros(len(d)), units="xy", offsets=1e3 * pos[sel, :2],
+                                                offset_transform=ax.transData, facecolors=colour, alpha=alpha, edgecolors="none"))
+        half = 0.5e3 * np.asarray(box[:2])
+        ax.set_xlim(-half[0], half[0])
+        ax.set_ylim(-half[1], half[1])
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [mm] (shear)")
+        ax.set_ylabel("z [mm] (gap)")
+        ax.set_title(title, fontsize=9)
+        fig.tight_layout()
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=dpi)
+        path.chmod(0o644)
+        return path
     fig = Figure(figsize=(6.0, 6.0))
     ax = fig.add_subplot(projection="3d")
     span = max(box[0], box[1], box[2])
     # Marker area in points²: the diameter as a fraction of the axes width (about 4 inches = 288 pt).
     size = (diam / span * 288.0 * 0.55) ** 2
-    styles = {TYPE_WALL: ("0.55", 0.3), TYPE_WEAK: ("tab:blue", 0.12), TYPE_STRONG: ("tab:red", 1.0)}
     for tid in (TYPE_WALL, TYPE_WEAK, TYPE_STRONG):
         sel = typeid == tid
         colour, alpha = styles[tid]
@@ -84,8 +110,7 @@ def plot_snapshot(trajectory: Path, path: Path, frame_index: int = -1, dpi: int 
     ax.set_xlabel("x [mm] (shear)")
     ax.set_ylabel("y [mm]")
     ax.set_zlabel("z [mm]")
-    t = fr.log.get("chargedem/time", np.array([np.nan]))[0]
-    ax.set_title(f"t = {t:.3g} s: strong (red), weak (faint blue), walls (grey)", fontsize=9)
+    ax.set_title(title, fontsize=9)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi)
     path.chmod(0o644)

@@ -225,7 +225,12 @@ def electrostatic_energies(sim) -> dict[str, float]:
         c[c >= length] = 0.0
         wrapped[:, axis] = c
     es = sim.config.electrostatics
-    _, e_2d = slab_forces(wrapped, q[keep], (lx, ly), accuracy=es.accuracy, method=es.method)
+    if sim.config.dimension == 2:
+        from chargedem.electrostatics import line_forces
+
+        _, e_2d = line_forces(wrapped, q[keep], lx, accuracy=es.accuracy)
+    else:
+        _, e_2d = slab_forces(wrapped, q[keep], (lx, ly), accuracy=es.accuracy, method=es.method)
     return {"E_MI": e_mi, "E_dir": e_dir, "E_2D": e_2d}
 
 

@@ -181,24 +181,34 @@ class Trajectory:
         self.path = Path(path)
 
     def append(self, *, step: int, time: float, positions: np.ndarray, velocities: np.ndarray, radii: np.ndarray,
-               charges: np.ndarray, typeid: np.ndarray, box: tuple[float, float], wall_z: np.ndarray, radius_mean: float) -> None:
-        """Write one frame; arrays are in the order they should appear (id order)."""
+               charges: np.ndarray, typeid: np.ndarray, box: tuple[float, float], wall_z: np.ndarray, radius_mean: float,
+               dimension: int = 3) -> None:
+        """Write one frame; arrays are in the order they should appear (id order).
+
+        A 2D bed (disks in the x–z plane) is written in GSD's 2D mode: (x, z) become the frame's
+        (x, y), z = 0, and the box is [L_x, L_gap, 0].
+        """
         import gsd.hoomd
 
         hbox, zc = gsd_box(box[0], box[1], wall_z, radius_mean)
         pos = np.array(positions, dtype=float)
+        vel = np.array(velocities, dtype=float)
         pos[:, 0] = np.mod(pos[:, 0], box[0]) - 0.5 * box[0]
         pos[:, 1] = np.mod(pos[:, 1], box[1]) - 0.5 * box[1]
         pos[:, 2] -= zc
+        if dimension == 2:
+            pos = np.column_stack([pos[:, 0], pos[:, 2], np.zeros(len(pos))])
+            vel = np.column_stack([vel[:, 0], vel[:, 2], np.zeros(len(vel))])
+            hbox = [hbox[0], hbox[2], 0.0, 0.0, 0.0, 0.0]
         frame = gsd.hoomd.Frame()
         frame.configuration.step = int(step)
-        frame.configuration.dimensions = 3
+        frame.configuration.dimensions = int(dimension)
         frame.configuration.box = hbox
         frame.particles.N = len(pos)
         frame.particles.types = list(GSD_TYPES)
         frame.particles.typeid = np.asarray(typeid, dtype=np.uint32)
         frame.particles.position = pos.astype(np.float32)
-        frame.particles.velocity = np.asarray(velocities, dtype=np.float32)
+        frame.particles.velocity = vel.astype(np.float32)
         frame.particles.diameter = (2.0 * np.asarray(radii)).astype(np.float32)
         frame.particles.charge = np.asarray(charges, dtype=np.float32)
         frame.log["chargedem/time"] = np.array([time], dtype=np.float64)

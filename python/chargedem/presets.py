@@ -100,7 +100,29 @@ def demo() -> Config:
     )
 
 
+def paper_2d() -> Config:
+    """The paper's two-dimensional variant (Fig. 3d): disks in the x–z plane between two rows of
+    wall disks sheared along ±x, periodic in x. The paper gives no size for it; this preset takes
+    N = 400 disks in a strip L_x = 40R̄ with 20 wall disks per wall, area fraction
+    φ = Σ πR²/(L_x H_eff) = 0.75 (so H_eff ≈ 42R̄), v_s = 10, 500 s of production.
+    Disks keep the grains' mass (4/3)π R̄³ ρ and have I = m R²/2.
+    """
+    rbar = 5e-4
+    return Config().with_updates(
+        **{
+            "dimension": 2,
+            "particles.n": 400,
+            "domain.lx": 40 * rbar,
+            "domain.ly": 20 * rbar,
+            "domain.wall_nx": 20,
+            "domain.wall_ny": 1,
+            "preparation.phi": 0.75,
+        }
+    )
+
+
 PRESETS: dict[str, Callable[[], Config]] = {
+    "paper-2d": paper_2d,
     "paper-3d": paper_3d,
     "paper-3d-18pC": paper_3d_18pc,
     "smoke": smoke,
@@ -116,4 +138,4 @@ def preset(name: str) -> Config:
         raise ConfigError(f"preset {name!r} does not exist (presets: {', '.join(PRESETS)})") from None
 
 
-__all__ = ["PRESETS", "preset", "paper_3d", "paper_3d_18pc", "smoke", "demo"]
+__all__ = ["PRESETS", "preset", "paper_2d", "paper_3d", "paper_3d_18pc", "smoke", "demo"]

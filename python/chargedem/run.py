@@ -663,7 +663,8 @@ class Run:
         typeid = np.full(len(fr.ids), TYPE_WALL, dtype=np.uint32)
         typeid[np.flatnonzero(fr.free)] = self.state.labels.astype(np.uint32)  # 0 weak, 1 strong
         self.traj.append(step=self.sim.step_count, time=t, positions=fr.positions, velocities=fr.velocities, radii=fr.radii, charges=fr.charges,
-                         typeid=typeid, box=self.sim.box, wall_z=self.sim.wall_z, radius_mean=self.cfg.particles.radius_mean)
+                         typeid=typeid, box=self.sim.box, wall_z=self.sim.wall_z, radius_mean=self.cfg.particles.radius_mean,
+                         dimension=self.cfg.dimension)
 
     # -- the end -------------------------------------------------------------------------------------------
     def finish(self) -> dict:

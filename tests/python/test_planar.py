@@ -51,3 +51,44 @@ def test_area_fraction_limits():
     planar_config(**{"preparation.phi": 0.8})  # allowed in 2D
     with pytest.raises(ConfigError, match="preparation.phi = 0.95"):
         planar_config(**{"preparation.phi": 0.95})
+
+
+def test_line_forces_match_the_exact_1d_ewald_sum_and_refuse_bad_input():
+    from chargedem.electrostatics import line_forces
+
+    rng = np.random.default_rng(4)
+    n, lx = 150, 40 * RBAR
+    pos = np.column_stack([rng.random(n) * lx, np.full(n, 5 * RBAR), rng.random(n) * 20 * RBAR])
+    q = np.where(rng.random(n) < 0.5, 5e-14, 1e-13)
+    f_ref, e_ref = line_forces(pos, q, lx, method="ewald1d")
+    rms = np.sqrt(np.mean(np.sum(f_ref**2, axis=1)))
+    for acc in (1e-3, 1e-4):
+        f, e = line_forces(pos, q, lx, accuracy=acc)
+        assert np.sqrt(np.mean(np.sum((f - f_ref) ** 2, axis=1))) <= acc * rms
+    # The net charge pushes the outer bands outward on average (near pairs add noise to each one).
+    z = pos[:, 2]
+    top, bottom = z > 15 * RBAR, z < 5 * RBAR
+    assert np.mean(f_ref[top, 2]) > 0 > np.mean(f_ref[bottom, 2])
+    bad = pos.copy()
+    bad[3, 0] = -1e-9
+    with pytest.raises(ValueError, match=r"positions\[3, 0\]"):
+        line_forces(bad, q, lx)
+
+
+def test_planar_run_pipeline_writes_a_2d_trajectory(tmp_path):
+    import gsd.hoomd
+
+    from chargedem.presets import smoke
+    from chargedem.run import run
+
+    cfg = smoke().with_updates(**{"dimension": 2, "particles.n": 80, "domain.lx": 20 * RBAR, "domain.ly": 20 * RBAR,
+                                  "domain.wall_nx": 10, "domain.wall_ny": 1, "preparation.phi": 0.7})
+    summary = run(cfg, tmp_path / "run2d", quiet=True)
+    assert (tmp_path / "run2d" / "summary.json").is_file()
+    assert np.isfinite(summary["S_raw_mean"] if "S_raw_mean" in summary else 0.0)
+    with gsd.hoomd.open(str(tmp_path / "run2d" / "trajectory.gsd"), "r") as traj:
+        frame = traj[0]
+        assert frame.configuration.dimensions == 2
+        assert frame.configuration.box[2] == 0.0
+        assert np.all(frame.particles.position[:, 2] == 0.0)
+        assert frame.particles.N == 80 + 20

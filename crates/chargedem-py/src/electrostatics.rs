@@ -60,3 +60,36 @@ pub fn pair_energies(py: Python<'_>, positions: PyReadonlyArray2<'_, f64>, charg
     }
     Ok(py.allow_threads(|| (direct::energy_minimum_image(&pos, &q, lx, ly), direct::energy_no_images(&pos, &q))))
 }
+
+/// Line (1D-periodic along x) Coulomb forces (n, 3) [N] and energy [J] of charges `q` (n,) [C]
+/// at `positions` (n, 3) [m], period `lx` [m]; `method` "mmm1d" (tuned to the relative rms
+/// force `accuracy`) or "ewald1d" (exact reference).
+#[pyfunction]
+pub fn line_forces<'py>(py: Python<'py>, positions: PyReadonlyArray2<'py, f64>, charges: PyReadonlyArray1<'py, f64>, lx: f64, accuracy: f64, method: &str) -> PyResult<(Bound<'py, PyAny>, f64)> {
+    use chargedem_core::electrostatics::line::{Ewald1d, Mmm1d};
+    let shape = positions.shape();
+    if shape.len() != 2 || shape[1] != 3 {
+        return Err(PyValueError::new_err(format!("positions must have shape (n, 3), got {shape:?}")));
+    }
+    let a = positions.as_array();
+    let pos: Vec<[f64; 3]> = (0..shape[0]).map(|i| [a[[i, 0]], a[[i, 1]], a[[i, 2]]]).collect();
+    let q: Vec<f64> = charges.as_array().to_vec();
+    if q.len() != pos.len() {
+        return Err(PyValueError::new_err(format!("charges have length {}, positions {}", q.len(), pos.len())));
+    }
+    if method != "mmm1d" && method != "ewald1d" {
+        return Err(PyValueError::new_err(format!("method = '{method}' is not allowed: use 'mmm1d' or 'ewald1d'")));
+    }
+    let mut f = vec![[0.0; 3]; pos.len()];
+    let energy = py.allow_threads(|| -> Result<f64, String> {
+        if method == "mmm1d" {
+            let (mut solver, _) = Mmm1d::tune(accuracy, &pos, &q, lx)?;
+            Ok(solver.compute(&pos, &q, &mut f))
+        } else {
+            let e = Ewald1d::with_tolerance(lx, (1e-2 * accuracy).clamp(1e-14, 1e-3))?;
+            Ok(e.compute(&pos, &q, &mut f))
+        }
+    });
+    let energy = energy.map_err(PyRuntimeError::new_err)?;
+    Ok((rows_to_py(py, &f)?, energy))
+}

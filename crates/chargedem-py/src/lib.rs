@@ -16,6 +16,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(system::contact_time, m)?)?;
     m.add_function(wrap_pyfunction!(electrostatics::slab_forces, m)?)?;
     m.add_function(wrap_pyfunction!(electrostatics::pair_energies, m)?)?;
+    m.add_function(wrap_pyfunction!(electrostatics::line_forces, m)?)?;
     m.add_function(wrap_pyfunction!(validation::validation_head_on, m)?)?;
     m.add_function(wrap_pyfunction!(validation::validation_sliding, m)?)?;
     m.add_function(wrap_pyfunction!(validation::validation_oblique_impact, m)?)?;
