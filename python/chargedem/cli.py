@@ -166,6 +166,136 @@ def demo(out: Path = typer.Option(Path("demo-output"), "--out", help="output dir
     except (ValueError, RuntimeError) as e:
         _fail(str(e))
 
+# -- the study: sweep, analyze, reproduce ---------------------------------------------------------------------
+def _sweep_progress(quiet: bool):
+    """A rich progress bar over runs and a callback for :func:`chargedem.sweep.sweep`."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=err_console, disable=quiet)
+    tasks: dict[str, int] = {}
+
+    def on_result(name: str, r: dict, done: int, total: int) -> None:
+        if name not in tasks:
+            tasks[name] = progress.add_task(name, total=total)
+        progress.update(tasks[name], completed=done, total=total)
+        if r["status"] in ("failed", "busy") and not quiet:
+            progress.console.print(f"[red]{r['status']}[/] {r['dir']}: {r.get('error')}", highlight=False, soft_wrap=True)
+
+    return progress, on_result
+
+
+def _print_counts(res) -> None:
+    c = res.counts()
+    console.print(
+        f"{c['done']} done, {c['resumed']} resumed, {c['skipped']} already finished, {c['failed']} failed"
+        + (f", {c['failed-before']} failed before (not retried; --retry-failed)" if c["failed-before"] else "")
+        + (f", {c['busy']} busy (owned by another process)" if c["busy"] else "")
+        + f" in {res.wall_s:.0f} s",
+        highlight=False,
+    )
+    for r in res.results:
+        if r["status"] in ("failed", "failed-before"):
+            console.print(f"  [red]failed[/] {r['dir']}: {r['error']}", highlight=False, soft_wrap=True)
+
+
+@app.command()
+def sweep(
+    study: str = typer.Argument(..., help="study file (TOML), or the name of a bundled study (quick-3d, paper-3d, ...)"),
+    out: Optional[Path] = typer.Option(None, "--out", help="study directory (default: runs/<study name>)"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="address of a running Dask scheduler (default: a LocalCluster on this machine)"),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="LocalCluster workers, one single-threaded process each (default: one per core)"),
+    retry_failed: bool = typer.Option(False, "--retry-failed", help="run again the points that failed before (default: report them, run nothing)"),
+    dashboard: Optional[str] = typer.Option(None, "--dashboard", help="serve the LocalCluster's Dask dashboard at this address, e.g. :8787"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="validate the study and list its runs and their state; run nothing"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bar"),
+) -> None:
+    """Run every point of a study on Dask; finished runs are skipped, unfinished ones resumed, failures recorded."""
+    from chargedem.study import StudyError, load_study
+    from chargedem.sweep import SweepError, point_state, run_dir
+    from chargedem.sweep import sweep as run_sweep
+
+    try:
+        st = load_study(study)
+        target = out if out is not None else Path("runs") / st.name
+        if dry_run:
+            points = st.points()
+            table = Table(title=f"{st.name}: {len(points)} runs")
+            for col in ("run directory", "grids", "point", "seed", "state"):
+                table.add_column(col)
+            for p in points:
+                axes = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in p.axes.items())
+                table.add_row(str(run_dir(target, p)), ",".join(p.grids), axes, str(p.seed), point_state(target, p))
+            console.print(table)
+            return
+        progress, cb = _sweep_progress(quiet)
+        with progress:
+            res = run_sweep(st, target, scheduler=scheduler, n_workers=workers, retry_failed=retry_failed, dashboard=dashboard,
+                            on_result=lambda r, d, t: cb(st.name, r, d, t))
+    except (StudyError, SweepError) as e:
+        _fail(str(e))
+    _print_counts(res)
+    console.print(f"study directory: {res.study_dir}/ (analyse with: chargedem analyze {res.study_dir})", highlight=False)
+    if not res.ok:
+        raise typer.Exit(code=1)
+
+
+@app.command()
+def analyze(
+    study_dir: Path = typer.Argument(..., help="study directory written by chargedem sweep"),
+    average_from: Optional[float] = typer.Option(None, "--average-from", min=0, help="S_inf window t >= this [s] (default: the study's [analysis] average_from)"),
+    json_output: bool = typer.Option(False, "--json", help="print the fits as JSON"),
+    no_figures: bool = typer.Option(False, "--no-figures", help="write the table only"),
+) -> None:
+    """Ensemble statistics over seeds, the paper's fits and figures of a study directory (written to STUDY_DIR/analysis/)."""
+    from chargedem.analyze import analyze as run_analysis
+    from chargedem.study import StudyError
+    from chargedem.sweep import SweepError
+
+    try:
+        a = run_analysis(study_dir, average_from=average_from, figures=not no_figures)
+    except (StudyError, SweepError) as e:
+        _fail(str(e))
+    if json_output:
+        from chargedem.analyze import _plain
+
+        print(json.dumps(_plain({k: v for k, v in a.fits.items()}), indent=2))
+        return
+    n_fin = sum(1 for s in a.status if s["state"] == "finished")
+    console.print(f"{len(a.points)} points from {n_fin} finished runs of {len(a.status)}", highlight=False)
+    for key, label in (("s_max_vs_phi", "max dS_inf vs phi"), ("v_opt_vs_phi", "optimal v_s vs phi"), ("T_vs_v", "T vs v_s (quadratic)"), ("D_vs_v", "D_z vs v_s")):
+        f = a.fits.get(key) or {}
+        if "slope" in f:
+            console.print(f"{label}: slope {f['slope']:.4g} +- {f['slope_err']:.2g}, intercept {f['intercept']:.4g} +- {f['intercept_err']:.2g}, R2 = {f['r_squared']:.3f}", highlight=False)
+        elif "a" in f:
+            console.print(f"{label}: R2 = {f['r_squared']:.3f}", highlight=False)
+        else:
+            console.print(f"{label}: {f.get('reason', 'not computed')}", highlight=False)
+    console.print(f"table: {study_dir / 'analysis' / 'table.csv'}; figures: {study_dir / 'analysis' / 'figures'}/ ({len(a.figures)} drawn)", highlight=False)
+
+
+@app.command()
+def reproduce(
+    scale: str = typer.Option("quick", "--scale", help="quick (about an hour on 2 cores, trimmed) or paper (the full study, for a cluster)"),
+    out: Optional[Path] = typer.Option(None, "--out", help="output directory (default: runs/reproduce-<scale>)"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)"),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="LocalCluster workers (default: one per core)"),
+    retry_failed: bool = typer.Option(False, "--retry-failed", help="run again the points that failed before"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress bar"),
+) -> None:
+    """The paper's whole study: sweep the bundled studies, analyse them and write a self-contained report.html."""
+    from chargedem.reproduce import reproduce as run_reproduce
+    from chargedem.study import StudyError
+    from chargedem.sweep import SweepError
+
+    progress, cb = _sweep_progress(quiet)
+    try:
+        with progress:
+            path = run_reproduce(scale, out, scheduler=scheduler, n_workers=workers, retry_failed=retry_failed, on_result=cb,
+                                 log=lambda m: progress.console.print(m, highlight=False, soft_wrap=True))
+    except (StudyError, SweepError) as e:
+        _fail(str(e))
+    console.print(f"report: {path}", highlight=False)
+
 
 def main() -> None:
     try:
