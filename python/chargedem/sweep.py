@@ -339,7 +339,9 @@ def _local_cluster(n_workers: int, dashboard: Optional[str]):
 
     from dask.distributed import LocalCluster
 
-    return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=dashboard, silence_logs=logging.ERROR,
+    # The scheduler serves HTTP (metrics, dashboard) in any case; without --dashboard it takes a free port (":0")
+    # rather than the default 8787, which another cluster on this machine may hold.
+    return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=dashboard or ":0", silence_logs=logging.ERROR,
                         env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
 
 
