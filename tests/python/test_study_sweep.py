@@ -164,11 +164,18 @@ def test_locks(tmp_path):
     lock.release()
 
 
-def test_analysis_from_the_run_directories(swept):
+@pytest.fixture(scope="module")
+def analysed(swept):
+    from chargedem.analyze import analyze
+
+    return analyze(swept[1], average_from=0.5)
+
+
+def test_analysis_from_the_run_directories(swept, analysed):
     from chargedem.analyze import analyze
 
     _, d, _, _, _, _ = swept
-    a = analyze(d, average_from=0.5)
+    a = analysed
     assert len(a.points) == 4 and all(p.n == 2 for p in a.points)
     p = a.points[0]
     assert set(p.mean) >= {"dS_inf", "S_inf", "E_rel", "dE_abs", "T_z", "D_z"}
@@ -200,12 +207,11 @@ class _Refs(HTMLParser):
                 self.refs.append(v)
 
 
-def test_report_references_only_files_that_exist(swept):
-    from chargedem.analyze import analyze
+def test_report_references_only_files_that_exist(swept, analysed):
     from chargedem.report import Part, write_report
 
     _, d, _, _, _, _ = swept
-    a = analyze(d, figures=True)
+    a = analysed
     path = write_report(d / "report.html", [Part("tiny-3d", "tiny study", analysis=a, notes=("trimmed",)), Part("tiny-2d", "2D", reason="dimension = 2 is not supported")],
                         scale="test")
     text = path.read_text()
@@ -217,7 +223,7 @@ def test_report_references_only_files_that_exist(swept):
             continue
         assert not re.match(r"^[a-z]+://", ref), f"network reference {ref}"
         assert (path.parent / ref).is_file(), ref
-    assert "not run" in text and "25381/630" in text and "−0.4" not in text or True
+    assert "not run" in text and "25381/630" in text
     assert "-0.4 φ + 0.28" in text and "-170 φ + 107" in text and "-0.53 φ + 0.45" in text and "-360 φ + 300" in text
 
 
@@ -230,3 +236,14 @@ def test_cli_analyze(swept):
     r = CliRunner().invoke(app, ["analyze", str(d), "--no-figures"])
     assert r.exit_code == 0, r.output
     assert "4 points from 8 finished runs of 9" in r.output
+
+
+def test_cli_sweep_again_runs_nothing(swept):
+    from typer.testing import CliRunner
+
+    from chargedem.cli import app
+
+    _, d, _, _, _, _ = swept
+    r = CliRunner().invoke(app, ["sweep", str(d / "study.toml"), "--out", str(d), "--quiet"])
+    assert r.exit_code == 1, r.output  # the failed point is reported again
+    assert "0 done, 0 resumed, 8 already finished, 0 failed, 1 failed before" in r.output

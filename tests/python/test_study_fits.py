@@ -1,0 +1,111 @@
+"""The study's fits recover known parameters from synthetic ensembles; the chain model in the report."""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from chargedem.analyze import QUANTITIES, RunValues, aggregate, fit_study
+from chargedem.analysis.fits import collapsed_segregation_model
+from chargedem.study import AnalysisOptions
+
+ALPHA_S, BETA_S = -0.4, 0.28  # max S = α φ + β
+ALPHA_V, BETA_V = -170.0, 107.0  # optimal v_s = α φ + β
+SHAPE = 0.3  # a of the collapsed model
+T_ABC = (2e-12, 5e-12, 1e-11)  # T = a v² + b v + c [J]
+D_SLOPE, D_ICPT = 4e-9, 1e-9  # D_z = slope v + intercept [m²/s]
+
+
+def _run(phi, v, scale, seed, rng, noise):
+    s = (ALPHA_S * phi + BETA_S) * collapsed_segregation_model(v / (ALPHA_V * phi + BETA_V), SHAPE)
+    if scale != 1.0:  # charge magnitude: the optimum moves as v_opt ∝ scale
+        s = (ALPHA_S * phi + BETA_S) * collapsed_segregation_model(v / ((ALPHA_V * phi + BETA_V) * scale), SHAPE)
+    vals = {q: 0.0 for q in QUANTITIES}
+    vals.update(dS_inf=s + noise * rng.standard_normal(), T_z=(T_ABC[0] * v + T_ABC[1]) * v + T_ABC[2], D_z=D_SLOPE * v + D_ICPT, E_rel=1 - s / 10,
+                dE_abs=s * 1e-12)
+    key = {"dimension": 3, "boundary": "walls", "phi": phi, "v_s": v, "charge_scale": scale, "charge_ratio": 2.0}
+    t = np.linspace(0, 10, 11)
+    return RunValues(hash=f"{phi}-{v}-{scale}-{seed}", seed=seed, key=key, values=vals, t=t, dS_t=s * (1 - np.exp(-t)), E_rel_t=np.ones_like(t),
+                     hist_strong=np.ones(10), hist_weak=np.ones(10), n_window=5, average_from=5.0)
+
+
+@pytest.fixture(scope="module")
+def fits():
+    rng = np.random.default_rng(1)
+    v = np.geomspace(1, 60, 31)
+    runs = [_run(phi, x, 1.0, seed, rng, 1e-5) for phi in (0.50, 0.52, 0.55, 0.56, 0.58) for x in v for seed in (0, 1)]
+    runs += [_run(0.56, x, sc, seed, rng, 1e-5) for sc in (0.5, 1.5) for x in v for seed in (0, 1)]
+    points = aggregate(runs)
+    return points, fit_study(points, AnalysisOptions(reference_phi=0.55, charge_phi=0.56))
+
+
+def test_seed_statistics(fits):
+    points, _ = fits
+    p = points[0]
+    assert p.n == 2 and p.seeds == [0, 1]
+    assert p.sem["dS_inf"] == pytest.approx(p.sd["dS_inf"] / np.sqrt(2))
+
+
+def test_lines_in_phi_recover_alpha_beta(fits):
+    _, f = fits
+    vo, sm = f["v_opt_vs_phi"], f["s_max_vs_phi"]
+    assert vo["slope"] == pytest.approx(ALPHA_V, rel=0.03) and vo["intercept"] == pytest.approx(BETA_V, rel=0.03)
+    assert sm["slope"] == pytest.approx(ALPHA_S, rel=0.03) and sm["intercept"] == pytest.approx(BETA_S, rel=0.03)
+    assert vo["slope_err"] > 0 and vo["n_points"] == 5
+
+
+def test_collapse_and_model(fits):
+    _, f = fits
+    c = f["collapse"]
+    assert c["scales_from"] == "ours"
+    assert c["model"]["r_squared"] > 0.995
+    assert c["collapsed_model"]["a"] == pytest.approx(SHAPE, rel=0.05)
+    m = f["model_reference_phi"]
+    assert m["v_star"] == pytest.approx(ALPHA_V * 0.55 + BETA_V, rel=0.01)
+    assert m["s_max"] == pytest.approx(ALPHA_S * 0.55 + BETA_S, rel=0.01)
+
+
+def test_temperature_and_diffusion(fits):
+    _, f = fits
+    q = f["T_vs_v"]
+    assert (q["a"], q["b"], q["c"]) == pytest.approx(T_ABC, rel=1e-6)
+    assert q["r_squared"] == pytest.approx(1.0)
+    d = f["D_vs_v"]
+    assert d["slope"] == pytest.approx(D_SLOPE, rel=1e-6) and d["intercept"] == pytest.approx(D_ICPT, rel=1e-6)
+
+
+def test_charge_optimum_scales_with_charge(fits):
+    _, f = fits
+    assert f["charge_phi"] == 0.56
+    rows = f["charge"]["0.56"]
+    v_opt = [r["optimum"]["v_opt"] for r in rows]
+    expected = (ALPHA_V * 0.56 + BETA_V) * np.array([0.5, 1.0, 1.5])
+    np.testing.assert_allclose(v_opt, expected, rtol=0.03)
+    assert [r["strong"] for r in rows] == [1.0, 2.0, 3.0]
+
+
+def test_claims_on_synthetic_data(fits):
+    from chargedem.analyze import Analysis
+    from chargedem.report import claims_3d
+
+    points, f = fits
+    a = Analysis(study_dir=None, options=AnalysisOptions(), points=points, fits=f, status=[], figures={}, average_from=5.0)
+    verdicts = {c.text.split(" (")[0]: c.verdict for c in claims_3d(a)}
+    assert verdicts["The maximum S_∞ decreases linearly with φ"] == "supported"
+    assert verdicts["The optimal v_s decreases linearly with φ"] == "supported"
+    assert verdicts["Larger charges raise the optimal v_s"] == "supported"
+    assert verdicts["S_∞ depends non-monotonically on v_s: maximal at a moderate shear velocity"] == "supported"
+    assert verdicts["T is fitted well by a quadratic in v_s"] == "supported"
+
+
+def test_chain_ground_state():
+    from chargedem.analysis.chain import ground_states
+    from chargedem.report import claim_chain
+
+    g = ground_states(10, 5)
+    assert g.energy_exact == Fraction(25381, 630)
+    assert set(g.sequences) == {"2121121122", "2211211212", "2211121122", "2211211122"}
+    c = claim_chain()
+    assert c.verdict == "supported" and "25381/630" in c.evidence and "4 degenerate" in c.evidence
