@@ -280,6 +280,7 @@ def reproduce(
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)"),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help="LocalCluster workers (default: one per core)"),
     retry_failed: bool = typer.Option(False, "--retry-failed", help="run again the points that failed before"),
+    no_run: bool = typer.Option(False, "--no-run", help="run nothing: analyse and report what --out holds now (a stopped or running reproduction)"),
     quiet: bool = typer.Option(False, "--quiet", help="no progress bar"),
 ) -> None:
     """The paper's whole study: sweep the bundled studies, analyse them and write a self-contained report.html."""
@@ -290,7 +291,7 @@ def reproduce(
     progress, cb = _sweep_progress(quiet)
     try:
         with progress:
-            path = run_reproduce(scale, out, scheduler=scheduler, n_workers=workers, retry_failed=retry_failed, on_result=cb,
+            path = run_reproduce(scale, out, scheduler=scheduler, n_workers=workers, retry_failed=retry_failed, no_run=no_run, on_result=cb,
                                  log=lambda m: progress.console.print(m, highlight=False, soft_wrap=True))
     except (StudyError, SweepError) as e:
         _fail(str(e))

@@ -20,9 +20,13 @@ PARTS = (("3d", "3D: reference case, φ × v_s grid, charge magnitudes"), ("2d",
 
 
 def reproduce(scale: str = "quick", out: str | Path | None = None, *, scheduler: Optional[str] = None, n_workers: Optional[int] = None,
-              retry_failed: bool = False, on_result: Optional[Callable[[str, dict, int, int], None]] = None,
+              retry_failed: bool = False, no_run: bool = False, on_result: Optional[Callable[[str, dict, int, int], None]] = None,
               log: Callable[[str], None] = print) -> Path:
-    """Sweep, analyse and report every bundled study of ``scale``; returns the path of ``report.html``."""
+    """Sweep, analyse and report every bundled study of ``scale``; returns the path of ``report.html``.
+
+    ``no_run``: sweep nothing; analyse and report what the study directories hold now (for a
+    reproduction that was stopped, or is still running elsewhere).
+    """
     from chargedem.analyze import analyze
     from chargedem.sweep import sweep
 
@@ -43,12 +47,19 @@ def reproduce(scale: str = "quick", out: str | Path | None = None, *, scheduler:
             parts.append(Part(name, title, reason=str(e).split(": ", 1)[-1]))
             log(f"{name}: not run: {e}")
             continue
-        log(f"{name}: {len(study.points())} runs into {out / name}")
-        res = sweep(study, out / name, scheduler=scheduler, n_workers=n_workers, retry_failed=retry_failed,
-                    on_result=(lambda r, d, t, _n=name: on_result(_n, r, d, t)) if on_result else None)
-        log(f"{name}: " + ", ".join(f"{v} {k}" for k, v in res.counts().items() if v) + f" in {res.wall_s:.0f} s")
+        counts = None
+        if no_run:
+            if not (out / name / "points.json").is_file():
+                parts.append(Part(name, title, reason=f"not swept yet (run chargedem reproduce --scale {scale} --out {out})"))
+                continue
+        else:
+            log(f"{name}: {len(study.points())} runs into {out / name}")
+            res = sweep(study, out / name, scheduler=scheduler, n_workers=n_workers, retry_failed=retry_failed,
+                        on_result=(lambda r, d, t, _n=name: on_result(_n, r, d, t)) if on_result else None)
+            counts = res.counts()
+            log(f"{name}: " + ", ".join(f"{v} {k}" for k, v in counts.items() if v) + f" in {res.wall_s:.0f} s")
         a = analyze(out / name)
-        parts.append(Part(name, title, analysis=a, notes=tuple(study.spec.study.notes), sweep=res.counts()))
+        parts.append(Part(name, title, analysis=a, notes=tuple(study.spec.study.notes), sweep=counts))
     return write_report(out / "report.html", parts, scale=scale)
 
 

@@ -247,3 +247,32 @@ def test_cli_sweep_again_runs_nothing(swept):
     r = CliRunner().invoke(app, ["sweep", str(d / "study.toml"), "--out", str(d), "--quiet"])
     assert r.exit_code == 1, r.output  # the failed point is reported again
     assert "0 done, 0 resumed, 8 already finished, 0 failed, 1 failed before" in r.output
+
+
+def test_reproduce_runs_nothing_new_and_writes_the_report(swept, tmp_path, monkeypatch):
+    import chargedem.reproduce as rp
+    from chargedem.study import bundled_studies
+
+    _, d, _, _, _, _ = swept
+    out = tmp_path / "repro"
+    out.mkdir()
+    (out / "quick-3d").symlink_to(d, target_is_directory=True)  # the tiny study stands in for quick-3d
+    studies = dict(bundled_studies(), **{"quick-3d": d / "study.toml"})
+    monkeypatch.setattr(rp, "bundled_studies", lambda: studies)
+    seen = []
+    path = rp.reproduce("quick", out, retry_failed=False, on_result=lambda n, r, k, t: seen.append(r["status"]), log=lambda m: None)
+    assert sorted(set(seen)) == ["failed-before", "skipped"]
+    text = path.read_text()
+    assert path == out / "report.html"
+    assert "not run: " in text and "dimension = 2 is not supported" in text and "lees-edwards" in text
+    parser = _Refs()
+    parser.feed(text)
+    assert parser.refs and all(r.startswith("data:image/png;base64,") for r in parser.refs)
+
+
+def test_reproduce_no_run_reports_what_is_there(tmp_path):
+    from chargedem.reproduce import reproduce
+
+    path = reproduce("quick", tmp_path / "empty", no_run=True, log=lambda m: None)
+    text = path.read_text()
+    assert "not swept yet" in text and "25381/630" in text
