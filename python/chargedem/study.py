@@ -258,6 +258,12 @@ class Study:
 
     def points(self) -> list[Point]:
         """Every run of the study, deduplicated by hash, in grid order; raises :class:`StudyError`."""
+        cached = self.__dict__.get("_points")
+        if cached is None:
+            cached = self.__dict__["_points"] = self._plan()
+        return list(cached)
+
+    def _plan(self) -> list[Point]:
         from chargedem.run import resolve
 
         by_hash: dict[str, Point] = {}
