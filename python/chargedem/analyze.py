@@ -124,6 +124,7 @@ class PointStats:
     E_rel_t: np.ndarray = field(repr=False)
     hist_strong: np.ndarray = field(repr=False)  # mean per sample per slice over seeds and window
     hist_weak: np.ndarray = field(repr=False)
+    average_from: float = 0.0  # start of the averaging window [s]
 
     @property
     def n(self) -> int:
@@ -156,7 +157,8 @@ def aggregate(runs: list[RunValues]) -> list[PointStats]:
         n_w = sum(r.n_window for r in rs) or 1
         out.append(PointStats(key=dict(key), seeds=[r.seed for r in rs], hashes=[r.hash for r in rs], mean=mean, sd=sd, sem=sem,
                               t=rs[0].t[:n_t], dS_t=np.mean([r.dS_t[:n_t] for r in rs], axis=0), E_rel_t=np.mean([r.E_rel_t[:n_t] for r in rs], axis=0),
-                              hist_strong=np.sum([r.hist_strong for r in rs], axis=0) / n_w, hist_weak=np.sum([r.hist_weak for r in rs], axis=0) / n_w))
+                              hist_strong=np.sum([r.hist_strong for r in rs], axis=0) / n_w, hist_weak=np.sum([r.hist_weak for r in rs], axis=0) / n_w,
+                              average_from=max(r.average_from for r in rs)))
     out.sort(key=lambda p: tuple(str(v) if isinstance(v, str) else v for _, v in sorted(p.key.items())))
     return out
 

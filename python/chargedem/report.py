@@ -151,7 +151,7 @@ def claims_3d(a) -> list[Claim]:
         r2 = m["r_squared"]
         verdict = "supported" if r2 >= 0.9 else ("inconclusive" if r2 >= 0.7 else "not supported")
         out.append(Claim("Scaled by linear functions of φ, the curves collapse onto S ~ v/(a v² + b v + c) (paper: R² = 0.98)", "Fig. 5c", verdict,
-                         f"R² = {r2:.3f} over {m['n_points']} points, scales from the {c.get('scales_from')} lines"))
+                         f"R² = {r2:.3f} over {m['n_points']} points, scales from {'our' if c.get('scales_from') == 'ours' else 'the paper’s'} lines"))
     else:
         out.append(Claim("The scaled curves collapse onto S ~ v/(a v² + b v + c)", "Fig. 5c", "inconclusive", m.get("reason", c.get("reason", "not computed"))))
 

@@ -112,8 +112,8 @@ def _fig3a(curves, phi_ref, path, dpi):
     cmap = _cmap(len(ps))
     for i, p in enumerate(ps):
         ax.plot(p.t, p.dS_t, color=cmap[i], lw=1, label=f"v_s = {p.key['v_s']:g}")
-        w = p.t >= (p.t[-1] if p.t.size else 0) * 0  # full range line at S_∞
-        ax.hlines(p.mean["dS_inf"], p.t[w][0] if p.t.size else 0, p.t[-1] if p.t.size else 1, color="k", lw=0.8)
+        if p.t.size:  # S_∞ over its averaging window, as the paper's black lines
+            ax.hlines(p.mean["dS_inf"], max(p.average_from, p.t[0]), p.t[-1], color="k", lw=0.8)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(r"$\Delta S$")
     ax.set_title(f"φ = {phi_ref:g}", fontsize=10)
@@ -235,7 +235,8 @@ def _fig5c(fits, path, dpi):
     ab_s, ab_v = c["alpha_beta_s"], c["alpha_beta_v"]
     ax.set_xlabel(rf"$v_s / ({ab_v[0]:.3g}\phi + {ab_v[1]:.3g})$")
     ax.set_ylabel(rf"$\Delta S_\infty / ({ab_s[0]:.3g}\phi + {ab_s[1]:.3g})$")
-    ax.set_title(f"scales from the {c['scales_from']} linear fits (paper: R² = 0.98)", fontsize=9)
+    src = "our linear fits" if c["scales_from"] == "ours" else "the paper's lines"
+    ax.set_title(f"scales from {src} (paper: R² = 0.98)", fontsize=9)
     ax.legend(fontsize=7)
     _save(fig, path, dpi)
 
