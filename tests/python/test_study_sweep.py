@@ -276,3 +276,32 @@ def test_reproduce_no_run_reports_what_is_there(tmp_path):
     path = reproduce("quick", tmp_path / "empty", no_run=True, log=lambda m: None)
     text = path.read_text()
     assert "not swept yet" in text and "25381/630" in text
+
+
+def test_worker_killed_mid_run_is_rescheduled_and_resumed(tmp_path, client):
+    """SIGKILL the worker that owns a run: Dask reschedules the task, which takes over the stale lock and resumes."""
+    import signal
+    import threading
+
+    from chargedem.sweep import lock_owner, sweep
+
+    study = Study.from_toml_string(TINY.split("[[grid]]")[0] + '[[grid]]\nname = "one"\nv_s = [10]\nseeds = [11]\n', source="one.toml")
+    d = tmp_path / "one"
+    out = {}
+    th = threading.Thread(target=lambda: out.setdefault("res", sweep(study, d, client=client)))
+    th.start()
+    (p,) = study.points()
+    rd = d / "runs" / p.hash
+    deadline = time.monotonic() + 120
+    killed = None
+    while time.monotonic() < deadline and killed is None:
+        info = lock_owner(rd) if rd.exists() else None
+        if info is not None and (rd / "checkpoint.h5").exists():
+            os.kill(info["pid"], signal.SIGKILL)
+            killed = info["pid"]
+        time.sleep(0.05)
+    th.join(timeout=240)
+    assert killed is not None and not th.is_alive()
+    (r,) = out["res"].results
+    assert r["status"] == "resumed" and r["pid"] != killed
+    assert (rd / "summary.json").exists() and not (rd / "lock").exists()
