@@ -89,7 +89,8 @@ def claims_3d(a) -> list[Claim]:
         centre = st[mid].sum() / max(wk[mid].sum(), 1e-300)
         verdict = "supported" if outer > 1.05 * centre and outer > 1.0 else ("not supported" if outer < 0.95 * centre else "inconclusive")
         out.append(Claim("Strongly charged grains gather at the walls, weakly charged ones in the centre", f"Fig. 2b (φ = {phi_ref:g}, v_s = {v:g})",
-                         verdict, f"strong/weak = {outer:.3f} in the two outer slices, {centre:.3f} in the central two ({p.n} seed(s))"))
+                         verdict, f"strong/weak = {outer:.3f} in the two outer slices, {centre:.3f} in the central two ({p.n} seed(s); "
+                         "a 5 % margin, no error estimate)"))
     else:
         out.append(Claim("Strongly charged grains gather at the walls", "Fig. 2b", "inconclusive", "no finished point"))
 
