@@ -285,6 +285,25 @@ def _status(a) -> str:
     return out
 
 
+def _run_figures(a) -> list[tuple[Path, str]]:
+    """The single-run figures (paper Figs. 2a and 4b) of the reference point's first seed, where drawn."""
+    from chargedem.analyze import by_phi, main_family, nearest
+
+    phi = a.fits.get("reference_phi")
+    if phi is None:
+        return []
+    ps = by_phi(main_family(a.points))[phi]
+    v = nearest([p.key["v_s"] for p in ps], a.options.reference_v_s)
+    p = next(p for p in ps if p.key["v_s"] == v)
+    run = a.study_dir / "runs" / p.hashes[0] / "figures"
+    out = []
+    for fname, caption in (("snapshot.png", "Fig. 2a: snapshot at the end of the run (strong red, weak faint blue)"),
+                           ("s_and_energy.png", "Fig. 4b: ΔS(t) and E_MI/E_ini(t)")):
+        if (run / fname).is_file():
+            out.append((run / fname, f"{caption}; φ = {phi:g}, v_s = {v:g}, seed {p.seeds[0]}"))
+    return out
+
+
 def render(parts: list[Part], title: str, scale: str, chain_figure: Optional[Path] = None) -> str:
     """The HTML text of the report."""
     from chargedem import __version__
@@ -328,6 +347,8 @@ def render(parts: list[Part], title: str, scale: str, chain_figure: Optional[Pat
         for name, caption in FIGURES.items():
             if name in a.figures and (figdir / a.figures[name]).is_file():
                 h.append(f"<figure><img alt=\"{_esc(name)}\" src=\"{_img(figdir / a.figures[name])}\"><figcaption>{_esc(caption)}</figcaption></figure>")
+        for name, caption in _run_figures(a):
+            h.append(f"<figure><img alt=\"{_esc(name.name)}\" src=\"{_img(name)}\"><figcaption>{_esc(caption)}</figcaption></figure>")
         if a.skipped_figures:
             h.append("<p class=\"note\">Not drawn: " + "; ".join(f"{_esc(k)} ({_esc(v)})" for k, v in a.skipped_figures.items()) + "</p>")
         h.append("<h3>Points</h3>" + _points_table(a))
