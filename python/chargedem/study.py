@@ -22,7 +22,7 @@ A study file is TOML::
     charge_ratio = [2.0]                 # strong:weak; charges.strong = ratio × charges.weak
     seeds = 3                            # a count (seeds seed_start, seed_start+1, ...) or a list
     seed_start = 0
-    dimension = [3]                      # validated against what this chargedem supports (3 today)
+    dimension = [3]                      # 3, or 2 (use base_preset = "paper-2d" for the 2D bed's box and walls)
     boundary = ["walls"]                 # "walls" today; "lees-edwards" once the control exists
     vary = { "protocol.production_time" = [60.0, 120.0] }   # any other key as an axis
     set = { "electrostatics.accuracy" = 1e-3 }               # fixed overrides of this grid only
@@ -64,9 +64,8 @@ class StudyError(ConfigError):
 
 # -- what the installed chargedem supports ------------------------------------------------------------
 def supported_dimensions() -> tuple[int, ...]:
-    """3, plus 2 once :class:`Config` has ``domain.dimension``."""
-    dom = Config.model_fields["domain"].annotation
-    return (2, 3) if "dimension" in dom.model_fields else (3,)
+    """The values :class:`Config` accepts for ``dimension``."""
+    return (2, 3) if "dimension" in Config.model_fields else (3,)
 
 
 def supported_boundaries() -> tuple[str, ...]:
@@ -117,7 +116,7 @@ class Grid(_Section):
     charge_ratio: Optional[list[float]] = Field(None, description="strong:weak ratios; charges.strong = ratio × charges.weak [1]")
     seeds: Union[int, list[int]] = Field(1, description="number of seeds, or the seeds themselves")
     seed_start: int = Field(0, ge=0, description="first seed when seeds is a count")
-    dimension: Optional[list[int]] = Field(None, description="spatial dimension of the bed (3; 2 once it exists)")
+    dimension: Optional[list[int]] = Field(None, description="spatial dimension of the bed (3, or 2 with a 2D base such as the paper-2d preset)")
     boundary: Optional[list[Literal["walls", "lees-edwards"]]] = Field(None, description="walls (paper) or lees-edwards (control, once it exists)")
     vary: dict[str, list[Any]] = Field(default_factory=dict, description="further axes: dotted config key -> values")
     set: dict[str, Any] = Field(default_factory=dict, description="fixed overrides of this grid: dotted config key -> value")
@@ -308,7 +307,7 @@ class Study:
         if "v_s" in coords:
             updates["shear.v_s"] = coords["v_s"]
         if coords.get("dimension", 3) != 3:
-            updates["domain.dimension"] = coords["dimension"]
+            updates["dimension"] = coords["dimension"]
         if coords.get("boundary", "walls") != "walls":
             updates["domain.boundary"] = coords["boundary"]
         for k, v in coords.items():

@@ -19,9 +19,9 @@ def test_sweep_dry_run_lists_runs(tmp_path):
 
 
 def test_sweep_refuses_an_unsupported_study():
-    r = runner.invoke(app, ["sweep", "quick-2d", "--dry-run"])
+    r = runner.invoke(app, ["sweep", "quick-lees-edwards", "--dry-run"])
     assert r.exit_code == 2
-    assert "dimension = 2 is not supported by this chargedem" in r.output
+    assert "'lees-edwards' is not supported by this chargedem" in r.output
 
 
 def test_sweep_unknown_study():

@@ -84,7 +84,7 @@ def test_vary_and_set():
         ('[[grid]]\nname = "g"\nphi = [0.7]\n', "preparation.phi"),
         ('[[grid]]\nname = "g"\nset = { "particles.nn" = 3 }\n', "unknown key 'particles.nn'"),
         ('[base]\n"shear.v_s" = 0\n[[grid]]\nname = "g"\n', "v_s = 0 is not allowed"),
-        ('[[grid]]\nname = "g"\ndimension = [2]\n', "dimension = 2 is not supported by this chargedem"),
+        ('[[grid]]\nname = "g"\ndimension = [4]\n', "dimension = 4 is not supported by this chargedem"),
         ('[[grid]]\nname = "g"\nboundary = ["lees-edwards"]\n', "'lees-edwards' is not supported by this chargedem"),
         ('[[grid]]\nname = "g"\nboundary = ["open"]\n', "grid.0.boundary.0"),
         ("", "grid is required"),
@@ -118,6 +118,9 @@ def test_bundled_studies():
     assert len(phase) == 6 * 8 * 20
     assert {p.config.protocol.production_time for p in pts} == {500.0}
     assert paper.spec.analysis.average_from == 300.0
-    for name in ("quick-2d", "paper-2d", "quick-lees-edwards", "paper-lees-edwards"):
+    for name in ("quick-2d", "paper-2d"):
+        pts = load_study(name).points()
+        assert pts and all(p.config.dimension == 2 and p.config.domain.wall_ny == 1 for p in pts)
+    for name in ("quick-lees-edwards", "paper-lees-edwards"):
         with pytest.raises(StudyError, match="not supported by this chargedem"):
             load_study(name)
