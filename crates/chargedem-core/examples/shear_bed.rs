@@ -25,7 +25,16 @@ fn main() {
     let t0 = std::time::Instant::now();
     measured(&mut sys, steps);
     let el = t0.elapsed().as_secs_f64();
-    println!("{:.0} steps/s; pairs {} contacts {} builds {}; {:?}", steps as f64 / el, sys.neighbor_list().len(), sys.contact_count(), sys.neighbor_list().builds, sys.timers);
+    let l = sys.neighbor_list();
+    println!("{:.0} steps/s; pairs {} near {} contacts {} builds {} near builds {}; {:?}", steps as f64 / el, l.len(), l.near().len(), sys.contact_count(), l.builds, l.near_builds, sys.timers);
+    // Bit-level fingerprint of the final state (FNV-1a over positions, velocities, spins).
+    let mut h: u64 = 0xcbf29ce484222325;
+    for v in sys.state.position.iter().chain(&sys.state.velocity).chain(&sys.state.omega).chain(&sys.state.force) {
+        for x in v {
+            h = (h ^ x.to_bits()).wrapping_mul(0x100000001b3);
+        }
+    }
+    println!("state fingerprint {h:016x}");
     if let Some(c) = sys.coulomb() {
         let ev = c.state().evaluations - ev0;
         println!("coulomb: {:?} lz {:.3e}", c.state().params, c.state().lz);

@@ -114,6 +114,7 @@ impl System {
         }
         sys.list.build(&sys.state.position, &sys.state.radius, &sys.state.kind, &sys.domain)?;
         sys.history.carry_over(&sys.list, &sys.state.id);
+        sys.list.build_near(&sys.state.position, &sys.state.radius, &sys.history.delta_max);
         sys.compute_forces()?;
         Ok(sys)
     }
@@ -136,6 +137,7 @@ impl System {
         sys.step_count = snapshot.step;
         sys.list.build(&snapshot.reference, &sys.state.radius, &sys.state.kind, &sys.domain)?;
         sys.history.restore(&sys.list, &sys.state.id, &snapshot.contacts);
+        sys.list.build_near(&sys.state.position, &sys.state.radius, &sys.history.delta_max);
         if let Some(c) = snapshot.coulomb {
             sys.coulomb = Some(CoulombTerm::restore(c, &sys.state, &sys.domain)?);
         }
@@ -224,18 +226,30 @@ impl System {
     /// the state is then that of the failing step.
     pub fn step(&mut self, n: u64) -> Result<()> {
         let dt = self.params.dt;
-        for _ in 0..n {
+        let half = 0.5 * dt;
+        // The closing half kick of one step and the opening one of the next run in the same
+        // pass as the drift (bit-identical to separate passes, see integrate::kick_drift_check).
+        for s in 0..n {
             let t0 = Instant::now();
-            integrate::kick(&mut self.state, 0.5 * dt);
-            integrate::drift(&mut self.state, &mut self.domain, dt);
+            let (list_ref, near_ref) = (&self.list.reference, self.list.near_reference());
+            let (l2, n2) = (self.list.limit2(), self.list.near_limit2());
+            let stale = if s == 0 {
+                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2)
+            } else {
+                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2)
+            };
             let t1 = Instant::now();
-            if self.list.needs_rebuild(&self.state.position) {
+            if stale.list {
                 self.rebuild()?;
+            } else if stale.near {
+                self.list.build_near(&self.state.position, &self.state.radius, &self.history.delta_max);
             }
             let t2 = Instant::now();
             self.compute_forces()?;
             let t3 = Instant::now();
-            integrate::kick(&mut self.state, 0.5 * dt);
+            if s + 1 == n {
+                integrate::kick(&mut self.state, half);
+            }
             self.step_count += 1;
             self.time = self.step_count as f64 * dt;
             let t4 = Instant::now();
@@ -254,6 +268,7 @@ impl System {
         }
         self.list.build(&self.state.position, &self.state.radius, &self.state.kind, &self.domain)?;
         self.history.carry_over(&self.list, &self.state.id);
+        self.list.build_near(&self.state.position, &self.state.radius, &self.history.delta_max);
         Ok(())
     }
 

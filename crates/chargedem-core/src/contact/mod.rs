@@ -138,34 +138,44 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 }
 
 /// Indices of the listed pairs that overlap, in pair order, into `out`; clears the state of
-/// pairs that have separated. Written without data-dependent branches in the common case, since
-/// only about one listed pair in five touches and a mispredicted branch costs more than the test.
+/// pairs that have separated. Only the near pairs of the list are tested (the others cannot
+/// touch while the near list is valid, see [`VerletList::build_near`]). Written without
+/// data-dependent branches in the common case, since only about one near pair in 1.5 touches
+/// and a mispredicted branch costs more than the test.
 pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut ContactHistory, out: &mut Vec<u32>) {
+    let near = list.near();
     let n = list.len();
     out.clear();
-    out.resize(n, 0);
+    out.reserve(near.len());
+    let dst = out.as_mut_ptr();
     let mut count = 0usize;
     let pos = &state.position[..];
     let rad = &state.radius[..];
     let (first, second, shift) = (&list.first()[..n], &list.second()[..n], &list.shift()[..n]);
     let (delta_max, xi) = (&mut history.delta_max[..n], &mut history.xi[..n]);
     assert!(pos.len() == rad.len() && list.max_index() <= pos.len(), "neighbor list does not match the particle arrays");
-    for k in 0..n {
-        let (i, j) = (first[k] as usize, second[k] as usize);
-        // SAFETY: every index in the list is below max_index() <= pos.len() == rad.len() (asserted above).
+    assert!(near.last().map_or(true, |&k| (k as usize) < n), "near list does not match the pairs");
+    for &k in near {
+        let k = k as usize;
+        // SAFETY: k < n (near is increasing, its last entry is asserted above); every particle
+        // index in the list is below max_index() <= pos.len() == rad.len() (asserted above).
+        let (i, j, s) = unsafe { (*first.get_unchecked(k) as usize, *second.get_unchecked(k) as usize, *shift.get_unchecked(k)) };
         let (pi, pj, ri, rj) = unsafe { (*pos.get_unchecked(i), *pos.get_unchecked(j), *rad.get_unchecked(i), *rad.get_unchecked(j)) };
-        let s = shift[k];
         let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
         let reach = ri + rj;
         let touching = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach;
-        out[count] = k as u32;
+        // SAFETY: count <= number of near pairs seen so far <= capacity.
+        unsafe { *dst.add(count) = k as u32 };
         count += touching as usize;
-        if !touching && delta_max[k] != 0.0 {
-            delta_max[k] = 0.0;
+        // SAFETY: k < n as above.
+        let dm = unsafe { delta_max.get_unchecked_mut(k) };
+        if !touching && *dm != 0.0 {
+            *dm = 0.0;
             xi[k] = [0.0; 3];
         }
     }
-    out.truncate(count);
+    // SAFETY: the first `count` slots were written above.
+    unsafe { out.set_len(count) };
 }
 
 /// Evaluate pair `k` of `list`. Returns `None` (and clears the pair's state) when not touching.
