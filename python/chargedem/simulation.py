@@ -456,7 +456,9 @@ class Simulation:
                     for key, value in c.attrs.items():
                         coulomb[key] = value.decode() if isinstance(value, bytes) else value
                     coulomb["method"] = str(coulomb["method"])
-                    coulomb["threshold"] = None if np.isnan(coulomb["threshold"]) else float(coulomb["threshold"])
+                    for key in ("threshold", "threshold_z", "mean_field_width"):
+                        if key in coulomb:
+                            coulomb[key] = None if np.isnan(coulomb[key]) else float(coulomb[key])
                     for key in ("order", "evaluations", "steps"):
                         coulomb[key] = int(coulomb[key])
                     for key in ("alpha", "r_cut", "lz", "energy"):

@@ -334,7 +334,7 @@ impl System {
     /// Electrostatics not enabled, or the solver failed.
     pub fn coulomb_staleness(&mut self) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
         match &mut self.coulomb {
-            Some(c) => Ok((c.fresh_forces(&self.state)?, c.state().forces.clone())),
+            Some(c) => Ok((c.fresh_forces(&self.state)?, c.applied_forces())),
             None => Err(Error::Setup("electrostatics is not enabled".into())),
         }
     }
@@ -359,7 +359,7 @@ impl System {
         self.body_forces();
         let t2 = Instant::now();
         if let Some(c) = &mut self.coulomb {
-            c.update(&self.state)?;
+            c.update(&self.state, self.list.first(), self.list.second())?;
             c.add_forces(&mut self.state.force);
         }
         let t3 = Instant::now();

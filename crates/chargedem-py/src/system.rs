@@ -133,11 +133,18 @@ impl PySystem {
                     a.as_array().shape()[0]
                 };
                 let threshold = get_opt_f64(&c, "threshold")?;
+                // Relative policy: also the z limit and the mean-field width (NaN or absent: none).
+                let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
+                let relative = (finite(get_opt_f64(&c, "threshold_z")?), finite(get_opt_f64(&c, "mean_field_width")?));
                 Some(CoulombState {
                     method,
                     params: P3mParams { alpha: get_f64(&c, "alpha")?, r_cut: get_f64(&c, "r_cut")?, mesh: [mesh[0] as usize, mesh[1] as usize, mesh[2] as usize], order: c.get_item("order")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'order'"))?.extract()? },
                     lz: get_f64(&c, "lz")?,
-                    policy: match threshold { None => UpdatePolicy::EveryStep, Some(t) => UpdatePolicy::Displacement(t) },
+                    policy: match (threshold, relative) {
+                        (None, _) => UpdatePolicy::EveryStep,
+                        (Some(pair), (Some(z), Some(width))) => UpdatePolicy::Relative { pair, z, width },
+                        (Some(t), _) => UpdatePolicy::Displacement(t),
+                    },
                     forces: get_rows(&c, "forces", forces)?,
                     reference: get_rows(&c, "reference", forces)?,
                     energy: get_f64(&c, "energy")?,
@@ -175,7 +182,14 @@ impl PySystem {
             cd.set_item("mesh", vec_to_py(py, c.params.mesh.iter().map(|&m| m as i64).collect::<Vec<i64>>()))?;
             cd.set_item("order", c.params.order)?;
             cd.set_item("lz", c.lz)?;
-            cd.set_item("threshold", match c.policy { UpdatePolicy::Displacement(t) => Some(t), _ => None })?;
+            let (threshold, threshold_z, width) = match c.policy {
+                UpdatePolicy::Displacement(t) => (Some(t), None, None),
+                UpdatePolicy::Relative { pair, z, width } => (Some(pair), Some(z), Some(width)),
+                _ => (None, None, None),
+            };
+            cd.set_item("threshold", threshold)?;
+            cd.set_item("threshold_z", threshold_z)?;
+            cd.set_item("mean_field_width", width)?;
             cd.set_item("forces", rows_to_py(py, &c.forces)?)?;
             cd.set_item("reference", rows_to_py(py, &c.reference)?)?;
             cd.set_item("energy", c.energy)?;
@@ -239,7 +253,14 @@ impl PySystem {
         d.set_item("energy", st.energy)?;
         d.set_item("n_charged", c.charged().len())?;
         d.set_item("update", match st.policy { UpdatePolicy::EveryStep => "every-step", _ => "adaptive" })?;
+        if let UpdatePolicy::Relative { pair, z, width } = st.policy {
+            d.set_item("criterion", "relative")?;
+            d.set_item("threshold", pair)?;
+            d.set_item("threshold_z", z)?;
+            d.set_item("mean_field_width", width)?;
+        }
         if let UpdatePolicy::Displacement(t) = st.policy {
+            d.set_item("criterion", "displacement")?;
             d.set_item("threshold", t)?;
         }
         if let Some(r) = c.report() {

@@ -19,8 +19,9 @@ use std::io::{Read, Write};
 /// Mean radius [m].
 pub const RBAR: f64 = 5e-4;
 
-fn prepare() -> System {
-    let p = BedParams { n_free: 1000, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: 20.0 * RBAR, ly: 20.0 * RBAR, wall_nx: 10, wall_ny: 10, phi_insert: 0.25 };
+fn prepare(n_free: usize, cells: usize) -> System {
+    let l = 2.0 * cells as f64 * RBAR;
+    let p = BedParams { n_free, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: l, ly: l, wall_nx: cells, wall_ny: cells, phi_insert: 0.25 };
     let (state, domain) = build_walled_bed(&p, 1).expect("bed");
     let radii: Vec<f64> = (0..state.len()).filter(|&i| state.kind[i] == Kind::Free).map(|i| state.radius[i]).collect();
     let target = height_for_phi(&radii, p.lx * p.ly, 0.55);
@@ -140,17 +141,30 @@ fn decode(b: &[u8]) -> Snapshot {
     Snapshot { state: st, domain, time, step, reference, contacts, coulomb: None }
 }
 
-/// The prepared, sheared bed (mechanics only), from the cache file if present.
+/// The prepared, sheared reference bed (mechanics only), from the cache file if present.
 pub fn reference_bed() -> System {
+    bed(1000, 10)
+}
+
+/// The small thin bed of the Python staleness test: N = 300, L = 14 R̄ (7 × 7 wall grains),
+/// φ = 0.55 (H ≈ 12 R̄).
+pub fn small_bed() -> System {
+    bed(300, 7)
+}
+
+/// A prepared, sheared bed of `n_free` grains in a box of `cells` × `cells` wall grains
+/// (L = 2 cells R̄), from the cache file if present.
+pub fn bed(n_free: usize, cells: usize) -> System {
     let dir = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| concat!(env!("CARGO_MANIFEST_DIR"), "/../../target").to_string());
-    let path = std::path::Path::new(&dir).join("reference_bed_v1.bin");
+    let name = if (n_free, cells) == (1000, 10) { "reference_bed_v1.bin".to_string() } else { format!("bed_{n_free}_{cells}_v1.bin") };
+    let path = std::path::Path::new(&dir).join(name);
     let params = CaseParams::paper().system_params(1);
     if let Ok(mut f) = std::fs::File::open(&path) {
         let mut b = Vec::new();
         f.read_to_end(&mut b).unwrap();
         return System::restore(decode(&b), params).expect("restore");
     }
-    let sys = prepare();
+    let sys = prepare(n_free, cells);
     let snap = sys.snapshot();
     if let Ok(mut f) = std::fs::File::create(&path) {
         f.write_all(&encode(&snap)).unwrap();
@@ -170,7 +184,11 @@ pub fn charge(sys: &mut System) {
 
 /// The reference bed with charges and the tuned P3M term (1e-4 relative) under `policy`.
 pub fn charged_bed(policy: UpdatePolicy) -> System {
-    let mut sys = reference_bed();
+    charged(reference_bed(), policy)
+}
+
+/// `sys` with charges and the tuned P3M term (1e-4 relative) under `policy`.
+pub fn charged(mut sys: System, policy: UpdatePolicy) -> System {
     charge(&mut sys);
     sys.enable_coulomb(Method::P3m, Accuracy::Relative(1e-4), policy).expect("coulomb");
     sys

@@ -1,0 +1,81 @@
+//! Staleness of the cached Coulomb forces under an update policy, and steps per evaluation.
+//! `cargo run --release --example staleness -- [ref|small] [auto|old|every|rel C_PAIR C_Z]`
+//!
+//! After a 200-step warm-up the bed is stepped 40 times by a random 1–40 steps (fixed seed);
+//! after each, staleness = rms|F_cached − F_fresh| / rms|F_fresh| over the charges.
+//! `old` is the previous Auto rule (largest absolute displacement ½ ΔF d/F_near); `rel`
+//! scales the pair and z limits of the current Auto rule by C_PAIR/AUTO_PAIR and C_Z/AUTO_Z.
+
+mod common;
+
+use chargedem_core::electrostatics::term::{auto_policy, UpdatePolicy, AUTO_PAIR, AUTO_WIDTH, AUTO_Z};
+use rand::{Rng, SeedableRng};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let bed = args.get(1).map(String::as_str).unwrap_or("ref");
+    let mode = args.get(2).map(String::as_str).unwrap_or("auto");
+    let base = if bed == "small" { common::bed::small_bed() } else { common::bed::reference_bed() };
+    let sys = common::bed::charged(base, UpdatePolicy::EveryStep);
+    let c = sys.coulomb().unwrap();
+    let target = c.report().unwrap().target_newton;
+    let (charged, st) = (c.charged().to_vec(), c.state().clone());
+    let pos: Vec<[f64; 3]> = charged.iter().map(|&i| sys.state.position[i as usize]).collect();
+    let q: Vec<f64> = charged.iter().map(|&i| sys.state.charge[i as usize]).collect();
+    let auto = auto_policy(target, &pos, &q, &sys.domain);
+    let policy = match mode {
+        "every" => UpdatePolicy::EveryStep,
+        "auto" => auto,
+        "old" => {
+            let n = q.len() as f64;
+            let h = pos.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max) - pos.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+            let d = (sys.domain.lx * sys.domain.ly * h / n).cbrt();
+            let f_near = chargedem_core::units::K_E * q.iter().map(|x| x * x).sum::<f64>() / n / (d * d);
+            UpdatePolicy::Displacement(0.5 * target * d / f_near)
+        }
+        _ => {
+            let (cp, cz): (f64, f64) = (args[3].parse().unwrap(), args[4].parse().unwrap());
+            let cw: f64 = args.get(5).map_or(AUTO_WIDTH, |a| a.parse().unwrap());
+            match auto {
+                UpdatePolicy::Relative { pair, z, width } => UpdatePolicy::Relative { pair: pair * cp / AUTO_PAIR, z: z * cz / AUTO_Z, width: width * cw / AUTO_WIDTH },
+                _ => unreachable!(),
+            }
+        }
+    };
+    // Same tuned solver, new policy: restore from the term's state with the policy swapped.
+    let mut snap = sys.snapshot();
+    let mut cs = st;
+    cs.policy = policy;
+    snap.coulomb = Some(cs);
+    let mut sys = chargedem_core::System::restore(snap, sys.params().clone()).unwrap();
+    sys.step(200).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let (ev0, steps0) = { let s = sys.coulomb().unwrap().state(); (s.evaluations, s.steps) };
+    let mut worst: f64 = 0.0;
+    let mut sum = 0.0;
+    let t0 = std::time::Instant::now();
+    let mut stepped = 0;
+    let mut tstep = 0.0;
+    for _ in 0..40 {
+        let k = rng.gen_range(1..=40);
+        let ts = std::time::Instant::now();
+        sys.step(k).unwrap();
+        tstep += ts.elapsed().as_secs_f64();
+        stepped += k;
+        let (fresh, cached) = sys.coulomb_staleness().unwrap();
+        let num: f64 = fresh.iter().zip(&cached).map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>()).sum();
+        let den: f64 = fresh.iter().map(|a| a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sum();
+        let s = (num / den).sqrt();
+        worst = worst.max(s);
+        sum += s;
+    }
+    let _ = t0;
+    let s = sys.coulomb().unwrap().state();
+    let ev = s.evaluations - ev0 - 40; // minus the 40 staleness probes? (fresh_forces does not count)
+    let _ = ev;
+    let evals = s.evaluations - ev0;
+    println!(
+        "{bed} {mode}: policy {:?}\n  worst staleness {:.2e}, mean {:.2e} (target 1e-4, half 5e-5); {} evaluations in {} steps = {:.1} steps/evaluation; {:.0} steps/s",
+        s.policy, worst, sum / 40.0, evals, s.steps - steps0, (s.steps - steps0) as f64 / evals.max(1) as f64, stepped as f64 / tstep
+    );
+}
