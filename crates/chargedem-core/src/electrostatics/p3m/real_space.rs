@@ -164,13 +164,14 @@ pub struct RealSpace {
     fill: Vec<usize>,
     cand_j: Vec<usize>,
     cand_d: Vec<[f64; 4]>,
+    segs: Vec<(usize, usize, [f64; 3])>,
 }
 
 impl RealSpace {
     /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` [m].
     pub fn new(alpha: f64, r_cut: f64) -> RealSpace {
         let table = ScreenTable::new(alpha * alpha * r_cut * r_cut);
-        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new() }
+        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new() }
     }
 
     /// Cells per axis and stencil reach for extent `w` (perpendicular width for periodic
@@ -235,59 +236,19 @@ impl RealSpace {
         let fs = &mut self.fs;
         let start = &self.start;
         let mut energy = 0.0;
-        // All pairs between particle i (sorted index) and the contiguous range js, the
-        // latter displaced by the lattice vector `sh`.
         let cj = &mut self.cand_j;
         let cd = &mut self.cand_d;
         cj.resize(n, 0);
         cd.resize(n, [0.0; 4]);
-        // All pairs between particle i (sorted index) and the contiguous range js, the
-        // latter displaced by the lattice vector `sh`. Two passes: a branch-free
-        // compaction of the pairs within r_c, then the kernel on the compacted list.
-        let mut range = |i: usize, js: std::ops::Range<usize>, sh: [f64; 3], fs: &mut [[f64; 3]]| {
-            let xi = xs[i];
-            let (x0, y0, z0) = (xi[0] - sh[0], xi[1] - sh[1], xi[2] - sh[2]);
-            let mut m = 0;
-            for j in js {
-                let xj = &xs[j];
-                let dx = x0 - xj[0];
-                let dy = y0 - xj[1];
-                let dz = z0 - xj[2];
-                let r2 = dx * dx + dy * dy + dz * dz;
-                cj[m] = j;
-                cd[m] = [dx, dy, dz, r2];
-                m += (r2 < rc2) as usize;
-            }
-            let mut fi = [0.0; 3];
-            let mut e = 0.0;
-            for k in 0..m {
-                let j = cj[k];
-                let [dx, dy, dz, r2] = cd[k];
-                let (e1, e2) = table.eval(a2 * r2);
-                let rinv = 1.0 / r2.sqrt();
-                let qq = xi[3] * xs[j][3];
-                e += qq * (rinv - a1 * e1);
-                let fr = qq * (rinv * rinv * rinv + a3 * e2);
-                let (fx, fy, fz) = (fr * dx, fr * dy, fr * dz);
-                fi[0] += fx;
-                fi[1] += fy;
-                fi[2] += fz;
-                let fj = &mut fs[j];
-                fj[0] -= fx;
-                fj[1] -= fy;
-                fj[2] -= fz;
-            }
-            let f = &mut fs[i];
-            f[0] += fi[0];
-            f[1] += fi[1];
-            f[2] += fi[2];
-            energy += e;
-        };
+        let segs = &mut self.segs;
         let [nx, ny, nz] = nc;
         let r = g.reach;
         // Half stencil by rows: rows (oz, oy) lexicographically positive take all ox in
         // [−r_x, r_x]; the row (0, 0) takes ox in [1, r_x]. Along x the cells of a row are
-        // contiguous in the sorted order, so a row is one or a few contiguous j ranges.
+        // contiguous in the sorted order, so a row is one or a few contiguous j ranges
+        // (segments, each with its lattice shift). For each particle i of a cell, the
+        // candidates of all its segments are compacted branch-free into one list of pairs
+        // within r_c, then the kernel runs once over that list (~30 pairs).
         for cz in 0..nz {
             for cy in 0..ny {
                 for cx in 0..nx {
@@ -296,9 +257,7 @@ impl RealSpace {
                     if s0 == s1 {
                         continue;
                     }
-                    for i in s0..s1 {
-                        range(i, (i + 1)..s1, [0.0; 3], fs);
-                    }
+                    segs.clear();
                     for oz in 0..=r[2] {
                         let vz = cz as i64 + oz;
                         let (tz, sz) = if g.periodic[2] {
@@ -333,19 +292,73 @@ impl RealSpace {
                                 let sx = v.div_euclid(nx as i64);
                                 let seg_end = v_hi.min((sx + 1) * nx as i64 - 1);
                                 let (t_lo, t_hi) = ((v - sx * nx as i64) as usize, (seg_end - sx * nx as i64) as usize);
-                                let js = start[row + t_lo]..start[row + t_hi + 1];
-                                if !js.is_empty() {
+                                let (j0, j1) = (start[row + t_lo], start[row + t_hi + 1]);
+                                if j0 < j1 {
                                     let mut sh = base;
                                     for k in 0..3 {
                                         sh[k] += sx as f64 * g.a[0][k];
                                     }
-                                    for i in s0..s1 {
-                                        range(i, js.clone(), sh, fs);
-                                    }
+                                    segs.push((j0, j1, sh));
                                 }
                                 v = seg_end + 1;
                             }
                         }
+                    }
+                    // Room for every candidate of a particle of this cell (several images of a
+                    // cell may be in range in small periodic boxes).
+                    let total = (s1 - s0) + segs.iter().map(|s| s.1 - s.0).sum::<usize>();
+                    if cj.len() < total {
+                        cj.resize(total, 0);
+                        cd.resize(total, [0.0; 4]);
+                    }
+                    for i in s0..s1 {
+                        let xi = xs[i];
+                        let mut m = 0;
+                        // SAFETY (all unchecked accesses below): j < n = xs.len() = fs.len();
+                        // m is at most the number of candidates seen before, < total <=
+                        // cj.len() = cd.len() when written.
+                        let mut compact = |js: std::ops::Range<usize>, sh: [f64; 3], m: &mut usize| {
+                            let (x0, y0, z0) = (xi[0] - sh[0], xi[1] - sh[1], xi[2] - sh[2]);
+                            for j in js {
+                                let xj = unsafe { xs.get_unchecked(j) };
+                                let dx = x0 - xj[0];
+                                let dy = y0 - xj[1];
+                                let dz = z0 - xj[2];
+                                let r2 = dx * dx + dy * dy + dz * dz;
+                                unsafe {
+                                    *cj.get_unchecked_mut(*m) = j;
+                                    *cd.get_unchecked_mut(*m) = [dx, dy, dz, r2];
+                                }
+                                *m += (r2 < rc2) as usize;
+                            }
+                        };
+                        compact((i + 1)..s1, [0.0; 3], &mut m);
+                        for &(j0, j1, sh) in segs.iter() {
+                            compact(j0..j1, sh, &mut m);
+                        }
+                        let mut fi = [0.0; 3];
+                        let mut e = 0.0;
+                        for k in 0..m {
+                            let (j, [dx, dy, dz, r2]) = unsafe { (*cj.get_unchecked(k), *cd.get_unchecked(k)) };
+                            let (e1, e2) = table.eval(a2 * r2);
+                            let rinv = 1.0 / r2.sqrt();
+                            let qq = xi[3] * unsafe { xs.get_unchecked(j)[3] };
+                            e += qq * (rinv - a1 * e1);
+                            let fr = qq * (rinv * rinv * rinv + a3 * e2);
+                            let (fx, fy, fz) = (fr * dx, fr * dy, fr * dz);
+                            fi[0] += fx;
+                            fi[1] += fy;
+                            fi[2] += fz;
+                            let fj = unsafe { fs.get_unchecked_mut(j) };
+                            fj[0] -= fx;
+                            fj[1] -= fy;
+                            fj[2] -= fz;
+                        }
+                        let f = &mut fs[i];
+                        f[0] += fi[0];
+                        f[1] += fi[1];
+                        f[2] += fi[2];
+                        energy += e;
                     }
                 }
             }
