@@ -30,9 +30,11 @@
 //! | previous Auto (max abs. displacement ½ΔF d/F_near) | 4.6 | 5.5e-5 | 2.1 | 7.3e-5 |
 //! | Relative, C_PAIR = 0.12 | 5.0 | 3.9e-5 | 2.0 | 2.8e-5 |
 //! | Relative, C_PAIR = 0.15 | 6.1 | 4.8e-5 | 2.5 | 5.3e-5 |
+//! | `Auto` (C_PAIR = 0.13, C_Z = 2, w = 2d) | 6.0 | 4.9e-5 | 2.0 | 2.8e-5 |
 //!
 //! `Auto` takes C_PAIR = 0.13, which keeps the worst staleness below half the target on both
-//! beds (the previous rule did not). The staleness grows by ~1e-5 of the rms force per step
+//! beds (the previous rule did not); the margin on the reference bed is thin (4.9e-5), 0.12
+//! gives 3.9e-5 at 5.0 steps per evaluation. The staleness grows by ~1e-5 of the rms force per step
 //! on the reference bed whatever the criterion: at 1e-4 the near field itself ages that fast
 //! (the relative displacement of neighbours is as large as the absolute one near the walls),
 //! so the gain from the criterion is modest; it is larger at lower accuracy.
