@@ -94,7 +94,7 @@ class ElectrostaticsConfig(_Section):
     """Coulomb forces between charged free grains (slab: periodic in x, y; open in z)."""
 
     enabled: bool = Field(True, description="compute Coulomb forces once charges are assigned")
-    method: Literal["p3m", "ewald2d"] = Field("p3m", description="p3m (fast, tuned) or ewald2d (exact reference, small N only)")
+    method: Literal["auto", "p3m", "ewald2d", "mmm1d"] = Field("auto", description="auto: p3m in 3D, mmm1d in 2D; p3m (slab, tuned) or ewald2d (exact slab reference, small N); mmm1d (periodic in x only, for 2D beds)")
     accuracy: float = Field(1e-4, gt=0, lt=1, description="target rms force error relative to the rms Coulomb force [1]")
     update: Literal["adaptive", "every-step"] = Field("adaptive", description="recompute every step, or when a charge moved more than the threshold")
     displacement_threshold: Optional[float] = Field(None, gt=0, description="adaptive update threshold [m]; none: chosen from the accuracy so that the staleness stays below half of it")
@@ -180,6 +180,23 @@ class Config(_Section):
     protocol: ProtocolConfig = Field(default_factory=ProtocolConfig)
     observables: ObservablesConfig = Field(default_factory=ObservablesConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
+
+    @property
+    def coulomb_method(self) -> str:
+        """The solver that ``electrostatics.method`` selects for this dimension."""
+        m = self.electrostatics.method
+        if m == "auto":
+            return "p3m" if self.dimension == 3 else "mmm1d"
+        return m
+
+    @model_validator(mode="after")
+    def _solver_fits_dimension(self) -> "Config":
+        m = self.electrostatics.method
+        if self.dimension == 3 and m == "mmm1d":
+            raise ValueError("electrostatics.method = 'mmm1d' is for 2D beds (periodic in x only); in 3D use 'p3m' or 'ewald2d'")
+        if self.dimension == 2 and m in ("p3m", "ewald2d"):
+            raise ValueError(f"electrostatics.method = '{m}' is a slab solver; a 2D bed (periodic in x only) needs 'mmm1d' (or 'auto')")
+        return self
 
     @model_validator(mode="after")
     def _packing_limit(self) -> "Config":

@@ -230,7 +230,7 @@ def electrostatic_energies(sim) -> dict[str, float]:
 
         _, e_2d = line_forces(wrapped, q[keep], lx, accuracy=es.accuracy)
     else:
-        _, e_2d = slab_forces(wrapped, q[keep], (lx, ly), accuracy=es.accuracy, method=es.method)
+        _, e_2d = slab_forces(wrapped, q[keep], (lx, ly), accuracy=es.accuracy, method=sim.config.coulomb_method)
     return {"E_MI": e_mi, "E_dir": e_dir, "E_2D": e_2d}
 
 

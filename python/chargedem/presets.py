@@ -122,9 +122,9 @@ def paper_2d() -> Config:
 
 
 PRESETS: dict[str, Callable[[], Config]] = {
-    "paper-2d": paper_2d,
     "paper-3d": paper_3d,
     "paper-3d-18pC": paper_3d_18pc,
+    "paper-2d": paper_2d,
     "smoke": smoke,
     "demo": demo,
 }

@@ -246,13 +246,11 @@ class Simulation:
             raise ValueError("wall grains are neutral: charges of wall grains must be 0")
         self._system.set_charges(q.tolist())
         es = self.config.electrostatics
-        if es.enabled and self.config.dimension == 2 and np.any(q != 0.0):
-            raise ConfigError("electrostatics.enabled = true is not available for dimension = 2 yet (the 1D-periodic solver is not wired in); set electrostatics.enabled = false")
         if not es.enabled or not np.any(q != 0.0):
             self._system.disable_coulomb()
             return None
         threshold = es.displacement_threshold if es.update == "adaptive" else None
-        return dict(self._system.enable_coulomb(es.method, es.accuracy, es.update, threshold))
+        return dict(self._system.enable_coulomb(self.config.coulomb_method, es.accuracy, es.update, threshold))
 
     def electrostatics_info(self) -> dict:
         """The Coulomb term in use: method, α [1/m], r_cut [m], mesh, order, L_z [m],

@@ -92,3 +92,52 @@ def test_planar_run_pipeline_writes_a_2d_trajectory(tmp_path):
         assert frame.configuration.box[2] == 0.0
         assert np.all(frame.particles.position[:, 2] == 0.0)
         assert frame.particles.N == 80 + 20
+
+
+@pytest.fixture(scope="module")
+def charged_planar(tmp_path_factory):
+    sim = Simulation(planar_config())
+    sim.prepare()
+    sim.start_shear(v_s=10)
+    sim.run_for(0.2)
+    rng = np.random.default_rng(8)
+    q = np.where(sim.free, np.where(rng.random(len(sim.ids)) < 0.5, 5e-14, 1e-13), 0.0)
+    info = sim.assign_charges(q)
+    path = tmp_path_factory.mktemp("planar") / "charged.h5"
+    sim.save_checkpoint(path)
+    return sim, path, info
+
+
+def test_planar_coulomb_term_uses_mmm1d_and_stays_in_plane(charged_planar):
+    sim, path, info = charged_planar
+    assert info["method"] == "mmm1d"
+    a = Simulation.load_checkpoint(path)
+    plane = a.positions[0, 1]
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(15):
+        a.step(int(rng.integers(1, 30)))
+        worst = max(worst, a.coulomb_staleness())
+    assert np.all(a.positions[:, 1] == plane) and np.all(a.forces[:, 1] == 0.0)
+    assert worst < a.config.electrostatics.accuracy
+    e = a.electrostatic_energies()
+    assert np.isfinite(e["E_2D"]) and e["E_MI"] > 0
+
+
+def test_planar_charged_checkpoint_continues_bit_for_bit(charged_planar, tmp_path):
+    _, path, _ = charged_planar
+    a = Simulation.load_checkpoint(path)
+    a.step(200)
+    mid = tmp_path / "mid.h5"
+    a.save_checkpoint(mid)
+    a.step(300)
+    b = Simulation.load_checkpoint(mid, threads=2)
+    b.step(300)
+    assert np.array_equal(a.positions, b.positions) and np.array_equal(a.forces, b.forces)
+
+
+def test_slab_solver_refused_for_a_planar_bed():
+    with pytest.raises(ConfigError, match="needs 'mmm1d'"):
+        planar_config(**{"electrostatics.method": "p3m"})
+    with pytest.raises(ConfigError, match="'mmm1d' is for 2D beds"):
+        Config().with_updates(**{"electrostatics.method": "mmm1d"})

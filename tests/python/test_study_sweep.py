@@ -257,14 +257,17 @@ def test_reproduce_runs_nothing_new_and_writes_the_report(swept, tmp_path, monke
     out = tmp_path / "repro"
     out.mkdir()
     (out / "quick-3d").symlink_to(d, target_is_directory=True)  # the tiny study stands in for quick-3d
-    studies = dict(bundled_studies(), **{"quick-3d": d / "study.toml"})
+    # The tiny study stands in for quick-3d; quick-2d is left out (a real 2D sweep is too long
+    # for the default run), so its part reports "no bundled study file".
+    studies = {k: v for k, v in bundled_studies().items() if k != "quick-2d"}
+    studies["quick-3d"] = d / "study.toml"
     monkeypatch.setattr(rp, "bundled_studies", lambda: studies)
     seen = []
     path = rp.reproduce("quick", out, retry_failed=False, on_result=lambda n, r, k, t: seen.append(r["status"]), log=lambda m: None)
     assert sorted(set(seen)) == ["failed-before", "skipped"]
     text = path.read_text()
     assert path == out / "report.html"
-    assert "not run: " in text and "dimension = 2 is not supported" in text and "lees-edwards" in text
+    assert "not run: " in text and "no bundled study file" in text and "lees-edwards" in text
     parser = _Refs()
     parser.feed(text)
     assert parser.refs and all(r.startswith("data:image/png;base64,") for r in parser.refs)

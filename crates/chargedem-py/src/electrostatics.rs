@@ -26,6 +26,9 @@ pub fn slab_forces<'py>(py: Python<'py>, positions: PyReadonlyArray2<'py, f64>, 
         return Err(PyValueError::new_err(format!("charges have length {}, positions {}", q.len(), pos.len())));
     }
     let m = parse_method(method)?;
+    if m == chargedem_core::electrostatics::term::Method::Mmm1d {
+        return Err(PyValueError::new_err("method = 'mmm1d' is not a slab solver: use line_forces for charges periodic in x only"));
+    }
     let mut f = vec![[0.0; 3]; pos.len()];
     let energy = py.allow_threads(|| -> Result<f64, String> {
         match m {
@@ -34,7 +37,7 @@ pub fn slab_forces<'py>(py: Python<'py>, positions: PyReadonlyArray2<'py, f64>, 
                 let mut solver = P3m::new(rep.params, rep.geometry)?;
                 solver.try_compute(&pos, &q, &mut f)
             }
-            chargedem_core::electrostatics::term::Method::Ewald2d => {
+            _ => {
                 let e = Ewald2d::with_tolerance(lx, ly, (1e-2 * accuracy).clamp(1e-14, 1e-3))?;
                 Ok(e.compute(&pos, &q, &mut f))
             }

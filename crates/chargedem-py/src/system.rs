@@ -4,6 +4,7 @@ use chargedem_core::builder::{build_walled_bed as core_build, BedParams};
 use chargedem_core::contact::WaltonBraun;
 use chargedem_core::observe;
 use chargedem_core::state::ParticleState;
+use chargedem_core::electrostatics::line::Mmm1dParams;
 use chargedem_core::electrostatics::p3m::P3mParams;
 use chargedem_core::electrostatics::term::{CoulombState, Method, UpdatePolicy};
 use chargedem_core::electrostatics::tune::Accuracy;
@@ -67,7 +68,8 @@ pub(crate) fn parse_method(m: &str) -> PyResult<Method> {
     match m {
         "p3m" => Ok(Method::P3m),
         "ewald2d" => Ok(Method::Ewald2d),
-        other => Err(PyValueError::new_err(format!("electrostatics method = '{other}' is not allowed: use 'p3m' or 'ewald2d'"))),
+        "mmm1d" => Ok(Method::Mmm1d),
+        other => Err(PyValueError::new_err(format!("electrostatics method = '{other}' is not allowed: use 'p3m', 'ewald2d' or 'mmm1d'"))),
     }
 }
 
@@ -75,6 +77,7 @@ fn method_name(m: Method) -> &'static str {
     match m {
         Method::P3m => "p3m",
         Method::Ewald2d => "ewald2d",
+        Method::Mmm1d => "mmm1d",
     }
 }
 
@@ -151,6 +154,15 @@ impl PySystem {
                     energy: get_f64(&c, "energy")?,
                     evaluations: c.get_item("evaluations")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'evaluations'"))?.extract()?,
                     steps: c.get_item("steps")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'steps'"))?.extract()?,
+                    line: match get_opt_f64(&c, "line_switch_radius")? {
+                        None => None,
+                        Some(switch_radius) => Some(Mmm1dParams {
+                            switch_radius,
+                            far_terms: get_f64(&c, "line_far_terms")? as usize,
+                            near_images: get_f64(&c, "line_near_images")? as usize,
+                            pair_tolerance: get_f64(&c, "line_pair_tolerance")?,
+                        }),
+                    },
                 })
             }
             _ => None,
@@ -196,6 +208,12 @@ impl PySystem {
             cd.set_item("energy", c.energy)?;
             cd.set_item("evaluations", c.evaluations)?;
             cd.set_item("steps", c.steps)?;
+            if let Some(l) = &c.line {
+                cd.set_item("line_switch_radius", l.switch_radius)?;
+                cd.set_item("line_far_terms", l.far_terms)?;
+                cd.set_item("line_near_images", l.near_images)?;
+                cd.set_item("line_pair_tolerance", l.pair_tolerance)?;
+            }
             d.set_item("coulomb", cd)?;
         }
         Ok(d)

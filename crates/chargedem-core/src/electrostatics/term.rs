@@ -46,6 +46,7 @@
 
 use super::direct;
 use super::ewald2d::Ewald2d;
+use super::line::{Mmm1d, Mmm1dParams};
 use super::p3m::assignment::{bspline_weights, MAX_ORDER};
 use super::p3m::{fft_friendly, Geometry, P3m, P3mParams};
 use super::tune::{tune, Accuracy, TuneReport};
@@ -60,6 +61,8 @@ pub enum Method {
     P3m,
     /// The exact 2D-periodic Ewald sum (reference; O(N²K), small systems only).
     Ewald2d,
+    /// MMM1D for charges periodic along x only (2D beds of disks in the x–z plane).
+    Mmm1d,
 }
 
 /// When the forces are recomputed.
@@ -110,11 +113,25 @@ pub struct CoulombState {
     pub evaluations: u64,
     /// Steps since the term was created.
     pub steps: u64,
+    /// MMM1D parameters (`Method::Mmm1d` only).
+    pub line: Option<Mmm1dParams>,
 }
 
 enum Solver {
     P3m(Box<P3m>),
     Ewald2d(Box<Ewald2d>),
+    Mmm1d(Box<Mmm1d>),
+}
+
+impl Solver {
+    /// Overwrite `forces` [N] and return the energy [J]; the P3M box never re-fits.
+    fn compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> Result<f64> {
+        match self {
+            Solver::P3m(p) => p.try_compute(pos, q, forces).map_err(Error::Unstable),
+            Solver::Ewald2d(e) => Ok(e.compute(pos, q, forces)),
+            Solver::Mmm1d(m) => Ok(m.compute(pos, q, forces)),
+        }
+    }
 }
 
 /// Coulomb forces between the charged particles (those with q ≠ 0 when the term was made).
@@ -170,6 +187,7 @@ impl CoulombTerm {
         }
         let pos: Vec<[f64; 3]> = charged.iter().map(|&i| particles.position[i as usize]).collect();
         let q: Vec<f64> = charged.iter().map(|&i| particles.charge[i as usize]).collect();
+        let mut line = None;
         let (solver, params, lz, report) = match method {
             Method::P3m => {
                 let rep = tune(accuracy, &pos, &q, &Geometry::slab(domain.lx, domain.ly)).map_err(Error::Setup)?;
@@ -187,7 +205,16 @@ impl CoulombTerm {
             }
             Method::Ewald2d => {
                 let e = Ewald2d::with_tolerance(domain.lx, domain.ly, EWALD_TOLERANCE).map_err(Error::Setup)?;
-                (Solver::Ewald2d(Box::new(e)), P3mParams { alpha: 0.0, r_cut: 0.0, mesh: [0; 3], order: 0 }, EWALD_TOLERANCE, None)
+                (Solver::Ewald2d(Box::new(e)), NO_P3M, EWALD_TOLERANCE, None)
+            }
+            Method::Mmm1d => {
+                let rel = match accuracy {
+                    Accuracy::Relative(r) => r,
+                    Accuracy::Absolute(_) => return Err(Error::Setup("MMM1D is tuned for a relative accuracy".into())),
+                };
+                let (m, _) = Mmm1d::tune(rel, &pos, &q, domain.lx).map_err(Error::Setup)?;
+                line = Some(m.params());
+                (Solver::Mmm1d(Box::new(m)), NO_P3M, 0.0, None)
             }
         };
         let n = charged.len();
@@ -197,7 +224,7 @@ impl CoulombTerm {
         };
         let mut term = CoulombTerm {
             solver,
-            state: CoulombState { method, params, lz, policy, forces: vec![[0.0; 3]; n], reference: pos.clone(), energy: 0.0, evaluations: 0, steps: 0 },
+            state: CoulombState { method, params, lz, policy, forces: vec![[0.0; 3]; n], reference: pos.clone(), energy: 0.0, evaluations: 0, steps: 0, line },
             charged,
             q,
             pos,
@@ -214,7 +241,8 @@ impl CoulombTerm {
         };
         term.evaluate(particles)?;
         if policy == UpdatePolicy::Auto {
-            term.state.policy = auto_policy(target(term.rms_force()), &term.pos, &term.q, domain);
+            let target = target(term.rms_force());
+            term.state.policy = if method == Method::Mmm1d { auto_line_policy(target, &term.pos, &term.q, domain) } else { auto_policy(target, &term.pos, &term.q, domain) };
             term.split_mean_field();
         }
         Ok(term)
@@ -241,6 +269,10 @@ impl CoulombTerm {
         let solver = match saved.method {
             Method::P3m => Solver::P3m(Box::new(build_p3m(saved.params, saved.lz, domain)?)),
             Method::Ewald2d => Solver::Ewald2d(Box::new(Ewald2d::with_tolerance(domain.lx, domain.ly, saved.lz).map_err(Error::Setup)?)),
+            Method::Mmm1d => {
+                let params = saved.line.ok_or_else(|| Error::Shape("saved MMM1D electrostatics lacks its parameters".into()))?;
+                Solver::Mmm1d(Box::new(Mmm1d::new(params, domain.lx).map_err(Error::Setup)?))
+            }
         };
         let q: Vec<f64> = charged.iter().map(|&i| particles.charge[i as usize]).collect();
         let n = charged.len();
@@ -274,11 +306,7 @@ impl CoulombTerm {
 
     fn evaluate(&mut self, particles: &ParticleState) -> Result<()> {
         self.gather(particles);
-        let e = match &mut self.solver {
-            Solver::P3m(p) => p.try_compute(&self.pos, &self.q, &mut self.state.forces).map_err(Error::Unstable)?,
-            Solver::Ewald2d(e) => e.compute(&self.pos, &self.q, &mut self.state.forces),
-        };
-        self.state.energy = e;
+        self.state.energy = self.solver.compute(&self.pos, &self.q, &mut self.state.forces)?;
         self.state.reference.copy_from_slice(&self.pos);
         self.state.evaluations += 1;
         self.split_mean_field();
@@ -464,10 +492,7 @@ impl CoulombTerm {
         self.gather(particles);
         let e_mi = direct::energy_minimum_image(&self.pos, &self.q, domain.lx, domain.ly);
         let e_dir = direct::energy_no_images(&self.pos, &self.q);
-        let e_2d = match &mut self.solver {
-            Solver::P3m(p) => p.try_compute(&self.pos, &self.q, &mut self.scratch).map_err(Error::Unstable)?,
-            Solver::Ewald2d(e) => e.compute(&self.pos, &self.q, &mut self.scratch),
-        };
+        let e_2d = self.solver.compute(&self.pos, &self.q, &mut self.scratch)?;
         Ok((e_mi, e_dir, e_2d))
     }
 
@@ -477,10 +502,7 @@ impl CoulombTerm {
     /// The solver failed.
     pub fn fresh_forces(&mut self, particles: &ParticleState) -> Result<Vec<[f64; 3]>> {
         self.gather(particles);
-        match &mut self.solver {
-            Solver::P3m(p) => p.try_compute(&self.pos, &self.q, &mut self.scratch).map_err(Error::Unstable)?,
-            Solver::Ewald2d(e) => e.compute(&self.pos, &self.q, &mut self.scratch),
-        };
+        self.solver.compute(&self.pos, &self.q, &mut self.scratch)?;
         Ok(self.scratch.clone())
     }
 
@@ -519,6 +541,19 @@ pub fn auto_policy(target: f64, pos: &[[f64; 3]], q: &[f64], domain: &Domain) ->
     let z = if qt > 0.0 { AUTO_Z * target * crate::units::EPSILON_0 * area * h / (q2.sqrt() * qt) } else { pair };
     UpdatePolicy::Relative { pair, z, width: AUTO_WIDTH * d }
 }
+
+/// `Auto` for a 2D bed (charges in the x–z plane, periodic in x): a `Displacement` limit
+/// δ = ½ ΔF d / F_near with the in-plane spacing d = (L_x H / N)^{1/2} and F_near = k_e⟨q²⟩/d²,
+/// the staleness estimate of the first calibration (the slab mean-field split does not apply).
+pub fn auto_line_policy(target: f64, pos: &[[f64; 3]], q: &[f64], domain: &Domain) -> UpdatePolicy {
+    let n = q.len().max(1) as f64;
+    let d = (domain.lx * z_span(pos).max(1e-300) / n).sqrt();
+    let q2 = q.iter().map(|x| x * x).sum::<f64>() / n;
+    let f_near = crate::units::K_E * q2 / (d * d);
+    UpdatePolicy::Displacement(0.5 * target * d / f_near)
+}
+
+const NO_P3M: P3mParams = P3mParams { alpha: 0.0, r_cut: 0.0, mesh: [0; 3], order: 0 };
 
 /// Calibration constant of the pair limit of [`auto_policy`].
 pub const AUTO_PAIR: f64 = 0.13;
