@@ -55,6 +55,8 @@ pub fn drift(state: &mut ParticleState, domain: &mut Domain, dt: f64) {
     for w in 0..2 {
         domain.wall_z[w] += dt * domain.wall_velocity[w][2];
     }
+    // Lees–Edwards: the image offset Δ grows by γ̇ L_z dt (wrapped only at a rebuild).
+    domain.advance_shear(dt);
 }
 
 /// Which lists the displacements since their reference positions invalidate (see
@@ -136,6 +138,8 @@ pub fn kick_drift_check<const KICKS: usize>(
     for w in 0..2 {
         domain.wall_z[w] += dt * domain.wall_velocity[w][2];
     }
+    // Lees–Edwards: the image offset Δ grows by γ̇ L_z dt (wrapped only at a rebuild).
+    domain.advance_shear(dt);
     stale.list |= far_list;
     stale.near |= far_near;
     stale

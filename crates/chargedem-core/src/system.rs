@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use crate::contact::{evaluate_pair, find_touching, ContactHistory, ContactModel, Friction, PairForce, TangentialLaw};
+use crate::contact::{evaluate_pair, evaluate_pair_sheared, find_touching, ContactHistory, ContactModel, Friction, PairForce, TangentialLaw};
 use crate::domain::Domain;
 use crate::electrostatics::term::{CoulombState, CoulombTerm, Method, UpdatePolicy};
 use crate::electrostatics::tune::Accuracy;
@@ -69,6 +69,9 @@ pub struct Snapshot {
     pub step: u64,
     /// Positions at the last neighbor-list build (n, 3) [m].
     pub reference: Vec<[f64; 3]>,
+    /// Lees–Edwards offset Δ [m] at the last neighbor-list build (0 without Lees–Edwards); the
+    /// current Δ and γ̇ are in `domain.lees_edwards`.
+    pub reference_offset: f64,
     /// Active contacts: (id_a, id_b, δ_max [m], ξ [m]).
     pub contacts: Vec<(u32, u32, f64, [f64; 3])>,
     /// The Coulomb term, if any.
@@ -109,9 +112,7 @@ impl System {
     /// Invalid parameters (time step above t_c/20, skin, thread count), inconsistent arrays.
     pub fn new(state: ParticleState, domain: Domain, params: SystemParams) -> Result<Self> {
         let mut sys = Self::assemble(state, domain, params)?;
-        for p in sys.state.position.iter_mut() {
-            sys.domain.wrap(p);
-        }
+        sys.domain.wrap_lees_edwards(&mut sys.state.position, &mut sys.state.velocity);
         sys.list.build(&sys.state.position, &sys.state.radius, &sys.state.kind, &sys.domain)?;
         sys.history.carry_over(&sys.list, &sys.state.id);
         sys.list.build_near(&sys.state.position, &sys.state.radius, &sys.history.delta_max);
@@ -135,7 +136,14 @@ impl System {
         let mut sys = Self::assemble(snapshot.state, snapshot.domain, params)?;
         sys.time = snapshot.time;
         sys.step_count = snapshot.step;
-        sys.list.build(&snapshot.reference, &sys.state.radius, &sys.state.kind, &sys.domain)?;
+        // The list as it was built: from the reference positions at the offset of that build,
+        // then with the crossing shifts moved on to the current offset.
+        let mut built = sys.domain.clone();
+        if let Some(le) = &mut built.lees_edwards {
+            le.offset = snapshot.reference_offset;
+        }
+        sys.list.build(&snapshot.reference, &sys.state.radius, &sys.state.kind, &built)?;
+        sys.list.set_offset(sys.domain.shear_offset());
         sys.history.restore(&sys.list, &sys.state.id, &snapshot.contacts);
         sys.list.build_near(&sys.state.position, &sys.state.radius, &sys.history.delta_max);
         if let Some(c) = snapshot.coulomb {
@@ -147,6 +155,7 @@ impl System {
     fn assemble(state: ParticleState, domain: Domain, params: SystemParams) -> Result<Self> {
         validate_state(&state)?;
         validate_params(&params, &state)?;
+        validate_lees_edwards(&domain, &state)?;
         let pool = if params.threads > 1 {
             Some(
                 rayon::ThreadPoolBuilder::new()
@@ -232,13 +241,23 @@ impl System {
         for s in 0..n {
             let t0 = Instant::now();
             let (list_ref, near_ref) = (&self.list.reference, self.list.near_reference());
-            let (l2, n2) = (self.list.limit2(), self.list.near_limit2());
+            let (l2, n2) = match self.domain.lees_edwards {
+                None => (self.list.limit2(), self.list.near_limit2()),
+                // The image drift of this step counts against the skins (verlet_list docs).
+                Some(_) => {
+                    let next = self.domain.shear_offset() + dt * self.domain.image_velocity();
+                    (self.list.limit2_sheared(next), self.list.near_limit2_sheared(next))
+                }
+            };
             let stale = if s == 0 {
                 integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2)
             } else {
                 integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2)
             };
             let t1 = Instant::now();
+            if self.domain.lees_edwards.is_some() && !stale.list {
+                self.list.set_offset(self.domain.shear_offset());
+            }
             if stale.list {
                 self.rebuild()?;
             } else if stale.near {
@@ -263,9 +282,8 @@ impl System {
     fn rebuild(&mut self) -> Result<()> {
         self.check_inside()?;
         self.history.stash(&self.list, &self.state.id);
-        for p in self.state.position.iter_mut() {
-            self.domain.wrap(p);
-        }
+        // Lees–Edwards: also wraps Δ and moves grains across top/bottom by a3 (v_x −= n γ̇ L_z).
+        self.domain.wrap_lees_edwards(&mut self.state.position, &mut self.state.velocity);
         self.list.build(&self.state.position, &self.state.radius, &self.state.kind, &self.domain)?;
         self.history.carry_over(&self.list, &self.state.id);
         self.list.build_near(&self.state.position, &self.state.radius, &self.history.delta_max);
@@ -301,6 +319,13 @@ impl System {
     /// # Errors
     /// No charges, a periodic-z domain, or a tuning failure.
     pub fn enable_coulomb(&mut self, method: Method, accuracy: Accuracy, policy: UpdatePolicy) -> Result<()> {
+        if self.domain.lees_edwards.is_some() {
+            return Err(Error::Setup(
+                "electrostatics with Lees–Edwards boundaries (tilted-cell Ewald/P3M, physics.md §5) is not implemented yet; \
+                 run the Lees–Edwards control without charges"
+                    .into(),
+            ));
+        }
         self.coulomb = None;
         let term = CoulombTerm::new(method, accuracy, policy, &self.state, &self.domain)?;
         self.coulomb = Some(term);
@@ -351,9 +376,12 @@ impl System {
         for t in self.state.torque.iter_mut() {
             *t = [0.0; 3];
         }
-        match self.params.contact.friction {
-            Friction::HaffWerner(law) => self.contact_forces(law),
-            Friction::CundallStrack(law) => self.contact_forces(law),
+        let u = self.domain.image_velocity();
+        match (self.params.contact.friction, self.domain.lees_edwards.is_some()) {
+            (Friction::HaffWerner(law), false) => self.contact_forces::<_, false>(law, 0.0),
+            (Friction::CundallStrack(law), false) => self.contact_forces::<_, false>(law, 0.0),
+            (Friction::HaffWerner(law), true) => self.contact_forces::<_, true>(law, u),
+            (Friction::CundallStrack(law), true) => self.contact_forces::<_, true>(law, u),
         }
         let t1 = Instant::now();
         self.body_forces();
@@ -369,7 +397,8 @@ impl System {
         Ok(())
     }
 
-    fn contact_forces<T: TangentialLaw>(&mut self, law: T) {
+    /// Contact forces; `SHEARED` selects the Lees–Edwards kernel (image velocity `u` = γ̇ L_z).
+    fn contact_forces<T: TangentialLaw, const SHEARED: bool>(&mut self, law: T, u: f64) {
         let normal = self.params.contact.normal;
         let dt = self.params.dt;
         let list = &self.list;
@@ -382,7 +411,11 @@ impl System {
             None => {
                 for &k in touching {
                     let k = k as usize;
-                    let out = evaluate_pair(k, list, state, &normal, &law, dt, &mut history.delta_max[k], &mut history.xi[k]);
+                    let out = if SHEARED {
+                        evaluate_pair_sheared(k, list, state, &normal, &law, dt, u, &mut history.delta_max[k], &mut history.xi[k])
+                    } else {
+                        evaluate_pair(k, list, state, &normal, &law, dt, &mut history.delta_max[k], &mut history.xi[k])
+                    };
                     if let Some(p) = out {
                         scatter(state, list.first()[k] as usize, list.second()[k] as usize, &p);
                     }
@@ -398,7 +431,11 @@ impl System {
                     buffer.par_iter_mut().zip(touching.par_iter()).with_min_len(128).for_each(|(out, &k)| {
                         let k = k as usize;
                         let (mut dm, mut xi) = (hist.delta_max[k], hist.xi[k]);
-                        let f = evaluate_pair(k, list, shared, &normal, &law, dt, &mut dm, &mut xi);
+                        let f = if SHEARED {
+                            evaluate_pair_sheared(k, list, shared, &normal, &law, dt, u, &mut dm, &mut xi)
+                        } else {
+                            evaluate_pair(k, list, shared, &normal, &law, dt, &mut dm, &mut xi)
+                        };
                         *out = (f, dm, xi);
                     });
                 });
@@ -445,6 +482,7 @@ impl System {
             time: self.time,
             step: self.step_count,
             reference: self.list.reference.clone(),
+            reference_offset: self.list.build_offset(),
             contacts: self.history.active(&self.list, &self.state.id),
             coulomb: self.coulomb.as_ref().map(|c| c.state().clone()),
         }
@@ -510,6 +548,20 @@ fn validate_state(s: &ParticleState) -> Result<()> {
     ids.sort_unstable();
     if ids.windows(2).any(|w| w[0] == w[1]) {
         return Err(Error::Shape("particle ids must be unique".into()));
+    }
+    Ok(())
+}
+
+fn validate_lees_edwards(d: &Domain, s: &ParticleState) -> Result<()> {
+    let Some(le) = d.lees_edwards else { return Ok(()) };
+    if d.lz.is_none() {
+        return Err(Error::Setup("Lees–Edwards boundaries need a periodic z axis (domain.lz)".into()));
+    }
+    if !(le.rate.is_finite() && le.offset.is_finite()) {
+        return Err(Error::invalid("domain.lees_edwards", format!("{le:?}"), "rate and offset must be finite"));
+    }
+    if s.kind.iter().any(|k| k.is_wall()) {
+        return Err(Error::Setup("Lees–Edwards boundaries replace the walls: the state must hold free grains only".into()));
     }
     Ok(())
 }

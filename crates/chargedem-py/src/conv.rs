@@ -125,7 +125,8 @@ pub fn state_from_dict(d: &Bound<'_, PyDict>) -> PyResult<ParticleState> {
     Ok(s)
 }
 
-/// Domain from a dict: lx, ly, optional lz (fully periodic), wall_z (2,), wall_velocity (2, 3).
+/// Domain from a dict: lx, ly, optional lz (fully periodic), wall_z (2,), wall_velocity (2, 3),
+/// optional lees_edwards {rate: γ̇ [1/s], offset: Δ [m]} (needs lz).
 pub fn domain_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Domain> {
     let lx = get_f64(d, "lx")?;
     let ly = get_f64(d, "ly")?;
@@ -143,6 +144,19 @@ pub fn domain_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Domain> {
     if dom.lz.is_some() && d.get_item("wall_z")?.is_some() {
         let wz = get_vec(d, "wall_z", Some(2))?;
         dom.wall_z = [wz[0], wz[1]];
+    }
+    match d.get_item("lees_edwards")? {
+        Some(le) if !le.is_none() => {
+            let le: Bound<'_, PyDict> = le.downcast_into().map_err(|_| PyValueError::new_err("'lees_edwards' must be a dict {rate: 1/s, offset: m} or None"))?;
+            let lz = dom.lz.ok_or_else(|| PyValueError::new_err("'lees_edwards' needs a periodic z axis: give 'lz' (L_z = H_eff)"))?;
+            let offset = get_opt_f64(&le, "offset")?.unwrap_or(0.0);
+            // Validated by the constructor; the offset itself is kept as given (a snapshot's Δ
+            // may lie outside [0, L_x) between rebuilds; a new System wraps it).
+            let rate = get_f64(&le, "rate")?;
+            Domain::lees_edwards(lx, ly, lz, rate, offset).map_err(to_py)?;
+            dom.lees_edwards = Some(chargedem_core::domain::LeesEdwards { rate, offset });
+        }
+        _ => {}
     }
     Ok(dom)
 }

@@ -85,6 +85,15 @@ fn domain_dict<'py>(py: Python<'py>, d: &chargedem_core::domain::Domain) -> PyRe
     out.set_item("lz", d.lz)?;
     out.set_item("wall_z", vec_to_py(py, d.wall_z.to_vec()))?;
     out.set_item("wall_velocity", rows_to_py(py, &d.wall_velocity)?)?;
+    match d.lees_edwards {
+        Some(le) => {
+            let l = PyDict::new_bound(py);
+            l.set_item("rate", le.rate)?;
+            l.set_item("offset", le.offset)?;
+            out.set_item("lees_edwards", l)?;
+        }
+        None => out.set_item("lees_edwards", py.None())?,
+    }
     Ok(out)
 }
 
@@ -155,7 +164,8 @@ impl PySystem {
             }
             _ => None,
         };
-        let snap = Snapshot { state, domain: dom, time, step, reference, contacts, coulomb };
+        let reference_offset = get_opt_f64(snapshot, "reference_offset")?.unwrap_or(0.0);
+        let snap = Snapshot { state, domain: dom, time, step, reference, reference_offset, contacts, coulomb };
         let p = params_from_dict(params)?;
         Ok(PySystem { inner: System::restore(snap, p).map_err(to_py)? })
     }
@@ -171,6 +181,7 @@ impl PySystem {
         d.set_item("time", snap.time)?;
         d.set_item("step", snap.step)?;
         d.set_item("reference", rows_to_py(py, &snap.reference)?)?;
+        d.set_item("reference_offset", snap.reference_offset)?;
         d.set_item("contact_ids", vec_to_py(py, snap.contacts.iter().flat_map(|c| [c.0 as i64, c.1 as i64]).collect::<Vec<i64>>()))?;
         d.set_item("contact_delta_max", vec_to_py(py, snap.contacts.iter().map(|c| c.2).collect::<Vec<f64>>()))?;
         let xi: Vec<[f64; 3]> = snap.contacts.iter().map(|c| c.3).collect();

@@ -138,7 +138,7 @@ fn decode(b: &[u8]) -> Snapshot {
     let reference = r.v3();
     let nc = r.u() as usize;
     let contacts = (0..nc).map(|_| (r.u() as u32, r.u() as u32, r.f(), r.v3()[0])).collect();
-    Snapshot { state: st, domain, time, step, reference, contacts, coulomb: None }
+    Snapshot { state: st, domain, time, step, reference, reference_offset: 0.0, contacts, coulomb: None }
 }
 
 /// The prepared, sheared reference bed (mechanics only), from the cache file if present.

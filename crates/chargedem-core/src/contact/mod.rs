@@ -191,6 +191,41 @@ pub fn evaluate_pair<T: TangentialLaw>(
     delta_max: &mut f64,
     xi: &mut [f64; 3],
 ) -> Option<PairForce> {
+    pair_kernel::<T, false>(k, list, state, normal_law, law, dt, 0.0, delta_max, xi)
+}
+
+/// [`evaluate_pair`] in a Lees–Edwards box: the second grain is the image displaced by n a3
+/// (n = `list.z_image()[k]`), so the relative velocity gets v_x −= n `image_velocity`
+/// (γ̇ L_z [m/s]). The separation already includes the shear through `list.shift()`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_pair_sheared<T: TangentialLaw>(
+    k: usize,
+    list: &VerletList,
+    state: &ParticleState,
+    normal_law: &WaltonBraun,
+    law: &T,
+    dt: f64,
+    image_velocity: f64,
+    delta_max: &mut f64,
+    xi: &mut [f64; 3],
+) -> Option<PairForce> {
+    pair_kernel::<T, true>(k, list, state, normal_law, law, dt, image_velocity, delta_max, xi)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn pair_kernel<T: TangentialLaw, const SHEARED: bool>(
+    k: usize,
+    list: &VerletList,
+    state: &ParticleState,
+    normal_law: &WaltonBraun,
+    law: &T,
+    dt: f64,
+    image_velocity: f64,
+    delta_max: &mut f64,
+    xi: &mut [f64; 3],
+) -> Option<PairForce> {
     let i = list.first()[k] as usize;
     let j = list.second()[k] as usize;
     let s = list.shift()[k];
@@ -219,7 +254,10 @@ pub fn evaluate_pair<T: TangentialLaw>(
     let w = [li * wi[0] + lj * wj[0], li * wi[1] + lj * wj[1], li * wi[2] + lj * wj[2]];
     let wxn = cross(w, n);
     let (vi, vj) = (state.velocity[i], state.velocity[j]);
-    let vc = [vi[0] - vj[0] - wxn[0], vi[1] - vj[1] - wxn[1], vi[2] - vj[2] - wxn[2]];
+    let mut vc = [vi[0] - vj[0] - wxn[0], vi[1] - vj[1] - wxn[1], vi[2] - vj[2] - wxn[2]];
+    if SHEARED {
+        vc[0] -= list.z_image()[k] as f64 * image_velocity;
+    }
     let vn = vc[0] * n[0] + vc[1] * n[1] + vc[2] * n[2];
     let vt = [vc[0] - vn * n[0], vc[1] - vn * n[1], vc[2] - vn * n[2]];
     let wall_pair = state.inv_mass[i] == 0.0 || state.inv_mass[j] == 0.0;

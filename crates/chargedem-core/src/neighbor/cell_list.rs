@@ -190,6 +190,68 @@ impl CellGrid {
         }
     }
 
+    /// Lees–Edwards candidates of particle `i` (at x coordinate `xi`, the value binned) when the
+    /// z images are offset along x by `delta` [m]: call `f(j, shift, n)` for every particle `j`
+    /// in the full 27-cell stencil, where `n` ∈ {−1, 0, 1} is the z image of `j` (its image
+    /// displaced by n a3 = (nΔ, 0, nL_z)) and `shift` holds the x/y lattice shifts and the z
+    /// shift −nL_z, but not the shear part, so that the candidate separation is
+    /// `d = x_i − x_j + shift − (nΔ, 0, 0)`.
+    ///
+    /// For the cells across the top or bottom (n ≠ 0) the x columns searched are those around
+    /// the column of x_i − nΔ (wrapped) instead of i's own column: any sheared image of j
+    /// within a cell edge of x_i lies in one of them. Includes `i` itself; each (j, image) is
+    /// visited at most once, so with a cutoff below half of every period each pair within the
+    /// cutoff is found exactly once from each of its two particles. Requires periodic x, y, z.
+    #[inline]
+    pub fn for_each_sheared_candidate<F: FnMut(usize, [f64; 3], i8)>(&self, i: usize, xi: f64, delta: f64, mut f: F) {
+        let c = self.particle_cell[i];
+        let lx = self.period[0].expect("sheared candidates need a periodic x axis");
+        let mut cell = [0usize; 3];
+        let mut shift = [0.0f64; 3];
+        for oz in -1i64..=1 {
+            if !self.axis_cell(2, c[2], oz, &mut cell, &mut shift) {
+                continue;
+            }
+            // shift_z = +L_z: j is seen at z_j − L_z, its image −a3 (n = −1); −L_z: n = +1.
+            let n: i8 = if shift[2] > 0.0 {
+                -1
+            } else if shift[2] < 0.0 {
+                1
+            } else {
+                0
+            };
+            // Column of x_i − nΔ wrapped into [0, L_x) by − m L_x; that wrap is part of the
+            // lattice shift of every candidate seen from it.
+            let (cx, base) = if n == 0 {
+                (c[0], 0.0)
+            } else {
+                let xs = xi - n as f64 * delta;
+                let m = (xs / lx).floor();
+                let w = xs - m * lx;
+                let col = (w * self.inv_size[0]).floor();
+                let col = if col < 0.0 { 0 } else { (col as usize).min(self.n[0] - 1) };
+                (col, -m * lx)
+            };
+            for ox in -1i64..=1 {
+                if !self.axis_cell(0, cx, ox, &mut cell, &mut shift) {
+                    continue;
+                }
+                let sx = shift[0] + base;
+                for oy in -1i64..=1 {
+                    if !self.axis_cell(1, c[1], oy, &mut cell, &mut shift) {
+                        continue;
+                    }
+                    let fl = self.flat(cell);
+                    let (a, b) = (self.cell_start[fl] as usize, self.cell_start[fl + 1] as usize);
+                    let s = [sx, shift[1], shift[2]];
+                    for &j in &self.cell_particles[a..b] {
+                        f(j as usize, s, n);
+                    }
+                }
+            }
+        }
+    }
+
     /// Resolve the neighbouring cell along axis `d` at offset `o`; false if it does not exist.
     #[inline]
     fn axis_cell(&self, d: usize, c: usize, o: i64, cell: &mut [usize; 3], shift: &mut [f64; 3]) -> bool {

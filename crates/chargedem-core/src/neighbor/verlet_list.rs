@@ -38,6 +38,18 @@ pub struct VerletList {
     near_reference: Vec<[f64; 3]>,
     /// Number of near-list selections so far.
     pub near_builds: u64,
+    /// z image n of each pair (Lees–Edwards; 0 for every pair of an unsheared build).
+    z_image: Vec<i8>,
+    /// Indices of the pairs with n ≠ 0 (Lees–Edwards builds only), increasing.
+    crossing: Vec<u32>,
+    /// x lattice shift [m] of each crossing pair, without the shear part −nΔ.
+    crossing_base: Vec<f64>,
+    /// Lees–Edwards offset Δ [m] at the last build.
+    build_offset: f64,
+    /// Offset Δ [m] the shifts are set for now.
+    offset: f64,
+    /// Offset Δ [m] at the last near selection.
+    near_offset: f64,
 }
 
 /// Near-list skin as a fraction of the Verlet skin (s_near = 0.2 skin; measured on the
@@ -47,7 +59,7 @@ pub const NEAR_FRACTION: f64 = 0.1;
 impl VerletList {
     /// An empty list with the given skin [m].
     pub fn new(skin: f64) -> Self {
-        VerletList { skin, first: Vec::new(), second: Vec::new(), shift: Vec::new(), reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reference: Vec::new(), near_builds: 0 }
+        VerletList { skin, first: Vec::new(), second: Vec::new(), shift: Vec::new(), reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reference: Vec::new(), near_builds: 0, z_image: Vec::new(), crossing: Vec::new(), crossing_base: Vec::new(), build_offset: 0.0, offset: 0.0, near_offset: 0.0 }
     }
 
     /// First particle index of each pair.
@@ -66,6 +78,61 @@ impl VerletList {
     #[inline]
     pub fn shift(&self) -> &[[f64; 3]] {
         &self.shift
+    }
+
+    /// z image n of each pair: the pair vector is to the image of the second grain displaced
+    /// by n a3 = (nΔ, 0, nL_z) (Lees–Edwards); its velocity is offset by n γ̇ L_z along x.
+    #[inline]
+    pub fn z_image(&self) -> &[i8] {
+        &self.z_image
+    }
+
+    /// Indices of the pairs with a non-zero z image in a Lees–Edwards build, increasing.
+    pub fn crossing(&self) -> &[u32] {
+        &self.crossing
+    }
+
+    /// Lees–Edwards offset Δ [m] at the last build.
+    pub fn build_offset(&self) -> f64 {
+        self.build_offset
+    }
+
+    /// Lees–Edwards offset Δ [m] the shifts currently correspond to.
+    pub fn offset(&self) -> f64 {
+        self.offset
+    }
+
+    /// Set the x shift of every crossing pair for the offset `delta` [m]:
+    /// shift_x = lattice_x − nΔ. Cheap (only the crossing pairs); a no-op for unsheared builds.
+    pub fn set_offset(&mut self, delta: f64) {
+        self.offset = delta;
+        for (&k, &base) in self.crossing.iter().zip(&self.crossing_base) {
+            let k = k as usize;
+            self.shift[k][0] = base - self.z_image[k] as f64 * delta;
+        }
+    }
+
+    /// Squared displacement limit [m²] of the Verlet list when the offset will be `delta` [m]:
+    /// ((skin − |Δ − Δ_build|)/2)², or −1 (always stale) when the image drift alone used the skin.
+    #[inline]
+    pub fn limit2_sheared(&self, delta: f64) -> f64 {
+        let s = self.skin - (delta - self.build_offset).abs();
+        if s > 0.0 {
+            0.25 * s * s
+        } else {
+            -1.0
+        }
+    }
+
+    /// As [`limit2_sheared`](Self::limit2_sheared) for the near list: ((s_near − |Δ − Δ_near|)/2)² or −1.
+    #[inline]
+    pub fn near_limit2_sheared(&self, delta: f64) -> f64 {
+        let s = NEAR_FRACTION * self.skin - (delta - self.near_offset).abs();
+        if s > 0.0 {
+            0.25 * s * s
+        } else {
+            -1.0
+        }
     }
 
     /// Number of listed pairs.
@@ -95,6 +162,56 @@ impl VerletList {
         self.first.clear();
         self.second.clear();
         self.shift.clear();
+        self.z_image.clear();
+        self.crossing.clear();
+        self.crossing_base.clear();
+        let delta = domain.shear_offset();
+        self.build_offset = delta;
+        self.offset = delta;
+        if domain.lees_edwards.is_some() && domain.lz.is_some() {
+            self.build_sheared(positions, radius, kind, delta);
+        } else {
+            self.build_plain(positions, radius, kind);
+        }
+        self.max_index = self.second.iter().map(|&j| j as usize + 1).max().unwrap_or(0);
+        self.reference.clear();
+        self.reference.extend_from_slice(positions);
+        self.builds += 1;
+        Ok(())
+    }
+
+    fn build_sheared(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], delta: f64) {
+        for i in 0..positions.len() {
+            let pi = positions[i];
+            let ri = radius[i];
+            let wi = kind[i].is_wall();
+            let (first, second, shifts) = (&mut self.first, &mut self.second, &mut self.shift);
+            let (z_image, crossing, crossing_base) = (&mut self.z_image, &mut self.crossing, &mut self.crossing_base);
+            let skin = self.skin;
+            self.grid.for_each_sheared_candidate(i, pi[0], delta, |j, s, n| {
+                // Full stencil: take each pair from its first particle only.
+                if j <= i || (wi && kind[j].is_wall()) {
+                    return;
+                }
+                let pj = positions[j];
+                let sx = s[0] - n as f64 * delta;
+                let d = [pi[0] - pj[0] + sx, pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
+                let reach = ri + radius[j] + skin;
+                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
+                    if n != 0 {
+                        crossing.push(first.len() as u32);
+                        crossing_base.push(s[0]);
+                    }
+                    first.push(i as u32);
+                    second.push(j as u32);
+                    shifts.push([sx, s[1], s[2]]);
+                    z_image.push(n);
+                }
+            });
+        }
+    }
+
+    fn build_plain(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind]) {
         for i in 0..positions.len() {
             let pi = positions[i];
             let ri = radius[i];
@@ -124,11 +241,7 @@ impl VerletList {
                 }
             });
         }
-        self.max_index = self.second.iter().map(|&j| j as usize + 1).max().unwrap_or(0);
-        self.reference.clear();
-        self.reference.extend_from_slice(positions);
-        self.builds += 1;
-        Ok(())
+        self.z_image.resize(self.first.len(), 0);
     }
 
     /// Indices (into the pairs) of the near pairs, increasing.
@@ -185,6 +298,7 @@ impl VerletList {
         unsafe { self.near.set_len(count) };
         self.near_reference.clear();
         self.near_reference.extend_from_slice(positions);
+        self.near_offset = self.offset;
         self.near_builds += 1;
     }
 
