@@ -7,6 +7,13 @@
 //!    preparation drag, constant external forces), then any cached long-range forces;
 //! 5. half kick.
 //!
+//! Lees–Edwards (physics.md §5, no walls, z periodic): the drift also advances the image
+//! offset Δ by γ̇ L_z dt; each step the x shifts of the listed pairs that cross the top/bottom
+//! are reset from the current Δ ([`VerletList::set_offset`]) and the contact kernel offsets
+//! their relative velocity by n γ̇ L_z; the list limits include the image drift |Δ − Δ_build|;
+//! a rebuild wraps Δ into [0, L_x) and moves grains that left through the top or bottom by
+//! ∓a3 with v_x ∓= γ̇ L_z ([`Domain::wrap_lees_edwards`]). Electrostatics are refused for now.
+//!
 //! Forces are accumulated in pair order, so the result is bit-identical whatever the number
 //! of threads: with several threads the pair kernels run in parallel into a per-pair buffer
 //! and are then summed in the same order as the serial loop.

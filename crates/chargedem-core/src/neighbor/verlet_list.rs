@@ -302,7 +302,8 @@ impl VerletList {
         self.near_builds += 1;
     }
 
-    /// Whether some particle moved more than skin/2 since the last build.
+    /// Whether some particle moved more than skin/2 since the last build (unsheared lists; with
+    /// Lees–Edwards use [`limit2_sheared`](Self::limit2_sheared) as [`crate::system::System`] does).
     pub fn needs_rebuild(&self, positions: &[[f64; 3]]) -> bool {
         if self.reference.len() != positions.len() {
             return true;
