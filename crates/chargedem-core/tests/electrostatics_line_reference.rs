@@ -7,47 +7,14 @@
 
 use chargedem_core::electrostatics::line::ewald1d::{image_sum_pair, Ewald1d};
 use chargedem_core::units::K_E;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
-const RBAR: f64 = 5e-4;
-const Q: f64 = 5e-14;
+mod line_common;
+use line_common::{rms, rms_diff, Q, RBAR};
 const L: f64 = 40.0 * RBAR;
 const H: f64 = 20.0 * RBAR;
 
 fn random_bed(n: usize, dmin: f64, seed: u64, neutral: bool) -> (Vec<[f64; 3]>, Vec<f64>) {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut pos: Vec<[f64; 3]> = Vec::with_capacity(n);
-    while pos.len() < n {
-        let p = [rng.gen::<f64>() * L, rng.gen::<f64>() * H, 0.0];
-        if pos.iter().all(|o| {
-            let dx = (p[0] - o[0]) - L * ((p[0] - o[0]) / L).round();
-            let dy = p[1] - o[1];
-            dx * dx + dy * dy >= dmin * dmin
-        }) {
-            pos.push(p);
-        }
-    }
-    let q = (0..n)
-        .map(|_| {
-            let m = if rng.gen::<bool>() { 2.0 * Q } else { Q };
-            if neutral && rng.gen::<bool>() {
-                -m
-            } else {
-                m
-            }
-        })
-        .collect();
-    (pos, q)
-}
-
-fn rms(f: &[[f64; 3]]) -> f64 {
-    (f.iter().map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sum::<f64>() / f.len() as f64).sqrt()
-}
-
-fn rms_diff(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
-    let d: Vec<[f64; 3]> = a.iter().zip(b).map(|(x, y)| [x[0] - y[0], x[1] - y[1], x[2] - y[2]]).collect();
-    rms(&d)
+    line_common::random_bed(n, L, H, dmin, seed, neutral)
 }
 
 #[test]
