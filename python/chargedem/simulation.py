@@ -354,18 +354,12 @@ class Simulation:
 
         Returns slice centres (n_slices,) [m] and u_x (n_slices,) [m/s] (NaN for an empty slice).
         """
+        from chargedem.analysis.profiles import velocity_profile
+
         rbar = self.config.particles.radius_mean
-        z_lo, z_hi = self.wall_z[0] + rbar, self.wall_z[1] - rbar
         free = self.free
-        z = self.positions[free, 2]
-        vx = self.velocities[free, 0]
-        edges = np.linspace(z_lo, z_hi, n_slices + 1)
-        idx = np.clip(np.searchsorted(edges, z, side="right") - 1, 0, n_slices - 1)
-        counts = np.bincount(idx, minlength=n_slices)
-        sums = np.bincount(idx, weights=vx, minlength=n_slices)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ux = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
-        return 0.5 * (edges[1:] + edges[:-1]), ux
+        prof = velocity_profile(self.positions[free, 2], self.velocities[free, 0], self.wall_z[0] + rbar, self.wall_z[1] - rbar, n_slices)
+        return prof.centres, prof.u_x
 
     # -- checkpoints ----------------------------------------------------------------------------------------
     def save_checkpoint(self, path: str | Path) -> Path:
