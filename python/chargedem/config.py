@@ -53,7 +53,8 @@ class ContactConfig(_Section):
     k_unload: float = Field(0.08, gt=0, description="unloading stiffness k_u [N/m]; restitution sqrt(k_l/k_u)")
     friction: Literal["haff-werner", "cundall-strack"] = Field("haff-werner", description="tangential law")
     mu: float = Field(0.4, ge=0, le=10, description="friction coefficient μ [1]")
-    gamma_t: Optional[float] = Field(None, ge=0, description="Haff–Werner damping γ_t [kg/s]; none: 0.2 m_t/dt per pair type, m_t = (2/7) m*")
+    gamma_t: Optional[float] = Field(None, ge=0, description="Haff–Werner damping γ_t [kg/s] for every pair type; none: m_t/sticking_time per pair type, m_t = (2/7) m*")
+    sticking_time: float = Field(2.5e-4, gt=0, description="Haff–Werner regularisation time τ_t = m_t/γ_t [s] when gamma_t is unset; the default 250 µs is 5 dt at the paper's dt = 50 µs (γ_t = 0.2 m_t/dt there) and does not follow dt, so that changing dt does not change the friction law")
     k_tangential: Optional[float] = Field(None, gt=0, description="Cundall–Strack stiffness k_t [N/m]; none: (2/7) k_l")
 
     @model_validator(mode="after")
@@ -199,6 +200,20 @@ class Config(_Section):
         return self
 
     @model_validator(mode="after")
+    def _friction_resolved(self) -> "Config":
+        # The explicit update of -γ_t v_t on the tangential mode (effective mass m_t) is stable for
+        # dt < 2 m_t/γ_t; refusing dt > m_t/γ_t keeps the regularised sticking resolved in time.
+        # Grain–grain pairs have the smaller m_t (m/7), hence the shorter time.
+        c = self.contact
+        if c.friction != "haff-werner":
+            return self
+        tau = c.sticking_time if c.gamma_t is None else (2.0 / 7.0) * 0.5 * self.grain_mass / c.gamma_t if c.gamma_t > 0 else float("inf")
+        if self.integrator.dt > tau:
+            what = f"contact.sticking_time = {c.sticking_time:.4g} s" if c.gamma_t is None else f"m_t/γ_t = {tau:.4g} s (contact.gamma_t = {c.gamma_t:.4g} kg/s, grain–grain m_t = m/7)"
+            raise ValueError(f"integrator.dt = {self.integrator.dt:.4g} s must be at most the Haff–Werner regularisation time {what}")
+        return self
+
+    @model_validator(mode="after")
     def _packing_limit(self) -> "Config":
         if self.dimension == 3 and self.preparation.phi >= 0.64:
             raise ValueError(f"preparation.phi = {self.preparation.phi!r} must be less than 0.64 in 3D (random close packing of spheres)")
@@ -294,7 +309,7 @@ class Config(_Section):
         c = self.contact
 
         def gamma(reduced_mass: float) -> float:
-            return c.gamma_t if c.gamma_t is not None else 0.2 * (2.0 / 7.0) * reduced_mass / dt
+            return c.gamma_t if c.gamma_t is not None else (2.0 / 7.0) * reduced_mass / c.sticking_time
 
         return {
             "dt": dt,

@@ -52,7 +52,7 @@ def test_phi_out_of_range(phi):
 
 
 def test_dt_above_tc_over_20_names_both_numbers():
-    cfg = Config().with_updates(**{"integrator.dt": 1e-3, "particles.n": 10})
+    cfg = Config().with_updates(**{"integrator.dt": 1e-3, "particles.n": 10, "contact.sticking_time": 1e-2})
     with pytest.raises(ConfigError) as e:
         Simulation(cfg)
     msg = str(e.value)
@@ -69,3 +69,22 @@ def test_invalid_toml_and_missing_file(tmp_path):
 def test_with_updates_rejects_unknown_section():
     with pytest.raises(ConfigError, match="unknown section 'particle'"):
         Config().with_updates(**{"particle.n": 3})
+
+
+def test_friction_damping_does_not_follow_dt():
+    """γ_t = m_t/τ_t with τ_t fixed: the paper's 0.2 m_t/dt at dt = 50 µs, unchanged at 100 µs."""
+    base = Config()
+    m = base.grain_mass
+    assert base.core_params()["gamma_grain"] == pytest.approx(0.2 * (2 / 7) * 0.5 * m / 5e-5, rel=1e-12)
+    assert base.core_params()["gamma_wall"] == pytest.approx(0.2 * (2 / 7) * m / 5e-5, rel=1e-12)
+    coarse = Config.from_dict({"integrator": {"dt": 1e-4}})
+    assert coarse.core_params()["gamma_grain"] == base.core_params()["gamma_grain"]
+
+
+def test_dt_above_sticking_time_is_refused():
+    with pytest.raises(ConfigError) as e:
+        Config.from_dict({"integrator": {"dt": 3e-4}})
+    msg = str(e.value)
+    assert "integrator.dt = 0.0003" in msg and "sticking_time = 0.00025" in msg
+    with pytest.raises(ConfigError, match="gamma_t"):
+        Config.from_dict({"contact": {"gamma_t": 1e-2}})
