@@ -57,6 +57,34 @@ def prepared_state(cfg: Config, pre_shear: float = 1.0, quiet: bool = True) -> S
     return sim
 
 
+def bench_bed(n: int, quiet: bool = True) -> tuple[Config, Simulation]:
+    """The prepared bed of ``n`` free grains: the reference bed itself for n = 1000; for a
+    multiple of 1000, the reference bed tiled k_x × k_y times (:mod:`chargedem.tiling`, same φ
+    and height) and sheared 0.2 s more so that the copies decorrelate; otherwise prepared from
+    scratch (minutes to hours). Cached like :func:`prepared_state`."""
+    if n == 1000 or n % 1000:
+        cfg = reference_config(n)
+        return cfg, prepared_state(cfg, quiet=quiet)
+    from chargedem.tiling import tile, tile_counts
+
+    kx, ky = tile_counts(n // 1000)
+    base = prepared_state(reference_config(1000), quiet=quiet)
+    key = hashlib.sha256((base.config.to_toml() + f"tiled={kx}x{ky};pre_shear=1.0+0.2").encode()).hexdigest()[:16]
+    path = cache_dir() / f"bench-{key}.h5"
+    if path.is_file():
+        try:
+            sim = Simulation.load_checkpoint(path)
+            return sim.config, sim
+        except Exception:
+            path.unlink(missing_ok=True)
+    if not quiet:
+        print(f"tiling the reference bed {kx} x {ky} (N = {n}); cached in {path}")
+    sim = tile(base, kx, ky)
+    sim.run_for(0.2)
+    sim.save_checkpoint(path)
+    return sim.config, sim
+
+
 def reference_charges(sim: Simulation, seed: int = 0, q: float = 5e-14) -> np.ndarray:
     """+q or +2q on every free grain (exact 50/50 split, seeded), walls neutral (n,) [C]."""
     free = np.flatnonzero(sim.free)
@@ -83,8 +111,10 @@ def run_bench(
     ``model="full"`` charges the bed (+q/+2q, q = 0.05 pC) and adds Coulomb forces at
     1e-4 relative rms accuracy, recomputed every step or adaptively.
     """
-    cfg = config if config is not None else reference_config(n)
-    base = prepared_state(cfg, quiet=quiet)
+    if config is not None:
+        cfg, base = config, prepared_state(config, quiet=quiet)
+    else:
+        cfg, base = bench_bed(n, quiet=quiet)
     if model == "full":
         base.config = base.config.with_updates(**{"electrostatics.update": update})
         base.assign_charges(reference_charges(base))
