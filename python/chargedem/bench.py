@@ -102,7 +102,7 @@ def run_bench(
     repeats: int = 5,
     threads: int = 1,
     model: Literal["mechanics", "full"] = "mechanics",
-    update: Literal["adaptive", "every-step"] = "adaptive",
+    update: Literal["adaptive", "extrapolated", "every-step"] = "adaptive",
     quiet: bool = True,
     config: Optional[Config] = None,
 ) -> dict:

@@ -49,15 +49,15 @@ def bench(
     repeats: int = typer.Option(5, "--repeats", min=1, help="repeats (median reported, min-max as noise)"),
     threads: int = typer.Option(1, "--threads", min=1, help="threads of the pair loop"),
     model: str = typer.Option("mechanics", "--model", help="mechanics | full (with Coulomb forces at 1e-4)"),
-    update: str = typer.Option("adaptive", "--update", help="full model: adaptive | every-step"),
+    update: str = typer.Option("adaptive", "--update", help="full model: adaptive | extrapolated | every-step"),
 ) -> None:
     """Steps per second of the production loop of the reference bed, with a per-stage breakdown."""
     from chargedem.bench import run_bench
 
     if model not in ("mechanics", "full"):
         _fail(f"--model {model!r} is not allowed: use 'mechanics' or 'full'")
-    if update not in ("adaptive", "every-step"):
-        _fail(f"--update {update!r} is not allowed: use 'adaptive' or 'every-step'")
+    if update not in ("adaptive", "extrapolated", "every-step"):
+        _fail(f"--update {update!r} is not allowed: use 'adaptive', 'extrapolated' or 'every-step'")
     result = run_bench(n=n, steps=steps, repeats=repeats, threads=threads, model=model, update=update, quiet=json_output)
     if json_output:
         print(json.dumps(result, indent=2))

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from chargedem import Simulation
+from chargedem import Config, Simulation
+from chargedem.config import ConfigError
 from chargedem.electrostatics import slab_forces
 from conftest import small_config
 
@@ -122,3 +123,45 @@ def test_wall_charges_are_refused(charged):
     q = np.full(len(sim.ids), 5e-14)
     with pytest.raises(ValueError, match="wall grains are neutral"):
         sim.assign_charges(q)
+
+
+
+def _recharged(path, update: str) -> Simulation:
+    """The charged fixture's state, its Coulomb term remade under another update policy."""
+    sim = Simulation.load_checkpoint(path)
+    sim.config = sim.config.with_updates(**{"electrostatics.update": update})
+    sim.assign_charges(sim.charges)
+    return sim
+
+
+def test_extrapolated_update_staleness_intervals_and_checkpoint(charged, tmp_path):
+    """update = 'extrapolated': fewer evaluations than 'adaptive', staleness within the target,
+    and a checkpoint mid-interval continues bit for bit (the extrapolation state is saved)."""
+    _, path, _ = charged
+    a, b = _recharged(path, "extrapolated"), _recharged(path, "adaptive")
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(20):
+        k = int(rng.integers(1, 40))
+        a.step(k)
+        b.step(k)
+        worst = max(worst, a.coulomb_staleness())
+    ia, ib = a.electrostatics_info(), b.electrostatics_info()
+    assert ia["update"] == "extrapolated" and ia["criterion"] == "extrapolated" and ia["interval"] >= 1
+    assert 2 * ia["evaluations"] < ib["evaluations"], (ia["evaluations"], ib["evaluations"])
+    assert worst < a.config.electrostatics.accuracy
+    while a.electrostatics_info()["steps"] == a.electrostatics_info()["last_evaluation_step"]:
+        a.step(1)  # save mid-interval: the checkpoint must carry the extrapolation state
+    mid = tmp_path / "mid.h5"
+    a.save_checkpoint(mid)
+    a.step(250)
+    c = Simulation.load_checkpoint(mid, threads=2)
+    c.step(250)
+    assert np.array_equal(a.positions, c.positions)
+    assert np.array_equal(a.forces, c.forces)
+    assert a.electrostatics_info()["evaluations"] == c.electrostatics_info()["evaluations"]
+
+
+def test_displacement_threshold_needs_the_adaptive_update():
+    with pytest.raises(ConfigError, match="displacement_threshold applies to update = 'adaptive' only"):
+        Config.from_dict({"electrostatics": {"update": "extrapolated", "displacement_threshold": 1e-6}})

@@ -1,5 +1,5 @@
 //! Staleness of the cached Coulomb forces under an update policy, and steps per evaluation.
-//! `cargo run --release --example staleness -- [ref|small] [auto|old|every|rel C_PAIR C_Z]`
+//! `cargo run --release --example staleness -- [ref|small] [auto|extrap|old|every|rel C_PAIR C_Z]`
 //!
 //! After a 200-step warm-up the bed is stepped 40 times by a random 1–40 steps (fixed seed);
 //! after each, staleness = rms|F_cached − F_fresh| / rms|F_fresh| over the charges.
@@ -25,7 +25,7 @@ fn main() {
     let auto = auto_policy(target, &pos, &q, &sys.domain);
     let policy = match mode {
         "every" => UpdatePolicy::EveryStep,
-        "auto" => auto,
+        "auto" | "extrap" => auto,
         "old" => {
             let n = q.len() as f64;
             let h = pos.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max) - pos.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
@@ -43,11 +43,15 @@ fn main() {
         }
     };
     // Same tuned solver, new policy: restore from the term's state with the policy swapped.
-    let mut snap = sys.snapshot();
-    let mut cs = st;
-    cs.policy = policy;
-    snap.coulomb = Some(cs);
-    let mut sys = chargedem_core::System::restore(snap, sys.params().clone()).unwrap();
+    let mut sys = if mode == "extrap" {
+        common::bed::charged(if bed == "small" { common::bed::small_bed() } else { common::bed::reference_bed() }, UpdatePolicy::AutoExtrapolated)
+    } else {
+        let mut snap = sys.snapshot();
+        let mut cs = st;
+        cs.policy = policy;
+        snap.coulomb = Some(cs);
+        chargedem_core::System::restore(snap, sys.params().clone()).unwrap()
+    };
     sys.step(200).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let (ev0, steps0) = { let s = sys.coulomb().unwrap().state(); (s.evaluations, s.steps) };

@@ -53,3 +53,57 @@ fn auto_update_keeps_staleness_below_half_the_target_and_restores_bit_for_bit() 
     assert_eq!(a.state.force, c.state.force);
     assert_eq!(a.coulomb().unwrap().state().evaluations, c.coulomb().unwrap().state().evaluations);
 }
+
+/// `AutoExtrapolated`: the controller's intervals grow past those of `Relative`, the forces in
+/// use (extrapolated rest + fresh mean field) stay within half the target, the error the
+/// controller measures at each evaluation is within its budget on average, and a continuation
+/// from a snapshot (mid-interval, with two threads) is bit-identical.
+#[test]
+fn extrapolated_update_keeps_staleness_below_half_the_target_with_longer_intervals_and_restores_bit_for_bit() {
+    let mut relative = bed::charged(bed::small_bed(), UpdatePolicy::Auto);
+    let mut sys = bed::charged(bed::small_bed(), UpdatePolicy::AutoExtrapolated);
+    let UpdatePolicy::Extrapolated { budget, .. } = sys.coulomb().unwrap().state().policy else { panic!("AutoExtrapolated did not resolve") };
+    // Half the target: 1e-4 of the rms force of the first evaluation.
+    let f = &sys.coulomb().unwrap().state().forces;
+    let rms = (f.iter().map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sum::<f64>() / f.len() as f64).sqrt();
+    assert!((budget / (0.5e-4 * rms) - 1.0).abs() < 1e-12, "budget {budget:e} N, half the target {:e} N", 0.5e-4 * rms);
+    sys.step(200).unwrap();
+    relative.step(200).unwrap();
+    let snap = sys.snapshot();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let (ev0, st0) = { let s = sys.coulomb().unwrap().state(); (s.evaluations, s.steps) };
+    let rel0 = relative.coulomb().unwrap().state().evaluations;
+    let mut worst: f64 = 0.0;
+    let mut controller_errors = Vec::new();
+    for _ in 0..30 {
+        let k = rng.gen_range(1..=40);
+        sys.step(k).unwrap();
+        relative.step(k).unwrap();
+        worst = worst.max(staleness(&mut sys));
+        controller_errors.push(sys.coulomb().unwrap().state().extrapolation.as_ref().unwrap().last_error);
+    }
+    let s = sys.coulomb().unwrap().state();
+    let (evals, steps) = (s.evaluations - ev0, s.steps - st0);
+    let rel_evals = relative.coulomb().unwrap().state().evaluations - rel0;
+    assert!(3 * evals < rel_evals, "extrapolated: {evals} evaluations in {steps} steps; relative: {rel_evals} (expected at least 3x fewer)");
+    assert!(worst < 0.5e-4, "worst rms staleness {worst:e} is not below half the target 1e-4");
+    let mean_err = controller_errors.iter().sum::<f64>() / controller_errors.len() as f64;
+    assert!(mean_err < budget, "mean measured end-of-interval error {mean_err:e} N exceeds the budget {budget:e} N");
+
+    let mut a = System::restore(snap.clone(), sys.params().clone()).unwrap();
+    let mut p2 = sys.params().clone();
+    p2.threads = 2;
+    let mut b = System::restore(snap, p2).unwrap();
+    a.step(137).unwrap();
+    let mid = a.snapshot();
+    a.step(150).unwrap();
+    b.step(137).unwrap();
+    b.step(150).unwrap();
+    let mut c = System::restore(mid, sys.params().clone()).unwrap();
+    c.step(150).unwrap();
+    assert_eq!(a.state.position, b.state.position);
+    assert_eq!(a.state.force, b.state.force);
+    assert_eq!(a.state.position, c.state.position);
+    assert_eq!(a.state.force, c.state.force);
+    assert_eq!(a.coulomb().unwrap().state(), c.coulomb().unwrap().state());
+}

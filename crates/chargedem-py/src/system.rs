@@ -6,7 +6,7 @@ use chargedem_core::observe;
 use chargedem_core::state::ParticleState;
 use chargedem_core::electrostatics::line::Mmm1dParams;
 use chargedem_core::electrostatics::p3m::P3mParams;
-use chargedem_core::electrostatics::term::{CoulombState, Method, UpdatePolicy};
+use chargedem_core::electrostatics::term::{CoulombState, Extrapolation, Method, UpdatePolicy};
 use chargedem_core::electrostatics::tune::Accuracy;
 use chargedem_core::system::{Snapshot, System};
 use numpy::{PyArrayMethods, PyReadonlyArray1};
@@ -153,10 +153,15 @@ impl PySystem {
                     method,
                     params: P3mParams { alpha: get_f64(&c, "alpha")?, r_cut: get_f64(&c, "r_cut")?, mesh: [mesh[0] as usize, mesh[1] as usize, mesh[2] as usize], order: c.get_item("order")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'order'"))?.extract()? },
                     lz: get_f64(&c, "lz")?,
-                    policy: match (threshold, relative) {
-                        (None, _) => UpdatePolicy::EveryStep,
-                        (Some(pair), (Some(z), Some(width))) => UpdatePolicy::Relative { pair, z, width },
-                        (Some(t), _) => UpdatePolicy::Displacement(t),
+                    policy: match (get_opt_f64(&c, "extrapolation_budget")?, threshold, relative) {
+                        (Some(budget), _, (_, width)) => UpdatePolicy::Extrapolated {
+                            budget,
+                            width,
+                            max_interval: c.get_item("max_interval")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'max_interval'"))?.extract()?,
+                        },
+                        (None, None, _) => UpdatePolicy::EveryStep,
+                        (None, Some(pair), (Some(z), Some(width))) => UpdatePolicy::Relative { pair, z, width },
+                        (None, Some(t), _) => UpdatePolicy::Displacement(t),
                     },
                     forces: get_rows(&c, "forces", forces)?,
                     reference: get_rows(&c, "reference", forces)?,
@@ -171,6 +176,26 @@ impl PySystem {
                             near_images: get_f64(&c, "line_near_images")? as usize,
                             pair_tolerance: get_f64(&c, "line_pair_tolerance")?,
                         }),
+                    },
+                    extrapolation: match get_opt_f64(&c, "extrapolation_budget")? {
+                        None => None,
+                        Some(_) => {
+                            let int = |key: &str| -> PyResult<u64> { c.get_item(key)?.ok_or_else(|| PyValueError::new_err(format!("snapshot coulomb lacks '{key}'")))?.extract() };
+                            let rows = {
+                                let a: numpy::PyReadonlyArray2<f64> = c.get_item("previous_forces")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'previous_forces'"))?.extract()?;
+                                a.as_array().shape()[0]
+                            };
+                            if rows != 0 && rows != forces {
+                                return Err(PyValueError::new_err(format!("'previous_forces' has {rows} rows, expected 0 or {forces}")));
+                            }
+                            Some(Extrapolation {
+                                previous: get_rows(&c, "previous_forces", rows)?,
+                                previous_step: int("previous_step")?,
+                                last_step: int("last_step")?,
+                                interval: int("interval")?,
+                                last_error: get_f64(&c, "last_error")?,
+                            })
+                        }
                     },
                 })
             }
@@ -209,8 +234,18 @@ impl PySystem {
             let (threshold, threshold_z, width) = match c.policy {
                 UpdatePolicy::Displacement(t) => (Some(t), None, None),
                 UpdatePolicy::Relative { pair, z, width } => (Some(pair), Some(z), Some(width)),
+                UpdatePolicy::Extrapolated { width, .. } => (None, None, width),
                 _ => (None, None, None),
             };
+            if let (UpdatePolicy::Extrapolated { budget, max_interval, .. }, Some(ex)) = (c.policy, &c.extrapolation) {
+                cd.set_item("extrapolation_budget", budget)?;
+                cd.set_item("max_interval", max_interval)?;
+                cd.set_item("previous_forces", rows_to_py(py, &ex.previous)?)?;
+                cd.set_item("previous_step", ex.previous_step)?;
+                cd.set_item("last_step", ex.last_step)?;
+                cd.set_item("interval", ex.interval)?;
+                cd.set_item("last_error", ex.last_error)?;
+            }
             cd.set_item("threshold", threshold)?;
             cd.set_item("threshold_z", threshold_z)?;
             cd.set_item("mean_field_width", width)?;
@@ -249,7 +284,9 @@ impl PySystem {
             ("every-step", _) => UpdatePolicy::EveryStep,
             ("adaptive", Some(t)) => UpdatePolicy::Displacement(t),
             ("adaptive", None) => UpdatePolicy::Auto,
-            (other, _) => return Err(PyValueError::new_err(format!("update = '{other}' is not allowed: use 'adaptive' or 'every-step'"))),
+            ("extrapolated", None) => UpdatePolicy::AutoExtrapolated,
+            ("extrapolated", Some(_)) => return Err(PyValueError::new_err("update = 'extrapolated' sets its own intervals: leave the displacement threshold unset")),
+            (other, _) => return Err(PyValueError::new_err(format!("update = '{other}' is not allowed: use 'adaptive', 'extrapolated' or 'every-step'"))),
         };
         if !(accuracy.is_finite() && accuracy > 0.0 && accuracy < 1.0) {
             return Err(PyValueError::new_err(format!("electrostatics.accuracy = {accuracy} is not allowed: a relative rms force error in (0, 1)")));
@@ -282,7 +319,16 @@ impl PySystem {
         d.set_item("steps", st.steps)?;
         d.set_item("energy", st.energy)?;
         d.set_item("n_charged", c.charged().len())?;
-        d.set_item("update", match st.policy { UpdatePolicy::EveryStep => "every-step", _ => "adaptive" })?;
+        d.set_item("update", match st.policy { UpdatePolicy::EveryStep => "every-step", UpdatePolicy::Extrapolated { .. } => "extrapolated", _ => "adaptive" })?;
+        if let (UpdatePolicy::Extrapolated { budget, width, max_interval }, Some(ex)) = (st.policy, &st.extrapolation) {
+            d.set_item("criterion", "extrapolated")?;
+            d.set_item("extrapolation_budget", budget)?;
+            d.set_item("mean_field_width", width)?;
+            d.set_item("max_interval", max_interval)?;
+            d.set_item("interval", ex.interval)?;
+            d.set_item("last_evaluation_step", ex.last_step)?;
+            d.set_item("last_error", ex.last_error)?;
+        }
         if let UpdatePolicy::Relative { pair, z, width } = st.policy {
             d.set_item("criterion", "relative")?;
             d.set_item("threshold", pair)?;

@@ -90,6 +90,43 @@ pub enum UpdatePolicy {
     /// `Relative`, with the limits chosen from the accuracy (see the module docs); resolved
     /// to a `Relative` when the term is made.
     Auto,
+    /// Evaluations at intervals set by a controller, with the forces between them extrapolated
+    /// linearly in time from the last two evaluations (the mean field fresh every step, as for
+    /// `Relative`). At each evaluation the extrapolation to that step is compared with the fresh
+    /// forces: the rms error e [N] sets the next interval, τ ← τ·clamp(0.9 √(budget/e), ½, 2),
+    /// since the error of a linear extrapolation grows as τ². See the module docs.
+    Extrapolated {
+        /// Allowed rms error of the extrapolated forces at the end of an interval [N].
+        budget: f64,
+        /// Smoothing width of the mean field [m] (as for `Relative`); none: no mean-field split
+        /// (2D beds, where the slab's sheet field does not apply).
+        width: Option<f64>,
+        /// Longest interval [steps].
+        max_interval: u64,
+    },
+    /// `Extrapolated`, with the budget half the accuracy target; resolved when the term is made.
+    AutoExtrapolated,
+}
+
+/// Longest interval of `AutoExtrapolated` [steps]: 5 ms at dt = 50 µs, about half the binary
+/// contact time, so that the velocities (hence the forces' rates of change) cannot turn over
+/// unseen between two evaluations.
+pub const AUTO_MAX_INTERVAL: u64 = 100;
+
+/// State of the `Extrapolated` policy between evaluations (checkpointed).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Extrapolation {
+    /// Forces less the mean field (the part that is extrapolated) at the evaluation before the
+    /// last [N], in particle order of `charged`; empty until there have been two evaluations.
+    pub previous: Vec<[f64; 3]>,
+    /// Term step (`CoulombState::steps`) of that evaluation.
+    pub previous_step: u64,
+    /// Term step of the last evaluation.
+    pub last_step: u64,
+    /// Steps from the last evaluation to the next.
+    pub interval: u64,
+    /// rms error of the extrapolation at the last evaluation [N] (0 before the second).
+    pub last_error: f64,
 }
 
 /// What is needed to rebuild a term exactly (checkpoints).
@@ -115,6 +152,8 @@ pub struct CoulombState {
     pub steps: u64,
     /// MMM1D parameters (`Method::Mmm1d` only).
     pub line: Option<Mmm1dParams>,
+    /// `Extrapolated` policy only.
+    pub extrapolation: Option<Extrapolation>,
 }
 
 enum Solver {
@@ -155,6 +194,8 @@ pub struct CoulombTerm {
     zbuf: Vec<f64>,
     mf_w: Vec<([f64; MAX_ORDER], i64)>,
     mf_rho: Vec<f64>,
+    /// `Extrapolated` only: the extrapolated rest at an evaluation, to measure its error [N].
+    pred: Vec<[f64; 3]>,
 }
 
 const EWALD_TOLERANCE: f64 = 1e-12;
@@ -183,6 +224,16 @@ impl CoulombTerm {
                 if !(d.is_finite() && d > 0.0) {
                     return Err(Error::invalid(name, d, "must be a finite length > 0 m"));
                 }
+            }
+        }
+        if let UpdatePolicy::Extrapolated { budget, width, max_interval } = policy {
+            for (name, d) in [("electrostatics.extrapolation_budget", budget), ("electrostatics.mean_field_width", width.unwrap_or(1.0))] {
+                if !(d.is_finite() && d > 0.0) {
+                    return Err(Error::invalid(name, d, "must be finite and > 0"));
+                }
+            }
+            if max_interval == 0 {
+                return Err(Error::invalid("electrostatics.max_interval", 0.0, "must be at least 1 step"));
             }
         }
         let pos: Vec<[f64; 3]> = charged.iter().map(|&i| particles.position[i as usize]).collect();
@@ -224,7 +275,7 @@ impl CoulombTerm {
         };
         let mut term = CoulombTerm {
             solver,
-            state: CoulombState { method, params, lz, policy, forces: vec![[0.0; 3]; n], reference: pos.clone(), energy: 0.0, evaluations: 0, steps: 0, line },
+            state: CoulombState { method, params, lz, policy, forces: vec![[0.0; 3]; n], reference: pos.clone(), energy: 0.0, evaluations: 0, steps: 0, line, extrapolation: None },
             charged,
             q,
             pos,
@@ -238,11 +289,23 @@ impl CoulombTerm {
             zbuf: Vec::new(),
             mf_w: Vec::new(),
             mf_rho: Vec::new(),
+            pred: Vec::new(),
         };
+        if let UpdatePolicy::Extrapolated { .. } = policy {
+            term.state.extrapolation = Some(Extrapolation { interval: 1, ..Default::default() });
+        }
         term.evaluate(particles)?;
-        if policy == UpdatePolicy::Auto {
+        if policy == UpdatePolicy::Auto || policy == UpdatePolicy::AutoExtrapolated {
             let target = target(term.rms_force());
-            term.state.policy = if method == Method::Mmm1d { auto_line_policy(target, &term.pos, &term.q, domain) } else { auto_policy(target, &term.pos, &term.q, domain) };
+            let relative = if method == Method::Mmm1d { auto_line_policy(target, &term.pos, &term.q, domain) } else { auto_policy(target, &term.pos, &term.q, domain) };
+            term.state.policy = match (policy, relative) {
+                (UpdatePolicy::AutoExtrapolated, rel) => {
+                    let width = if let UpdatePolicy::Relative { width, .. } = rel { Some(width) } else { None };
+                    term.state.extrapolation = Some(Extrapolation { interval: 1, last_step: term.state.steps, ..Default::default() });
+                    UpdatePolicy::Extrapolated { budget: 0.5 * target, width, max_interval: AUTO_MAX_INTERVAL }
+                }
+                _ => relative,
+            };
             term.split_mean_field();
         }
         Ok(term)
@@ -292,6 +355,7 @@ impl CoulombTerm {
             zbuf: Vec::new(),
             mf_w: Vec::new(),
             mf_rho: Vec::new(),
+            pred: Vec::new(),
         };
         // The split depends only on the saved forces and reference positions: same bits.
         term.split_mean_field();
@@ -305,19 +369,65 @@ impl CoulombTerm {
     }
 
     fn evaluate(&mut self, particles: &ParticleState) -> Result<()> {
+        let extrapolating = self.state.extrapolation.is_some() && !self.rest.is_empty();
+        if extrapolating {
+            // The extrapolation to this step, before the fresh forces replace it.
+            let x = self.extrapolation_factor();
+            let ex = self.state.extrapolation.as_mut().expect("checked");
+            self.pred.clear();
+            if ex.previous.is_empty() {
+                self.pred.extend_from_slice(&self.rest);
+            } else {
+                self.pred.extend(self.rest.iter().zip(&ex.previous).map(|(r, p)| [r[0] + (r[0] - p[0]) * x, r[1] + (r[1] - p[1]) * x, r[2] + (r[2] - p[2]) * x]));
+            }
+            std::mem::swap(&mut self.rest, &mut ex.previous);
+        }
         self.gather(particles);
         self.state.energy = self.solver.compute(&self.pos, &self.q, &mut self.state.forces)?;
         self.state.reference.copy_from_slice(&self.pos);
         self.state.evaluations += 1;
         self.split_mean_field();
+        if extrapolating {
+            let UpdatePolicy::Extrapolated { budget, max_interval, .. } = self.state.policy else { unreachable!("extrapolation state without the policy") };
+            let n = self.rest.len().max(1) as f64;
+            let e2: f64 = self.rest.iter().zip(&self.pred).map(|(r, p)| (r[0] - p[0]).powi(2) + (r[1] - p[1]).powi(2) + (r[2] - p[2]).powi(2)).sum::<f64>() / n;
+            let e = e2.sqrt();
+            let ex = self.state.extrapolation.as_mut().expect("checked");
+            ex.previous_step = ex.last_step;
+            ex.last_step = self.state.steps;
+            ex.last_error = e;
+            // Linear extrapolation errs as τ²; the first interval after a hold only grows.
+            let factor = if e > 0.0 { (0.9 * (budget / e).sqrt()).clamp(0.5, 2.0) } else { 2.0 };
+            ex.interval = ((ex.interval as f64 * factor).floor() as u64).clamp(1, max_interval);
+        }
         Ok(())
+    }
+
+    /// (steps since the last evaluation) / (steps between the last two), the weight of the
+    /// last difference in the linear extrapolation.
+    fn extrapolation_factor(&self) -> f64 {
+        match &self.state.extrapolation {
+            Some(ex) if ex.last_step > ex.previous_step && !ex.previous.is_empty() => {
+                (self.state.steps - ex.last_step) as f64 / (ex.last_step - ex.previous_step) as f64
+            }
+            _ => 0.0,
+        }
     }
 
     /// `Relative` policy: rest = cached forces − mean field at the reference positions (and
     /// the current mean field set to that of the reference). A no-op for other policies.
     fn split_mean_field(&mut self) {
-        let UpdatePolicy::Relative { width, .. } = self.state.policy else {
-            return;
+        let width = match self.state.policy {
+            UpdatePolicy::Relative { width, .. } => width,
+            UpdatePolicy::Extrapolated { width: Some(w), .. } => w,
+            UpdatePolicy::Extrapolated { width: None, .. } => {
+                self.rest.clear();
+                self.rest.extend_from_slice(&self.state.forces);
+                self.mf.clear();
+                self.mf.resize(self.charged.len(), 0.0);
+                return;
+            }
+            _ => return,
         };
         let n = self.charged.len();
         self.zbuf.clear();
@@ -400,10 +510,14 @@ impl CoulombTerm {
                 })
             }
             UpdatePolicy::Relative { pair, z, .. } => self.relative_due(particles, first, second, pair, z),
+            UpdatePolicy::Extrapolated { .. } | UpdatePolicy::AutoExtrapolated => match &self.state.extrapolation {
+                Some(ex) => self.state.steps >= ex.last_step + ex.interval,
+                None => true,
+            },
         };
         if due {
             self.evaluate(particles)?;
-        } else if let UpdatePolicy::Relative { width, .. } = self.state.policy {
+        } else if let UpdatePolicy::Relative { width, .. } | UpdatePolicy::Extrapolated { width: Some(width), .. } = self.state.policy {
             // The mean field depends on z only: fresh every step.
             self.zbuf.clear();
             self.zbuf.extend(self.charged.iter().map(|&i| particles.position[i as usize][2]));
@@ -458,6 +572,25 @@ impl CoulombTerm {
     /// Add the Coulomb forces in use to `force` (n, 3) [N]: the cached ones, or for the
     /// `Relative` policy the cached forces less their mean field plus the current mean field.
     pub fn add_forces(&self, force: &mut [[f64; 3]]) {
+        if let (UpdatePolicy::Extrapolated { .. }, Some(ex)) = (self.state.policy, &self.state.extrapolation) {
+            let x = self.extrapolation_factor();
+            if ex.previous.is_empty() || x == 0.0 {
+                for ((&i, f), m) in self.charged.iter().zip(&self.rest).zip(&self.mf) {
+                    let t = &mut force[i as usize];
+                    t[0] += f[0];
+                    t[1] += f[1];
+                    t[2] += f[2] + m;
+                }
+            } else {
+                for (((&i, f), p), m) in self.charged.iter().zip(&self.rest).zip(&ex.previous).zip(&self.mf) {
+                    let t = &mut force[i as usize];
+                    t[0] += f[0] + (f[0] - p[0]) * x;
+                    t[1] += f[1] + (f[1] - p[1]) * x;
+                    t[2] += f[2] + (f[2] - p[2]) * x + m;
+                }
+            }
+            return;
+        }
         if matches!(self.state.policy, UpdatePolicy::Relative { .. }) {
             for ((&i, f), m) in self.charged.iter().zip(&self.rest).zip(&self.mf) {
                 let t = &mut force[i as usize];
@@ -477,6 +610,15 @@ impl CoulombTerm {
 
     /// The Coulomb forces in use on the charged particles [N] (see [`CoulombTerm::add_forces`]).
     pub fn applied_forces(&self) -> Vec<[f64; 3]> {
+        if matches!(self.state.policy, UpdatePolicy::Extrapolated { .. }) {
+            let mut f = vec![[0.0; 3]; self.state.forces.len()];
+            let mut all = vec![[0.0; 3]; self.charged.iter().map(|&i| i as usize + 1).max().unwrap_or(0)];
+            self.add_forces(&mut all);
+            for (k, &i) in self.charged.iter().enumerate() {
+                f[k] = all[i as usize];
+            }
+            return f;
+        }
         if matches!(self.state.policy, UpdatePolicy::Relative { .. }) {
             return self.rest.iter().zip(&self.mf).map(|(f, m)| [f[0], f[1], f[2] + m]).collect();
         }
