@@ -102,14 +102,15 @@ def run_bench(
     repeats: int = 5,
     threads: int = 1,
     model: Literal["mechanics", "full"] = "mechanics",
-    update: Literal["adaptive", "extrapolated", "every-step"] = "adaptive",
+    update: Literal["adaptive", "extrapolated", "every-step"] = "extrapolated",
     quiet: bool = True,
     config: Optional[Config] = None,
 ) -> dict:
     """Time ``repeats`` runs of ``steps`` steps; report the median and the spread.
 
     ``model="full"`` charges the bed (+q/+2q, q = 0.05 pC) and adds Coulomb forces at
-    1e-4 relative rms accuracy, recomputed every step or adaptively.
+    1e-4 relative rms accuracy, recomputed every step, adaptively (held between evaluations) or
+    extrapolated (the default of a run).
     """
     if config is not None:
         cfg, base = config, prepared_state(config, quiet=quiet)

@@ -49,7 +49,7 @@ def bench(
     repeats: int = typer.Option(5, "--repeats", min=1, help="repeats (median reported, min-max as noise)"),
     threads: int = typer.Option(1, "--threads", min=1, help="threads of the pair loop"),
     model: str = typer.Option("mechanics", "--model", help="mechanics | full (with Coulomb forces at 1e-4)"),
-    update: str = typer.Option("adaptive", "--update", help="full model: adaptive | extrapolated | every-step"),
+    update: str = typer.Option("extrapolated", "--update", help="full model: extrapolated | adaptive | every-step"),
 ) -> None:
     """Steps per second of the production loop of the reference bed, with a per-stage breakdown."""
     from chargedem.bench import run_bench

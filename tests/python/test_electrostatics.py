@@ -93,7 +93,7 @@ def test_tuner_report_and_energies(charged):
 
 def test_adaptive_update_keeps_staleness_below_the_target(charged):
     _, path, _ = charged
-    sim = Simulation.load_checkpoint(path)
+    sim = _recharged(path, "adaptive")
     rng = np.random.default_rng(11)
     worst = 0.0
     for _ in range(30):
