@@ -39,6 +39,19 @@
 //! (the relative displacement of neighbours is as large as the absolute one near the walls),
 //! so the gain from the criterion is modest; it is larger at lower accuracy.
 //!
+//! `Extrapolated` (what `AutoExtrapolated` resolves to, the default of a run) takes the
+//! limit above at its word: the forces age by ~1e-5 F_rms per step because the grains move
+//! smoothly (a collision lasts t_c ≈ 180 steps), so the rest F − F_mf is extrapolated
+//! linearly in time from the last two evaluations instead of held, with the mean field fresh
+//! every step as above. The error of a linear extrapolation grows as τ² (measured on the
+//! reference bed, `examples/predictor.rs`, rms over the interval relative to F_rms: τ = 10, 25,
+//! 50 steps: held 7.6e-5, 1.9e-4, 3.9e-4; extrapolated 4.4e-6, 2.4e-5, 9.1e-5), and it is
+//! measured at every evaluation — the extrapolation to that step against the fresh forces —
+//! so a controller sets the next interval, τ ← τ·clamp(0.9 √(budget/e), ½, 2), with the budget
+//! half the target (at the end of an interval, where the error is largest) and τ at most
+//! [`AUTO_MAX_INTERVAL`]. Same probes as above: reference bed 24.0 steps per evaluation, worst
+//! staleness 3.5e-5 (mean 1.4e-5); small bed 13.1 and 3.1e-5 (`examples/staleness.rs … extrap`).
+//!
 //! The slab mesh box height L_z is fixed when the term is created, from the span between the
 //! two walls (so that no configuration between the walls can outgrow it) times the gap factor
 //! that the tuner chose for the accuracy asked; the solver never re-fits during a run, which
