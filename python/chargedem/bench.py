@@ -143,6 +143,8 @@ def run_bench(
         "model": model,
         "n_particles": n_free,
         "n_wall_grains": 2 * cfg.domain.wall_nx * cfg.domain.wall_ny,
+        "dimension": cfg.dimension,
+        "phi": cfg.preparation.phi,
         "threads": threads,
         "steps": steps,
         "repeats": repeats,

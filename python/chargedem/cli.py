@@ -50,6 +50,7 @@ def bench(
     threads: int = typer.Option(1, "--threads", min=1, help="threads of the pair loop"),
     model: str = typer.Option("mechanics", "--model", help="mechanics | full (with Coulomb forces at 1e-4)"),
     update: str = typer.Option("extrapolated", "--update", help="full model: extrapolated | adaptive | every-step"),
+    dimension: int = typer.Option(3, "--dimension", help="3: the reference bed; 2: the reference 2D bed (preset paper-2d: 400 disks, area fraction 0.75, MMM1D)"),
 ) -> None:
     """Steps per second of the production loop of the reference bed, with a per-stage breakdown."""
     from chargedem.bench import run_bench
@@ -58,12 +59,21 @@ def bench(
         _fail(f"--model {model!r} is not allowed: use 'mechanics' or 'full'")
     if update not in ("adaptive", "extrapolated", "every-step"):
         _fail(f"--update {update!r} is not allowed: use 'adaptive', 'extrapolated' or 'every-step'")
-    result = run_bench(n=n, steps=steps, repeats=repeats, threads=threads, model=model, update=update, quiet=json_output)
+    if dimension not in (2, 3):
+        _fail(f"--dimension {dimension} is not allowed: use 3 or 2")
+    config = None
+    if dimension == 2:
+        from chargedem.presets import paper_2d
+
+        if n != 1000:
+            _fail("--n applies to the 3D bed; the 2D reference bed is the paper-2d preset (400 disks)")
+        config = paper_2d()
+    result = run_bench(n=n, steps=steps, repeats=repeats, threads=threads, model=model, update=update, quiet=json_output, config=config)
     if json_output:
         print(json.dumps(result, indent=2))
         return
     console.print(
-        f"[bold]{result['model']}[/], N = {result['n_particles']} free grains + {result['n_wall_grains']} wall grains, "
+        f"[bold]{result['model']}[/], {result['dimension']}D, N = {result['n_particles']} free grains + {result['n_wall_grains']} wall grains, phi = {result['phi']:.3f}, "
         f"{threads} thread(s), {steps} steps x {repeats}"
     )
     console.print(

@@ -42,6 +42,25 @@ def test_bench_reports_rate_and_stages(tmp_path, monkeypatch):
     assert cached[0].stat().st_mtime_ns == mtime
 
 
+def test_bench_tiles_the_reference_bed_for_multiples_of_1000(tmp_path, monkeypatch):
+    """--n 2000 tiles a prepared 1000-grain bed 1 x 2 (here the small bed stands in for it)."""
+    import chargedem.bench as bench
+
+    monkeypatch.setenv("CHARGEDEM_CACHE", str(tmp_path))
+    monkeypatch.setattr(bench, "reference_config", lambda n=1000: small_config())
+    cfg, sim = bench.bench_bed(2000)
+    assert cfg.particles.n == 300 and len(sim.ids) == 2 * (150 + 50)
+    assert cfg.domain.ly == 2 * small_config().domain.ly and cfg.domain.wall_ny == 10
+    assert sim.time > 0.2  # sheared on after tiling
+
+
+def test_bench_refuses_bad_dimension_and_n_in_2d():
+    p = chargedem("bench", "--dimension", "4")
+    assert p.returncode != 0 and "--dimension 4 is not allowed" in p.stderr + p.stdout
+    p = chargedem("bench", "--dimension", "2", "--n", "5000")
+    assert p.returncode != 0 and "--n applies to the 3D bed" in p.stderr + p.stdout
+
+
 def test_chain_json_gives_the_exact_four_fold_ground_state(tmp_path):
     fig = tmp_path / "chain.png"
     p = chargedem("chain", "--sites", "10", "--strong", "5", "--json", "--figure", str(fig))
