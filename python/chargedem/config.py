@@ -44,6 +44,7 @@ class DomainConfig(_Section):
     ly: float = Field(0.01, gt=0, description="box length along y [m] (paper: 20R̄)")
     wall_nx: int = Field(10, ge=1, description="wall grains per wall along x (square grid, radius R̄)")
     wall_ny: int = Field(10, ge=1, description="wall grains per wall along y")
+    boundary: Literal["walls", "lees-edwards"] = Field("walls", description="walls: bounded in z by the two sheared walls (paper); lees-edwards: periodic in z with sheared images (the control)")
 
 
 class ContactConfig(_Section):
@@ -217,6 +218,12 @@ class Config(_Section):
         if self.integrator.dt > tau:
             what = f"contact.sticking_time = {c.sticking_time:.4g} s" if c.gamma_t is None else f"m_t/γ_t = {tau:.4g} s (contact.gamma_t = {c.gamma_t:.4g} kg/s, grain–grain m_t = m/7)"
             raise ValueError(f"integrator.dt = {self.integrator.dt:.4g} s must be at most the Haff–Werner regularisation time {what}")
+        return self
+
+    @model_validator(mode="after")
+    def _boundary_available(self) -> "Config":
+        if self.domain.boundary == "lees-edwards":
+            raise ValueError("domain.boundary = 'lees-edwards' is not available in this build yet (allowed: 'walls')")
         return self
 
     @model_validator(mode="after")

@@ -69,9 +69,15 @@ def supported_dimensions() -> tuple[int, ...]:
 
 
 def supported_boundaries() -> tuple[str, ...]:
-    """"walls", plus "lees-edwards" once :class:`Config` has ``domain.boundary``."""
+    """"walls", plus "lees-edwards" where :class:`Config` accepts ``domain.boundary = "lees-edwards"``."""
     dom = Config.model_fields["domain"].annotation
-    return ("walls", "lees-edwards") if "boundary" in dom.model_fields else ("walls",)
+    if "boundary" not in dom.model_fields:
+        return ("walls",)
+    try:
+        Config.from_dict({"domain": {"boundary": "lees-edwards"}})
+    except ConfigError:
+        return ("walls",)
+    return ("walls", "lees-edwards")
 
 
 # -- the schema -----------------------------------------------------------------------------------------
