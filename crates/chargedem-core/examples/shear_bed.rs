@@ -22,9 +22,21 @@ fn main() {
     sys.step(200).expect("warm-up");
     let ev0 = sys.coulomb().map_or(0, |c| c.state().evaluations);
     sys.timers = Default::default();
+    // Timed in chunks of 500 steps as well: on a shared machine the fastest chunks (min and
+    // first quartile) are a steadier measure than the total.
+    let mut chunks = Vec::new();
     let t0 = std::time::Instant::now();
-    measured(&mut sys, steps);
+    let mut done = 0;
+    while done < steps {
+        let c = (steps - done).min(500);
+        let t = std::time::Instant::now();
+        measured(&mut sys, c);
+        chunks.push(t.elapsed().as_secs_f64() / c as f64);
+        done += c;
+    }
     let el = t0.elapsed().as_secs_f64();
+    chunks.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    println!("chunks of 500 steps: min {:.2} µs/step, q1 {:.2}, median {:.2}", chunks[0] * 1e6, chunks[chunks.len() / 4] * 1e6, chunks[chunks.len() / 2] * 1e6);
     let l = sys.neighbor_list();
     println!("{:.0} steps/s; pairs {} near {} contacts {} builds {} near builds {}; {:?}", steps as f64 / el, l.len(), l.near().len(), sys.contact_count(), l.builds, l.near_builds, sys.timers);
     // Bit-level fingerprint of the final state (FNV-1a over positions, velocities, spins).
