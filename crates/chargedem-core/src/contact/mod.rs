@@ -169,7 +169,11 @@ pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut Con
         count += touching as usize;
         // SAFETY: k < n as above.
         let dm = unsafe { delta_max.get_unchecked_mut(k) };
-        if !touching && *dm != 0.0 {
+        // One branch, taken only when a contact has just ended. Written on the bits, through
+        // black_box, because the compiler otherwise splits `!touching && state` into two
+        // branches, one of them on whether the pair has state: as unpredictable as the test.
+        let apart = std::hint::black_box(0u64.wrapping_sub((!touching) as u64));
+        if dm.to_bits() & apart != 0 {
             *dm = 0.0;
             xi[k] = [0.0; 3];
         }

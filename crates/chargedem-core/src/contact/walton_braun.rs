@@ -50,13 +50,18 @@ impl WaltonBraun {
     /// Normal force magnitude [N] at overlap `delta` [m] > 0, updating the contact's `delta_max` [m].
     #[inline(always)]
     pub fn force(&self, delta: f64, delta_max: &mut f64) -> f64 {
-        if delta >= *delta_max {
-            *delta_max = delta;
-            self.k_load * delta
-        } else {
-            let delta_0 = *delta_max * self.plastic_fraction;
-            (self.k_unload * (delta - delta_0)).max(0.0)
-        }
+        // Both branches are evaluated and one is selected by a bit mask: whether a contact
+        // loads or unloads is unpredictable from pair to pair, a mispredicted branch costs more
+        // than the arithmetic, and the compiler turns a plain `if` on a loaded value back into
+        // a branch (black_box keeps it from seeing through the mask). The mask selects exact
+        // values, so the result is the same bit for bit.
+        let old = *delta_max;
+        let mask = std::hint::black_box(0u64.wrapping_sub((delta >= old) as u64));
+        let pick = |a: f64, b: f64| f64::from_bits((a.to_bits() & mask) | (b.to_bits() & !mask));
+        let load = self.k_load * delta;
+        let unload = (self.k_unload * (delta - old * self.plastic_fraction)).max(0.0);
+        *delta_max = pick(delta, old);
+        pick(load, unload)
     }
 
     /// Restitution coefficient sqrt(k_l/k_u).
