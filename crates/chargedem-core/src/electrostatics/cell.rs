@@ -4,6 +4,12 @@
 //! reciprocal lattice k = 2π Σ_d n_d b_d, volume V = a_1 · (a_2 × a_3), perpendicular
 //! width along d w_d = 1/|b_d| (the distance between the two faces of the cell that the
 //! other two vectors span). General (triclinic) cells are supported; lengths in [m].
+//!
+//! Lees–Edwards cell (physics.md §5): the images of a sheared periodic box form the exact
+//! lattice a_1 = (L_x,0,0), a_2 = (0,L_y,0), a_3 = (δ,0,L_z) with δ the image offset. δ and
+//! δ + L_x span the same lattice, so [`Cell::lees_edwards`] takes the representative
+//! δ ∈ [−L_x/2, L_x/2) ([`lees_edwards_tilt`]): the least skewed cell, whose widths stay
+//! ≥ L_z/√(1 + L_x²/4L_z²) and whose mesh stays closest to orthorhombic.
 
 /// A parallelepiped cell given by its three cell vectors a_d (rows of `a`) [m].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -52,6 +58,23 @@ impl Cell {
     /// If a length is not finite and positive.
     pub fn orthorhombic(l: [f64; 3]) -> Result<Cell, String> {
         Cell::new([[l[0], 0.0, 0.0], [0.0, l[1], 0.0], [0.0, 0.0, l[2]]])
+    }
+
+    /// The Lees–Edwards cell of a sheared periodic box L_x × L_y × L_z [m] with image offset
+    /// `offset` Δ [m] (any real value): a_3 = (δ, 0, L_z) with δ = [`lees_edwards_tilt`](Δ, L_x).
+    ///
+    /// # Errors
+    /// If a length is not finite and positive or the offset is not finite.
+    pub fn lees_edwards(lx: f64, ly: f64, lz: f64, offset: f64) -> Result<Cell, String> {
+        if !offset.is_finite() {
+            return Err(format!("Lees–Edwards offset must be finite, got {offset}"));
+        }
+        for (name, v) in [("lx", lx), ("ly", ly), ("lz", lz)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("Lees–Edwards cell: {name} must be finite and positive, got {v}"));
+            }
+        }
+        Cell::new([[lx, 0.0, 0.0], [0.0, ly, 0.0], [lees_edwards_tilt(offset, lx), 0.0, lz]])
     }
 
     /// Fractional coordinates s_d = b_d · r (not wrapped).
@@ -104,5 +127,41 @@ pub fn wrap_unit(s: f64) -> f64 {
         0.0
     } else {
         w
+    }
+}
+
+/// The representative δ ∈ [−L_x/2, L_x/2) [m] of the Lees–Edwards offset `offset` [m] modulo
+/// the period `lx` [m] (δ and δ + n L_x span the same lattice).
+#[inline]
+pub fn lees_edwards_tilt(offset: f64, lx: f64) -> f64 {
+    let half = 0.5 * lx;
+    let mut t = offset - lx * ((offset + half) / lx).floor();
+    // Round-off at the edges of the interval.
+    if t >= half {
+        t -= lx;
+    } else if t < -half {
+        t += lx;
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tilt_remap_is_in_range_and_lattice_equivalent() {
+        let lx = 3.0e-3;
+        for &o in &[0.0, 0.2 * lx, 0.5 * lx, 0.4999999 * lx, 0.5000001 * lx, -0.5 * lx, 0.99 * lx, 7.3 * lx, -2.6 * lx] {
+            let t = lees_edwards_tilt(o, lx);
+            assert!(t >= -0.5 * lx && t < 0.5 * lx, "offset {o}: tilt {t}");
+            let n = (o - t) / lx;
+            assert!((n - n.round()).abs() < 1e-9, "offset {o}: tilt {t} differs by {n} periods");
+        }
+        assert_eq!(lees_edwards_tilt(0.5 * lx, lx), -0.5 * lx);
+        // The dual vectors of the sheared cell: b_1 · a_3 = 0 needs the z component −δ/(L_x L_z).
+        let c = Cell::lees_edwards(lx, 2e-3, 4e-3, 0.3 * lx).unwrap();
+        assert!((c.b[0][2] + 0.3 * lx / (lx * 4e-3)).abs() < 1e-9);
+        assert!((c.volume - lx * 2e-3 * 4e-3).abs() < 1e-20);
     }
 }

@@ -51,6 +51,15 @@ fn sinc(x: f64) -> f64 {
 
 /// Computes the influence functions for mesh `m`, assignment order `p`, splitting `alpha`.
 pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64) -> Influence {
+    let mut infl = Influence { coef_xy: Vec::new(), coef_z: Vec::new(), g_energy: Vec::new() };
+    compute_into(&mut infl, cell, m, p, alpha);
+    infl
+}
+
+/// As [`compute`], into the buffers of `infl` (no allocation once they have the mesh size):
+/// for a cell whose shape changes during a run (the Lees–Edwards tilt), where the aliasing
+/// sums must be redone in the new reciprocal lattice at every change.
+pub fn compute_into(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alpha: f64) {
     const MR: i64 = 2;
     let nm = (2 * MR + 1) as usize;
     // Per-axis tables of Û² factors for each index and alias.
@@ -68,9 +77,13 @@ pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64) -> Influence {
         })
         .collect();
     let total = m[0] * m[1] * m[2];
-    let mut coef_xy = vec![Complex64::new(0.0, 0.0); total];
-    let mut coef_z = vec![0.0; total];
-    let mut g_energy = vec![0.0; total];
+    let Influence { coef_xy, coef_z, g_energy } = infl;
+    coef_xy.clear();
+    coef_xy.resize(total, Complex64::new(0.0, 0.0));
+    coef_z.clear();
+    coef_z.resize(total, 0.0);
+    g_energy.clear();
+    g_energy.resize(total, 0.0);
     let inv4a2 = 1.0 / (4.0 * alpha * alpha);
     for jz in 0..m[2] {
         for jy in 0..m[1] {
@@ -114,5 +127,4 @@ pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64) -> Influence {
             }
         }
     }
-    Influence { coef_xy, coef_z, g_energy }
 }

@@ -311,6 +311,28 @@ impl P3m {
         }
     }
 
+    /// Periodic geometry: replaces the cell vectors (rows) [m] and, if they changed, recomputes
+    /// the influence functions in the new reciprocal lattice, keeping the mesh, the FFT plans
+    /// and all scratch (no allocation). This is how the Lees–Edwards tilt follows the image
+    /// offset: the result depends on the new cell only, not on the history of calls.
+    ///
+    /// # Errors
+    /// A slab geometry, or a degenerate cell.
+    pub fn set_cell(&mut self, cell: [[f64; 3]; 3]) -> Result<(), String> {
+        if !matches!(self.geometry, Geometry::Periodic { .. }) {
+            return Err("P3M: set_cell needs a periodic geometry".into());
+        }
+        let c = Cell::new(cell)?;
+        let (order, alpha) = (self.params.order, self.params.alpha);
+        let st = self.setup.as_mut().expect("periodic mesh is set up at construction");
+        if st.cell.a != c.a {
+            st.cell = c;
+            influence::compute_into(&mut st.infl, &c, st.mesh, order, alpha);
+            self.geometry = Geometry::Periodic { cell };
+        }
+        Ok(())
+    }
+
     /// The parameters in use (the mesh of the current setup, which may have grown in z).
     pub fn params(&self) -> P3mParams {
         let mut p = self.params;
@@ -320,7 +342,8 @@ impl P3m {
         p
     }
 
-    /// The geometry given at construction.
+    /// The geometry given at construction (for a periodic cell, the last one set by
+    /// [`P3m::set_cell`]).
     pub fn geometry(&self) -> Geometry {
         self.geometry
     }
