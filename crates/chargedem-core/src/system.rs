@@ -12,7 +12,8 @@
 //! are reset from the current Δ ([`VerletList::set_offset`]) and the contact kernel offsets
 //! their relative velocity by n γ̇ L_z; the list limits include the image drift |Δ − Δ_build|;
 //! a rebuild wraps Δ into [0, L_x) and moves grains that left through the top or bottom by
-//! ∓a3 with v_x ∓= γ̇ L_z ([`Domain::wrap_lees_edwards`]). Electrostatics are refused for now.
+//! ∓a3 with v_x ∓= γ̇ L_z ([`Domain::wrap_lees_edwards`]). Electrostatics run on the tilted
+//! cell a3 = (Δ, 0, L_z) that follows Δ at each evaluation (see [`crate::electrostatics::term`]).
 //!
 //! Forces are accumulated in pair order, so the result is bit-identical whatever the number
 //! of threads: with several threads the pair kernels run in parallel into a per-pair buffer
@@ -324,15 +325,8 @@ impl System {
     /// them once; replaces any previous term.
     ///
     /// # Errors
-    /// No charges, a periodic-z domain, or a tuning failure.
+    /// No charges, a method that does not fit the domain, or a tuning failure.
     pub fn enable_coulomb(&mut self, method: Method, accuracy: Accuracy, policy: UpdatePolicy) -> Result<()> {
-        if self.domain.lees_edwards.is_some() {
-            return Err(Error::Setup(
-                "electrostatics with Lees–Edwards boundaries (tilted-cell Ewald/P3M, physics.md §5) is not implemented yet; \
-                 run the Lees–Edwards control without charges"
-                    .into(),
-            ));
-        }
         self.coulomb = None;
         let term = CoulombTerm::new(method, accuracy, policy, &self.state, &self.domain)?;
         self.coulomb = Some(term);
@@ -366,7 +360,7 @@ impl System {
     /// Electrostatics not enabled, or the solver failed.
     pub fn coulomb_staleness(&mut self) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
         match &mut self.coulomb {
-            Some(c) => Ok((c.fresh_forces(&self.state)?, c.applied_forces())),
+            Some(c) => Ok((c.fresh_forces(&self.state, &self.domain)?, c.applied_forces())),
             None => Err(Error::Setup("electrostatics is not enabled".into())),
         }
     }
@@ -394,7 +388,7 @@ impl System {
         self.body_forces();
         let t2 = Instant::now();
         if let Some(c) = &mut self.coulomb {
-            c.update(&self.state, self.list.first(), self.list.second())?;
+            c.update(&self.state, &self.domain, self.list.first(), self.list.second())?;
             c.add_forces(&mut self.state.force);
         }
         let t3 = Instant::now();

@@ -171,3 +171,4 @@ fn p3m_forces_are_continuous_across_the_tilt_remap() {
     assert!(jump <= acc, "force jump {jump:e} across the remap exceeds the accuracy {acc:e}");
     assert!(ref_jump < 1e-8, "Ewald reference jump {ref_jump:e}");
 }
+

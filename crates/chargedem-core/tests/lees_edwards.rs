@@ -7,6 +7,10 @@ use common::*;
 
 use chargedem_core::builder::draw_radii;
 use chargedem_core::domain::Domain;
+use chargedem_core::electrostatics::cell::{lees_edwards_tilt, Cell};
+use chargedem_core::electrostatics::ewald3d::Ewald3d;
+use chargedem_core::electrostatics::term::{Method, UpdatePolicy};
+use chargedem_core::electrostatics::tune::Accuracy;
 use chargedem_core::neighbor::VerletList;
 use chargedem_core::state::Kind;
 use chargedem_core::system::System;
@@ -320,19 +324,91 @@ fn sheared_run_is_bit_identical_with_threads_and_after_restore() {
 }
 
 #[test]
-fn lees_edwards_rejects_walls_and_charges() {
+fn lees_edwards_rejects_walls_and_slab_solvers() {
     let domain = Domain::lees_edwards(10.0 * RBAR, 10.0 * RBAR, 10.0 * RBAR, 1.0, 0.0).unwrap();
     let walled = state(&[(Kind::Free, [RBAR * 5.0; 3], [0.0; 3], RBAR), (Kind::WallBottom, [RBAR, RBAR, RBAR], [0.0; 3], RBAR)]);
     assert!(System::new(walled, domain.clone(), params(1)).is_err());
     let mut s = state(&[(Kind::Free, [RBAR * 5.0; 3], [0.0; 3], RBAR), (Kind::Free, [RBAR * 2.0; 3], [0.0; 3], RBAR)]);
     s.charge = vec![1e-12, -1e-12];
     let mut sys = System::new(s, domain, params(1)).unwrap();
-    let err = sys
-        .enable_coulomb(
-            chargedem_core::electrostatics::term::Method::P3m,
-            chargedem_core::electrostatics::tune::Accuracy::Relative(1e-4),
-            chargedem_core::electrostatics::term::UpdatePolicy::EveryStep,
-        )
-        .unwrap_err();
-    assert!(format!("{err}").contains("Lees"), "{err}");
+    for m in [Method::Ewald2d, Method::Mmm1d] {
+        let err = sys.enable_coulomb(m, Accuracy::Relative(1e-4), UpdatePolicy::EveryStep).unwrap_err();
+        assert!(format!("{err}").contains("Lees"), "{err}");
+    }
+}
+
+/// Charges ±q (0.5–1.5 × 3e-14 C, 60 % positive: a net charge) on the grains of `sys`.
+fn charge_up(sys: &mut System, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for i in 0..sys.state.len() {
+        sys.state.charge[i] = (if i % 5 < 3 { 1.0 } else { -1.0 }) * (0.5 + rng.gen::<f64>()) * 3e-14;
+    }
+}
+
+fn rel_rms(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
+    let (mut d, mut n) = (0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        for c in 0..3 {
+            d += (x[c] - y[c]) * (x[c] - y[c]);
+            n += y[c] * y[c];
+        }
+    }
+    (d / n).sqrt()
+}
+
+#[test]
+fn charged_sheared_bed_follows_the_offset_with_tilted_p3m() {
+    // The mesh cell must follow Δ at each evaluation: compare the forces in use (EveryStep)
+    // with the exact Ewald sum on the lattice of the current offset while Δ sweeps more than a
+    // period (through wraps at rebuilds and through the remap at L_x/2).
+    let mut sys = sheared_gas(150, 0.3, 0.4, 0.3, 0.01, 11, 1);
+    charge_up(&mut sys, 12);
+    sys.enable_coulomb(Method::P3m, Accuracy::Relative(1e-4), UpdatePolicy::EveryStep).unwrap();
+    let (lx, ly, lz) = (sys.domain.lx, sys.domain.ly, sys.domain.lz.unwrap());
+    let (mut seen_pos, mut seen_neg) = (false, false);
+    for _ in 0..8 {
+        sys.step(40).unwrap();
+        let tilt = lees_edwards_tilt(sys.domain.shear_offset(), lx);
+        seen_pos |= tilt > 0.25 * lx;
+        seen_neg |= tilt < -0.25 * lx;
+        let (fresh, used) = sys.coulomb_staleness().unwrap();
+        let charged = sys.coulomb().unwrap().charged().to_vec();
+        let pos: Vec<[f64; 3]> = charged.iter().map(|&i| sys.state.position[i as usize]).collect();
+        let q: Vec<f64> = charged.iter().map(|&i| sys.state.charge[i as usize]).collect();
+        let cell = Cell::lees_edwards(lx, ly, lz, sys.domain.shear_offset()).unwrap();
+        let mut f = vec![[0.0; 3]; pos.len()];
+        Ewald3d::with_tolerance(cell.a, 1e-13).unwrap().compute(&pos, &q, &mut f);
+        let err = rel_rms(&used, &f);
+        println!("t = {:.3e} s, δ/L_x = {:+.3}: rms force error vs tilted Ewald {err:.2e}", sys.time, tilt / lx);
+        assert!(err <= 1e-4, "δ/L_x = {}: error {err:e}", tilt / lx);
+        assert_eq!(rel_rms(&fresh, &used), 0.0, "EveryStep uses fresh forces");
+    }
+    assert!(seen_pos && seen_neg, "the offset swept both signs of the tilt");
+}
+
+#[test]
+fn charged_sheared_run_is_bit_identical_with_threads_and_after_restore() {
+    let mk = |threads| {
+        // A slow gas and a loose accuracy, so that the relative criterion skips steps.
+        let mut s = sheared_gas(200, 0.35, 0.02, 0.45, 0.001, 21, threads);
+        charge_up(&mut s, 22);
+        s.enable_coulomb(Method::P3m, Accuracy::Relative(1e-2), UpdatePolicy::Auto).unwrap();
+        s
+    };
+    let (mut one, mut two) = (mk(1), mk(2));
+    assert!(matches!(one.coulomb().unwrap().state().policy, UpdatePolicy::Relative { .. }), "Auto resolves to Relative");
+    one.step(337).unwrap();
+    two.step(337).unwrap();
+    assert_same(&one, &two);
+    let snap = one.snapshot();
+    let mut resumed = System::restore(snap, one.params().clone()).unwrap();
+    let ev = one.coulomb().unwrap().state().evaluations;
+    for s in [&mut one, &mut two, &mut resumed] {
+        s.step(500).unwrap();
+    }
+    let ev = one.coulomb().unwrap().state().evaluations - ev;
+    println!("Auto policy: {ev} evaluations in 500 steps");
+    assert!(ev > 1 && ev < 250, "the relative criterion skips some steps and evaluates some ({ev})");
+    assert_same(&one, &two);
+    assert_same(&one, &resumed);
 }

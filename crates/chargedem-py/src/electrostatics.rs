@@ -29,6 +29,9 @@ pub fn slab_forces<'py>(py: Python<'py>, positions: PyReadonlyArray2<'py, f64>, 
     if m == chargedem_core::electrostatics::term::Method::Mmm1d {
         return Err(PyValueError::new_err("method = 'mmm1d' is not a slab solver: use line_forces for charges periodic in x only"));
     }
+    if m == chargedem_core::electrostatics::term::Method::Ewald3d {
+        return Err(PyValueError::new_err("method = 'ewald3d' is not a slab solver: it is the periodic (Lees–Edwards) reference of a System"));
+    }
     let mut f = vec![[0.0; 3]; pos.len()];
     let energy = py.allow_threads(|| -> Result<f64, String> {
         match m {

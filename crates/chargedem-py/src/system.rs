@@ -69,7 +69,8 @@ pub(crate) fn parse_method(m: &str) -> PyResult<Method> {
         "p3m" => Ok(Method::P3m),
         "ewald2d" => Ok(Method::Ewald2d),
         "mmm1d" => Ok(Method::Mmm1d),
-        other => Err(PyValueError::new_err(format!("electrostatics method = '{other}' is not allowed: use 'p3m', 'ewald2d' or 'mmm1d'"))),
+        "ewald3d" => Ok(Method::Ewald3d),
+        other => Err(PyValueError::new_err(format!("electrostatics method = '{other}' is not allowed: use 'p3m', 'ewald2d', 'mmm1d' or 'ewald3d'"))),
     }
 }
 
@@ -78,6 +79,7 @@ fn method_name(m: Method) -> &'static str {
         Method::P3m => "p3m",
         Method::Ewald2d => "ewald2d",
         Method::Mmm1d => "mmm1d",
+        Method::Ewald3d => "ewald3d",
     }
 }
 

@@ -44,6 +44,32 @@ pub fn energy_minimum_image(pos: &[[f64; 3]], q: &[f64], lx: f64, ly: f64) -> f6
     K_E * e
 }
 
+/// E_MI [J] in a Lees–Edwards box `l` = [L_x, L_y, L_z] [m] with image offset `offset` Δ [m]:
+/// the pair vector takes n = round(dz/L_z), dz −= n L_z, dx −= n Δ, then the minimum image in
+/// x and y (physics.md §5), i.e. the nearest image of the sheared lattice up to the tilt.
+///
+/// # Panics
+/// If `pos` and `q` differ in length, or two charges coincide.
+pub fn energy_minimum_image_sheared(pos: &[[f64; 3]], q: &[f64], l: [f64; 3], offset: f64) -> f64 {
+    assert_eq!(pos.len(), q.len(), "pos and q must have the same length");
+    let mut e = 0.0;
+    for i in 0..pos.len() {
+        let mut ei = 0.0;
+        for j in (i + 1)..pos.len() {
+            let mut dz = pos[j][2] - pos[i][2];
+            let n = (dz / l[2]).round();
+            dz -= n * l[2];
+            let dx = min_image(pos[j][0] - pos[i][0] - n * offset, l[0]);
+            let dy = min_image(pos[j][1] - pos[i][1], l[1]);
+            let r = (dx * dx + dy * dy + dz * dz).sqrt();
+            assert!(r > 0.0, "charges {i} and {j} coincide");
+            ei += q[j] / r;
+        }
+        e += q[i] * ei;
+    }
+    K_E * e
+}
+
 /// E_dir [J]: k_e Σ_{i<j} q_i q_j / r_ij with no periodic images.
 ///
 /// # Panics

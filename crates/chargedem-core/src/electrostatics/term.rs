@@ -43,9 +43,30 @@
 //! two walls (so that no configuration between the walls can outgrow it) times the gap factor
 //! that the tuner chose for the accuracy asked; the solver never re-fits during a run, which
 //! keeps a run and its continuation from a checkpoint bit-identical.
+//!
+//! Lees–Edwards (or plain periodic) domains (physics.md §5). The charges and their images form
+//! the lattice a_1 = (L_x,0,0), a_2 = (0,L_y,0), a_3 = (δ,0,L_z), δ the image offset remapped
+//! into [−L_x/2, L_x/2) ([`super::cell::Cell::lees_edwards`]); `Method::P3m` is then the fully
+//! periodic P3M on that cell (tinfoil, neutralising background for Q ≠ 0, no slab term) and
+//! `Method::Ewald3d` the exact 3D Ewald sum on it (reference). Every evaluation first sets the
+//! solver's cell from the domain's current offset (P3M recomputes its influence functions when
+//! the tilt changed), so the result depends only on the configuration and the offset; the
+//! remap δ → δ − L_x at δ = L_x/2 changes the forces by no more than the mesh error. The mesh
+//! is tuned once, on the most skewed cell (|δ| = L_x/2), so that the accuracy holds at every
+//! tilt. Policies: there is no mean field in a periodic box (the field of a neutralised,
+//! statistically homogeneous lattice has no z profile to split off), so `Relative` runs without
+//! the mean-field split and without its z guard: only the pair criterion, with displacements
+//! taken by the Lees–Edwards minimum image (a grain wrapped through the top or bottom does not
+//! count as moved by L_z). `Auto` resolves to that `Relative` with
+//! pair = C_PAIR ΔF d/F_near, d = (L_x L_y L_z/N)^{1/3}; C_PAIR was calibrated on the slab's
+//! near field, which is what the whole periodic force is (not separately calibrated for the
+//! sheared bed). The energy returned as the third observable is then the 3D (tinfoil,
+//! background) Ewald energy, and E_MI takes the Lees–Edwards minimum image.
 
+use super::cell::Cell;
 use super::direct;
 use super::ewald2d::Ewald2d;
+use super::ewald3d::Ewald3d;
 use super::line::{Mmm1d, Mmm1dParams};
 use super::p3m::assignment::{bspline_weights, MAX_ORDER};
 use super::p3m::{fft_friendly, Geometry, P3m, P3mParams};
@@ -63,6 +84,9 @@ pub enum Method {
     Ewald2d,
     /// MMM1D for charges periodic along x only (2D beds of disks in the x–z plane).
     Mmm1d,
+    /// The exact 3D Ewald sum on the (Lees–Edwards) periodic cell (reference; O(N² + NK),
+    /// small systems only; periodic domains only).
+    Ewald3d,
 }
 
 /// When the forces are recomputed.
@@ -99,7 +123,8 @@ pub struct CoulombState {
     pub method: Method,
     /// P3M parameters (mesh as in use); unused for Ewald2d.
     pub params: P3mParams,
-    /// Mesh box height L_z [m] (P3M) or the Ewald tolerance (Ewald2d).
+    /// Mesh box height L_z [m] (P3M; the domain's L_z in a periodic domain) or the Ewald
+    /// tolerance (Ewald2d, Ewald3d).
     pub lz: f64,
     /// Update policy.
     pub policy: UpdatePolicy,
@@ -121,15 +146,42 @@ enum Solver {
     P3m(Box<P3m>),
     Ewald2d(Box<Ewald2d>),
     Mmm1d(Box<Mmm1d>),
+    /// The Ewald tolerance and the solver for the last tilt (rebuilt when the tilt changes).
+    Ewald3d(f64, Option<(f64, Box<Ewald3d>)>),
+}
+
+/// The periodic box [L_x, L_y, L_z] [m] of a periodic-z domain.
+#[derive(Clone, Copy, Debug)]
+struct PeriodicBox([f64; 3]);
+
+impl PeriodicBox {
+    fn cell(&self, offset: f64) -> Result<Cell> {
+        let [lx, ly, lz] = self.0;
+        Cell::lees_edwards(lx, ly, lz, offset).map_err(Error::Setup)
+    }
 }
 
 impl Solver {
-    /// Overwrite `forces` [N] and return the energy [J]; the P3M box never re-fits.
-    fn compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> Result<f64> {
+    /// Overwrite `forces` [N] and return the energy [J]; the P3M box never re-fits. In a
+    /// periodic box the cell first follows the image offset `offset` [m].
+    fn compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]], periodic: Option<PeriodicBox>, offset: f64) -> Result<f64> {
         match self {
-            Solver::P3m(p) => p.try_compute(pos, q, forces).map_err(Error::Unstable),
+            Solver::P3m(p) => {
+                if let Some(b) = periodic {
+                    p.set_cell(b.cell(offset)?.a).map_err(Error::Setup)?;
+                }
+                p.try_compute(pos, q, forces).map_err(Error::Unstable)
+            }
             Solver::Ewald2d(e) => Ok(e.compute(pos, q, forces)),
             Solver::Mmm1d(m) => Ok(m.compute(pos, q, forces)),
+            Solver::Ewald3d(tol, cached) => {
+                let cell = periodic.ok_or_else(|| Error::Setup("Ewald3d needs a periodic domain".into()))?.cell(offset)?;
+                let tilt = cell.a[2][0];
+                if cached.as_ref().map_or(true, |c| c.0 != tilt) {
+                    *cached = Some((tilt, Box::new(Ewald3d::with_tolerance(cell.a, *tol).map_err(Error::Setup)?)));
+                }
+                Ok(cached.as_ref().expect("just built").1.compute(pos, q, forces))
+            }
         }
     }
 }
@@ -145,6 +197,8 @@ pub struct CoulombTerm {
     report: Option<TuneReport>,
     lx: f64,
     ly: f64,
+    /// The periodic box of a periodic-z (Lees–Edwards) domain; `None` for a slab.
+    periodic: Option<PeriodicBox>,
     /// Per particle: displacement since the last evaluation [m] (charged) and 1.0/0.0 for
     /// charged/uncharged, scratch of the `Relative` criterion.
     disp: Vec<[f64; 4]>,
@@ -164,14 +218,24 @@ impl CoulombTerm {
     /// evaluate the forces once.
     ///
     /// # Errors
-    /// No charged particle, a non-slab domain, or a tuning failure.
+    /// No charged particle, a method that does not fit the domain (Ewald2d and Mmm1d need
+    /// walls in z, Ewald3d a periodic z), or a tuning failure.
     pub fn new(method: Method, accuracy: Accuracy, policy: UpdatePolicy, particles: &ParticleState, domain: &Domain) -> Result<Self> {
         let charged = charged_indices(particles);
         if charged.is_empty() {
             return Err(Error::Setup("electrostatics needs at least one charged grain; assign charges first".into()));
         }
-        if domain.lz.is_some() {
-            return Err(Error::Setup("slab electrostatics needs a domain bounded by walls in z".into()));
+        let periodic = periodic_box(domain);
+        match (method, periodic.is_some()) {
+            (Method::Ewald2d | Method::Mmm1d, true) => {
+                return Err(Error::Setup(format!(
+                    "electrostatics method {method:?} needs a domain bounded by walls in z; a periodic (Lees–Edwards) domain takes P3m or Ewald3d"
+                )))
+            }
+            (Method::Ewald3d, false) => {
+                return Err(Error::Setup("electrostatics method Ewald3d needs a periodic (Lees–Edwards) domain; a walled domain takes P3m, Ewald2d or Mmm1d".into()))
+            }
+            _ => {}
         }
         if let UpdatePolicy::Displacement(d) = policy {
             if !(d.is_finite() && d > 0.0) {
@@ -189,6 +253,13 @@ impl CoulombTerm {
         let q: Vec<f64> = charged.iter().map(|&i| particles.charge[i as usize]).collect();
         let mut line = None;
         let (solver, params, lz, report) = match method {
+            Method::P3m if periodic.is_some() => {
+                let b = periodic.expect("checked");
+                let rep = tune_lees_edwards(accuracy, &pos, &q, b.0)?;
+                let solver = P3m::new(rep.params, Geometry::Periodic { cell: b.cell(domain.shear_offset())?.a }).map_err(Error::Setup)?;
+                (Solver::P3m(Box::new(solver)), rep.params, b.0[2], Some(rep))
+            }
+            Method::Ewald3d => (Solver::Ewald3d(EWALD_TOLERANCE, None), NO_P3M, EWALD_TOLERANCE, None),
             Method::P3m => {
                 let rep = tune(accuracy, &pos, &q, &Geometry::slab(domain.lx, domain.ly)).map_err(Error::Setup)?;
                 let (tuned_lz, h_data) = match rep.geometry {
@@ -232,6 +303,7 @@ impl CoulombTerm {
             report,
             lx: domain.lx,
             ly: domain.ly,
+            periodic,
             disp: Vec::new(),
             rest: Vec::new(),
             mf: Vec::new(),
@@ -239,10 +311,16 @@ impl CoulombTerm {
             mf_w: Vec::new(),
             mf_rho: Vec::new(),
         };
-        term.evaluate(particles)?;
+        term.evaluate(particles, domain)?;
         if policy == UpdatePolicy::Auto {
             let target = target(term.rms_force());
-            term.state.policy = if method == Method::Mmm1d { auto_line_policy(target, &term.pos, &term.q, domain) } else { auto_policy(target, &term.pos, &term.q, domain) };
+            term.state.policy = if method == Method::Mmm1d {
+                auto_line_policy(target, &term.pos, &term.q, domain)
+            } else if let Some(b) = periodic {
+                auto_periodic_policy(target, &term.q, b.0)
+            } else {
+                auto_policy(target, &term.pos, &term.q, domain)
+            };
             term.split_mean_field();
         }
         Ok(term)
@@ -266,7 +344,21 @@ impl CoulombTerm {
                 charged.len()
             )));
         }
+        let periodic = periodic_box(domain);
         let solver = match saved.method {
+            Method::P3m if periodic.is_some() => {
+                let b = periodic.expect("checked");
+                if saved.lz != b.0[2] {
+                    return Err(Error::Shape(format!("saved periodic electrostatics has L_z = {} m, the domain {} m", saved.lz, b.0[2])));
+                }
+                Solver::P3m(Box::new(P3m::new(saved.params, Geometry::Periodic { cell: b.cell(domain.shear_offset())?.a }).map_err(Error::Setup)?))
+            }
+            Method::Ewald3d => {
+                if periodic.is_none() {
+                    return Err(Error::Setup("saved Ewald3d electrostatics needs a periodic domain".into()));
+                }
+                Solver::Ewald3d(saved.lz, None)
+            }
             Method::P3m => Solver::P3m(Box::new(build_p3m(saved.params, saved.lz, domain)?)),
             Method::Ewald2d => Solver::Ewald2d(Box::new(Ewald2d::with_tolerance(domain.lx, domain.ly, saved.lz).map_err(Error::Setup)?)),
             Method::Mmm1d => {
@@ -286,6 +378,7 @@ impl CoulombTerm {
             report: None,
             lx: domain.lx,
             ly: domain.ly,
+            periodic,
             disp: Vec::new(),
             rest: Vec::new(),
             mf: Vec::new(),
@@ -304,9 +397,9 @@ impl CoulombTerm {
         }
     }
 
-    fn evaluate(&mut self, particles: &ParticleState) -> Result<()> {
+    fn evaluate(&mut self, particles: &ParticleState, domain: &Domain) -> Result<()> {
         self.gather(particles);
-        self.state.energy = self.solver.compute(&self.pos, &self.q, &mut self.state.forces)?;
+        self.state.energy = self.solver.compute(&self.pos, &self.q, &mut self.state.forces, self.periodic, domain.shear_offset())?;
         self.state.reference.copy_from_slice(&self.pos);
         self.state.evaluations += 1;
         self.split_mean_field();
@@ -341,6 +434,11 @@ impl CoulombTerm {
         const P: usize = 4;
         let n = self.charged.len();
         self.mf.resize(n, 0.0);
+        if self.periodic.is_some() {
+            // No mean field in a periodic box (module docs): the whole force is cached.
+            self.mf.fill(0.0);
+            return;
+        }
         self.mf_w.resize(n, ([0.0; MAX_ORDER], 0));
         let inv = 1.0 / width;
         let (mut lo, mut hi) = (i64::MAX, i64::MIN);
@@ -383,11 +481,12 @@ impl CoulombTerm {
 
     /// Called once per step before the forces are summed: re-evaluate if the policy says so.
     /// `first`/`second` are the neighbor-list pairs (particle indices) that the `Relative`
-    /// criterion compares. Returns whether it evaluated.
+    /// criterion compares; `domain` gives the current Lees–Edwards offset. Returns whether it
+    /// evaluated.
     ///
     /// # Errors
     /// The solver failed (a charge left the region the mesh covers).
-    pub fn update(&mut self, particles: &ParticleState, first: &[u32], second: &[u32]) -> Result<bool> {
+    pub fn update(&mut self, particles: &ParticleState, domain: &Domain, first: &[u32], second: &[u32]) -> Result<bool> {
         self.state.steps += 1;
         let due = match self.state.policy {
             UpdatePolicy::EveryStep | UpdatePolicy::Auto => true,
@@ -399,10 +498,10 @@ impl CoulombTerm {
                     d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > l2
                 })
             }
-            UpdatePolicy::Relative { pair, z, .. } => self.relative_due(particles, first, second, pair, z),
+            UpdatePolicy::Relative { pair, z, .. } => self.relative_due(particles, domain.shear_offset(), first, second, pair, z),
         };
         if due {
-            self.evaluate(particles)?;
+            self.evaluate(particles, domain)?;
         } else if let UpdatePolicy::Relative { width, .. } = self.state.policy {
             // The mean field depends on z only: fresh every step.
             self.zbuf.clear();
@@ -414,7 +513,7 @@ impl CoulombTerm {
 
     /// The `Relative` criterion (see [`UpdatePolicy::Relative`]): O(N + pairs), no allocation
     /// once sized, no branches in the pair loop.
-    fn relative_due(&mut self, particles: &ParticleState, first: &[u32], second: &[u32], pair: f64, z: f64) -> bool {
+    fn relative_due(&mut self, particles: &ParticleState, offset: f64, first: &[u32], second: &[u32], pair: f64, z: f64) -> bool {
         let np = particles.len();
         self.disp.clear();
         self.disp.resize(np, [0.0; 4]);
@@ -423,6 +522,13 @@ impl CoulombTerm {
         for (&i, r) in self.charged.iter().zip(&self.state.reference) {
             let p = particles.position[i as usize];
             let mut d = [p[0] - r[0], p[1] - r[1], p[2] - r[2]];
+            if let Some(b) = self.periodic {
+                // A grain wrapped through the top or bottom sits at its image −n a_3 of the
+                // current lattice: undo that before the lateral minimum image.
+                let n = (d[2] / b.0[2]).round();
+                d[2] -= n * b.0[2];
+                d[0] -= n * offset;
+            }
             // Positions are wrapped at neighbor-list rebuilds: take the lateral minimum image.
             d[0] -= lx * (d[0] / lx).round();
             d[1] -= ly * (d[1] / ly).round();
@@ -431,6 +537,8 @@ impl CoulombTerm {
         }
         let nc = self.charged.len().max(1) as f64;
         let mean_dz = sum_dz / nc;
+        // The z guard protects the slab's mean-field split, which a periodic box does not have.
+        let z = if self.periodic.is_some() { f64::INFINITY } else { z };
         // q-weighted mean square of δz − ⟨δz⟩ (the mean field on i is q_i E(z_i)).
         let mut sz = 0.0;
         let mut sq = 0.0;
@@ -484,15 +592,19 @@ impl CoulombTerm {
     }
 
     /// Fresh energies of the current configuration [J]: (E_MI, E_dir, E_2D), without touching
-    /// the cached forces.
+    /// the cached forces. In a periodic (Lees–Edwards) domain the third is the 3D Ewald energy
+    /// of the tilted cell and E_MI takes the Lees–Edwards minimum image (module docs).
     ///
     /// # Errors
     /// The solver failed.
     pub fn energies(&mut self, particles: &ParticleState, domain: &Domain) -> Result<(f64, f64, f64)> {
         self.gather(particles);
-        let e_mi = direct::energy_minimum_image(&self.pos, &self.q, domain.lx, domain.ly);
+        let e_mi = match self.periodic {
+            Some(b) => direct::energy_minimum_image_sheared(&self.pos, &self.q, b.0, domain.shear_offset()),
+            None => direct::energy_minimum_image(&self.pos, &self.q, domain.lx, domain.ly),
+        };
         let e_dir = direct::energy_no_images(&self.pos, &self.q);
-        let e_2d = self.solver.compute(&self.pos, &self.q, &mut self.scratch)?;
+        let e_2d = self.solver.compute(&self.pos, &self.q, &mut self.scratch, self.periodic, domain.shear_offset())?;
         Ok((e_mi, e_dir, e_2d))
     }
 
@@ -500,9 +612,9 @@ impl CoulombTerm {
     ///
     /// # Errors
     /// The solver failed.
-    pub fn fresh_forces(&mut self, particles: &ParticleState) -> Result<Vec<[f64; 3]>> {
+    pub fn fresh_forces(&mut self, particles: &ParticleState, domain: &Domain) -> Result<Vec<[f64; 3]>> {
         self.gather(particles);
-        self.solver.compute(&self.pos, &self.q, &mut self.scratch)?;
+        self.solver.compute(&self.pos, &self.q, &mut self.scratch, self.periodic, domain.shear_offset())?;
         Ok(self.scratch.clone())
     }
 
@@ -551,6 +663,34 @@ pub fn auto_line_policy(target: f64, pos: &[[f64; 3]], q: &[f64], domain: &Domai
     let q2 = q.iter().map(|x| x * x).sum::<f64>() / n;
     let f_near = crate::units::K_E * q2 / (d * d);
     UpdatePolicy::Displacement(0.5 * target * d / f_near)
+}
+
+/// `Auto` for a periodic (Lees–Edwards) box [L_x, L_y, L_z] `l` [m]: `Relative` with
+/// pair = C_PAIR ΔF d/F_near, d = (L_x L_y L_z/N)^{1/3}, F_near = k_e⟨q²⟩/d²; no mean field,
+/// so `z` (set equal to `pair`) and `width` (2d) are unused (module docs).
+pub fn auto_periodic_policy(target: f64, q: &[f64], l: [f64; 3]) -> UpdatePolicy {
+    let n = q.len().max(1) as f64;
+    let d = (l[0] * l[1] * l[2] / n).cbrt();
+    let q2 = q.iter().map(|x| x * x).sum::<f64>() / n;
+    let f_near = crate::units::K_E * q2 / (d * d);
+    let pair = AUTO_PAIR * target * d / f_near;
+    UpdatePolicy::Relative { pair, z: pair, width: AUTO_WIDTH * d }
+}
+
+/// P3M parameters for `accuracy` in the periodic Lees–Edwards box `l` = [L_x, L_y, L_z] [m],
+/// valid at every tilt: tuned on the most skewed representative cell, δ = −L_x/2 (longest a_3,
+/// smallest widths, hence the largest predicted mesh and real-space errors). The mesh is then
+/// kept for the whole run while the cell follows the offset.
+///
+/// # Errors
+/// No charge, or no setting reaches the accuracy.
+pub fn tune_lees_edwards(accuracy: Accuracy, pos: &[[f64; 3]], q: &[f64], l: [f64; 3]) -> Result<TuneReport> {
+    let cell = PeriodicBox(l).cell(-0.5 * l[0])?;
+    tune(accuracy, pos, q, &Geometry::Periodic { cell: cell.a }).map_err(Error::Setup)
+}
+
+fn periodic_box(domain: &Domain) -> Option<PeriodicBox> {
+    domain.lz.map(|lz| PeriodicBox([domain.lx, domain.ly, lz]))
 }
 
 const NO_P3M: P3mParams = P3mParams { alpha: 0.0, r_cut: 0.0, mesh: [0; 3], order: 0 };

@@ -49,6 +49,100 @@ fn sinc(x: f64) -> f64 {
     }
 }
 
+/// Whether `cell` is a Lees–Edwards cell with a non-zero tilt: a_1 ∥ x, a_2 ∥ y, a_3 in the
+/// x–z plane, i.e. b_1 = (b_x, 0, b_xz), b_2 = (0, b_y, 0), b_3 = (0, 0, b_z) with b_xz ≠ 0.
+fn is_sheared_xz(cell: &Cell) -> bool {
+    let b = &cell.b;
+    b[0][1] == 0.0 && b[1][0] == 0.0 && b[1][2] == 0.0 && b[2][0] == 0.0 && b[2][1] == 0.0 && b[0][2] != 0.0
+}
+
+/// The aliasing sums of [`compute_into`] for a sheared x–z cell ([`is_sheared_xz`]), where
+/// k_x = 2πN_x b_x, k_y = 2πN_y b_y, k_z = 2π(N_x b_xz + N_z b_z) (N = n + mM): the Gaussian
+/// factorises, e^{−k²/4α²} = e^{−k_x²/4α²} e^{−k_y²/4α²} e^{−k_z²/4α²}, so every exponential
+/// (and Û² factor) comes from per-axis tables (the z one indexed by the x alias too) and the
+/// inner loop over the 125 aliases has no transcendental function. The tilt changes at every
+/// Lees–Edwards evaluation, so this sets the cost of following it (≈ 15× the generic loop).
+/// Same sums, same alias range as the generic loop; equal to it to round-off.
+fn sheared_xz(
+    coef_xy: &mut [Complex64],
+    coef_z: &mut [f64],
+    g_energy: &mut [f64],
+    cell: &Cell,
+    m: [usize; 3],
+    u2: &[Vec<f64>],
+    inv4a2: f64,
+) {
+    const MR: i64 = 2;
+    let nm = (2 * MR + 1) as usize;
+    let tp = 2.0 * PI;
+    let (bx, bxz, by, bz) = (cell.b[0][0], cell.b[0][2], cell.b[1][1], cell.b[2][2]);
+    let big = |j: usize, a: usize, d: usize| (signed(j, m[d]) + (a as i64 - MR) * m[d] as i64) as f64;
+    // (k, Û² e^{−k²/4α²}) per axis and alias; z per (x index, x alias, z index, z alias).
+    let tx: Vec<(f64, f64)> = (0..m[0] * nm)
+        .map(|i| {
+            let k = tp * big(i / nm, i % nm, 0) * bx;
+            (k, u2[0][i] * (-k * k * inv4a2).exp())
+        })
+        .collect();
+    let ty: Vec<(f64, f64)> = (0..m[1] * nm)
+        .map(|i| {
+            let k = tp * big(i / nm, i % nm, 1) * by;
+            (k, u2[1][i] * (-k * k * inv4a2).exp())
+        })
+        .collect();
+    let zrow = m[2] * nm;
+    let tz: Vec<(f64, f64)> = (0..m[0] * nm * zrow)
+        .map(|i| {
+            let (ix, iz) = (i / zrow, i % zrow);
+            let k = tp * (big(ix / nm, ix % nm, 0) * bxz + big(iz / nm, iz % nm, 2) * bz);
+            (k, u2[2][iz] * (-k * k * inv4a2).exp())
+        })
+        .collect();
+    // Σ_m Û²(k_m) is separable.
+    let sums: Vec<Vec<f64>> = (0..3).map(|d| (0..m[d]).map(|j| u2[d][j * nm..(j + 1) * nm].iter().sum()).collect()).collect();
+    let inv_eps = 1.0 / EPSILON_0;
+    for jz in 0..m[2] {
+        for jy in 0..m[1] {
+            for jx in 0..m[0] {
+                let idx = (jz * m[1] + jy) * m[0] + jx;
+                let j = [jx, jy, jz];
+                let n = [0, 1, 2].map(|d| signed(j[d], m[d]));
+                if n == [0, 0, 0] {
+                    continue;
+                }
+                let nd = [0, 1, 2].map(|d| if m[d] % 2 == 0 && 2 * j[d] == m[d] { 0.0 } else { n[d] as f64 });
+                let dk = [tp * nd[0] * bx, tp * nd[1] * by, tp * (nd[0] * bxz + nd[2] * bz)];
+                let d2 = dk[0] * dk[0] + dk[1] * dk[1] + dk[2] * dk[2];
+                let (mut num_f, mut num_e) = (0.0, 0.0);
+                for ax in 0..nm {
+                    let (kx, wx) = tx[jx * nm + ax];
+                    let zbase = (jx * nm + ax) * zrow + jz * nm;
+                    for ay in 0..nm {
+                        let (ky, wy) = ty[jy * nm + ay];
+                        let kxy2 = kx * kx + ky * ky;
+                        let dxy = dk[0] * kx + dk[1] * ky;
+                        let wxy = wx * wy;
+                        for az in 0..nm {
+                            let (kz, wz) = tz[zbase + az];
+                            let w = wxy * wz / (kxy2 + kz * kz);
+                            num_e += w;
+                            num_f += (dxy + dk[2] * kz) * w;
+                        }
+                    }
+                }
+                let den = sums[0][jx] * sums[1][jy] * sums[2][jz];
+                let den2 = den * den;
+                g_energy[idx] = inv_eps * num_e / den2;
+                if d2 > 0.0 {
+                    let g = inv_eps * num_f / (d2 * den2);
+                    coef_xy[idx] = Complex64::new(g * dk[1], -g * dk[0]);
+                    coef_z[idx] = g * dk[2];
+                }
+            }
+        }
+    }
+}
+
 /// Computes the influence functions for mesh `m`, assignment order `p`, splitting `alpha`.
 pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64) -> Influence {
     let mut infl = Influence { coef_xy: Vec::new(), coef_z: Vec::new(), g_energy: Vec::new() };
@@ -56,10 +150,15 @@ pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64) -> Influence {
     infl
 }
 
-/// As [`compute`], into the buffers of `infl` (no allocation once they have the mesh size):
+/// As [`compute`], into the buffers of `infl` (no mesh-sized allocation once they have the
+/// mesh size; small per-axis tables are rebuilt):
 /// for a cell whose shape changes during a run (the Lees–Edwards tilt), where the aliasing
 /// sums must be redone in the new reciprocal lattice at every change.
 pub fn compute_into(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alpha: f64) {
+    compute_impl(infl, cell, m, p, alpha, true);
+}
+
+fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alpha: f64, fast: bool) {
     const MR: i64 = 2;
     let nm = (2 * MR + 1) as usize;
     // Per-axis tables of Û² factors for each index and alias.
@@ -85,6 +184,10 @@ pub fn compute_into(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, 
     g_energy.clear();
     g_energy.resize(total, 0.0);
     let inv4a2 = 1.0 / (4.0 * alpha * alpha);
+    if fast && is_sheared_xz(cell) {
+        sheared_xz(coef_xy, coef_z, g_energy, cell, m, &u2, inv4a2);
+        return;
+    }
     for jz in 0..m[2] {
         for jy in 0..m[1] {
             for jx in 0..m[0] {
@@ -125,6 +228,29 @@ pub fn compute_into(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, 
                     coef_z[idx] = g * dk[2];
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sheared_fast_path_equals_the_generic_sums() {
+        let cell = Cell::new([[3e-3, 0.0, 0.0], [0.0, 2.5e-3, 0.0], [1.1e-3, 0.0, 4e-3]]).unwrap();
+        assert!(is_sheared_xz(&cell));
+        let (m, p, alpha) = ([8, 6, 10], 5, 2500.0);
+        let fast = compute(&cell, m, p, alpha);
+        let mut slow = compute(&cell, [2, 2, 2], p, alpha);
+        compute_impl(&mut slow, &cell, m, p, alpha, false);
+        let scale = fast.g_energy.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+        let cscale = fast.coef_z.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+        assert!(scale > 0.0 && cscale > 0.0);
+        for i in 0..fast.g_energy.len() {
+            assert!((fast.g_energy[i] - slow.g_energy[i]).abs() <= 1e-12 * scale, "G_E at {i}");
+            assert!((fast.coef_z[i] - slow.coef_z[i]).abs() <= 1e-12 * cscale, "coef_z at {i}");
+            assert!((fast.coef_xy[i] - slow.coef_xy[i]).norm() <= 1e-12 * cscale, "coef_xy at {i}");
         }
     }
 }
