@@ -14,7 +14,8 @@ force (n, 3) [N], torque (n, 3) [N m], external_force (n, 3) [N], and either ine
 (I/(m R²): 0.4 for spheres) or inv_inertia (n,) [1/(kg m²)]."""
 
 DomainDict = dict[str, Any]
-"""Keys: lx, ly [m]; lz [m] or None (walls bound z); wall_z (2,) [m]; wall_velocity (2, 3) [m/s]."""
+"""Keys: lx, ly [m]; lz [m] or None (walls bound z); wall_z (2,) [m]; wall_velocity (2, 3) [m/s];
+lees_edwards {rate: γ̇ [1/s], offset: Δ [m]} or None (needs lz)."""
 
 ParamsDict = dict[str, Any]
 """Keys: dt [s], skin [m], k_load, k_unload [N/m], friction ('haff-werner' | 'cundall-strack'),
@@ -61,6 +62,8 @@ class System:
     kind: NDArray[np.int64]
     wall_z: NDArray[np.float64]
     box_lengths: tuple[float, float, Optional[float]]
+    lees_edwards: Optional[tuple[float, float]]
+    """Lees–Edwards (rate γ̇ [1/s], offset Δ [m]), or None."""
     def contacts(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]: ...
     def set_wall_velocity(self, wall: int, v: list[float]) -> None: ...
     def set_gravity(self, g: list[float]) -> None: ...

@@ -17,7 +17,11 @@ from pathlib import Path
 from typing import Any, Literal, Optional
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+
+#: Values of ``domain.boundary``.
+BOUNDARIES = ("walls", "lees-edwards")
 
 
 class ConfigError(ValueError):
@@ -38,12 +42,25 @@ class ParticlesConfig(_Section):
 
 
 class DomainConfig(_Section):
-    """Box periodic in x and y, bounded in z by two walls of embedded grains."""
+    """Box periodic in x and y, bounded in z by two walls of embedded grains (``boundary =
+    "walls"``, the paper), or the Lees–Edwards control (``"lees-edwards"``, physics.md §5): no
+    walls, z periodic with L_z = H_eff = ΣV/(φ A) (the walled case's H_eff at the same φ, so φ
+    is the same), the images above and below offset along x by the accumulated shear, at the
+    walled case's shear rate γ̇ = 2 v_w / H_eff."""
+
+    boundary: str = Field("walls", description='"walls" (paper) or "lees-edwards" (control: no walls, z periodic with L_z = H_eff, sheared images)')
 
     lx: float = Field(0.01, gt=0, description="box length along x [m] (paper: 20R̄)")
     ly: float = Field(0.01, gt=0, description="box length along y [m] (paper: 20R̄)")
     wall_nx: int = Field(10, ge=1, description="wall grains per wall along x (square grid, radius R̄)")
     wall_ny: int = Field(10, ge=1, description="wall grains per wall along y")
+
+    @field_validator("boundary")
+    @classmethod
+    def _boundary(cls, v: str) -> str:
+        if v not in BOUNDARIES:
+            raise ValueError(f"domain.boundary = {v!r} is not allowed: use one of {', '.join(repr(b) for b in BOUNDARIES)}")
+        return v
 
 
 class ContactConfig(_Section):
@@ -94,7 +111,7 @@ class ElectrostaticsConfig(_Section):
     """Coulomb forces between charged free grains (slab: periodic in x, y; open in z)."""
 
     enabled: bool = Field(True, description="compute Coulomb forces once charges are assigned")
-    method: Literal["auto", "p3m", "ewald2d", "mmm1d"] = Field("auto", description="auto: p3m in 3D, mmm1d in 2D; p3m (slab, tuned) or ewald2d (exact slab reference, small N); mmm1d (periodic in x only, for 2D beds)")
+    method: Literal["auto", "p3m", "ewald2d", "mmm1d", "ewald3d"] = Field("auto", description="auto: p3m in 3D, mmm1d in 2D; p3m (slab, tuned; on the tilted periodic cell with lees-edwards) or ewald2d (exact slab reference, small N); mmm1d (periodic in x only, for 2D beds); ewald3d (exact tilted-cell reference for lees-edwards, small N)")
     accuracy: float = Field(1e-4, gt=0, lt=1, description="target rms force error relative to the rms Coulomb force [1]")
     update: Literal["adaptive", "every-step"] = Field("adaptive", description="recompute every step, or when a charge moved more than the threshold")
     displacement_threshold: Optional[float] = Field(None, gt=0, description="adaptive update threshold [m]; none: chosen from the accuracy so that the staleness stays below half of it")
@@ -194,8 +211,15 @@ class Config(_Section):
         m = self.electrostatics.method
         if self.dimension == 3 and m == "mmm1d":
             raise ValueError("electrostatics.method = 'mmm1d' is for 2D beds (periodic in x only); in 3D use 'p3m' or 'ewald2d'")
-        if self.dimension == 2 and m in ("p3m", "ewald2d"):
-            raise ValueError(f"electrostatics.method = '{m}' is a slab solver; a 2D bed (periodic in x only) needs 'mmm1d' (or 'auto')")
+        if self.dimension == 2 and m in ("p3m", "ewald2d", "ewald3d"):
+            raise ValueError(f"electrostatics.method = '{m}' is a 3D solver; a 2D bed (periodic in x only) needs 'mmm1d' (or 'auto')")
+        le = self.domain.boundary == "lees-edwards"
+        if le and self.dimension != 3:
+            raise ValueError("domain.boundary = 'lees-edwards' is a 3D control; a 2D bed needs domain.boundary = 'walls'")
+        if le and m == "ewald2d":
+            raise ValueError("electrostatics.method = 'ewald2d' is a slab solver; domain.boundary = 'lees-edwards' needs 'p3m', 'ewald3d' or 'auto'")
+        if not le and m == "ewald3d":
+            raise ValueError("electrostatics.method = 'ewald3d' needs domain.boundary = 'lees-edwards' (a periodic z); walls take 'p3m' or 'ewald2d'")
         return self
 
     @model_validator(mode="after")

@@ -5,6 +5,21 @@ preparation protocol (insertion, settling, compression to φ, hold), ``start_she
 walls moving, ``step(n)`` advances. State is read as numpy arrays (copies). Checkpoints are
 HDF5 files that hold everything needed for a bit-identical continuation; they contain only
 arrays and attributes (no pickled code) and state their format version.
+
+Lees–Edwards control (``domain.boundary = "lees-edwards"``, physics.md §5): the same free
+grains as the walled case of the same seed (same radii, so the same ΣV), no walls, z periodic
+with L_z = H_eff = ΣV/(φ A), the walled case's effective height at the same φ. Preparation: the
+grains are inserted dilute as in the walled case (their heights above the bottom wall's inner
+tangent plane; L_z = the walled insertion height), then the periodic box is compressed
+affinely along z at ``preparation.compress_speed`` (the top of the box moves as the walled
+top wall would) in chunks of 100 steps, each a fresh core System with z and L_z scaled (so
+contact history restarts each chunk, under drag, during preparation only), then held with
+drag. There is no settling: gravity has no floor to settle on in a periodic box. The shear
+starts from u_x = γ̇ (z − L_z/2) added to the (drag-damped) velocities, γ̇ = 2 v_w/H_eff as in
+the walled case, with the image offset Δ = 0 growing at γ̇ L_z. :attr:`wall_z` then returns the
+virtual planes [−R̄, L_z + R̄] (their inner tangent planes are z = 0 and z = L_z) so that
+H_eff, φ and the slices of the walled observables carry over; :attr:`positions` and
+:attr:`velocities` are wrapped into the primary cell with the Lees–Edwards rule.
 """
 
 from __future__ import annotations
@@ -69,10 +84,55 @@ class Simulation:
             dimension=cfg.dimension,
         )
         p["inertia_factor"] = cfg.inertia_factor
+        if self.lees_edwards:
+            p, d = _lees_edwards_insertion(p, d, cfg.particles.radius_mean)
         try:
             self._system = _core.System(p, d, cfg.core_params())
         except ValueError as e:
             raise ConfigError(f"config: {e}") from None
+
+    @property
+    def lees_edwards(self) -> bool:
+        """Whether this is the Lees–Edwards control (``domain.boundary = "lees-edwards"``)."""
+        return self.config.domain.boundary == "lees-edwards"
+
+    @property
+    def shear_offset(self) -> float:
+        """Lees–Edwards image offset Δ [m] (0 for walls); not wrapped between list rebuilds."""
+        le = self._system.lees_edwards
+        return float(le[1]) if le else 0.0
+
+    def _wrapped(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (n, 3) [m] and velocities (n, 3) [m/s], Lees–Edwards-wrapped into the cell."""
+        pos, vel = self._system.position, self._system.velocity
+        if not self.lees_edwards:
+            return pos, vel
+        lx, ly, lz = self._system.box_lengths
+        rate, offset = self._system.lees_edwards
+        n = np.floor(pos[:, 2] / lz)
+        pos = pos.copy()
+        vel = vel.copy()
+        pos[:, 2] -= n * lz
+        pos[:, 0] -= n * offset
+        vel[:, 0] -= n * rate * lz
+        pos[:, 0] = np.mod(pos[:, 0], lx)
+        pos[:, 1] = np.mod(pos[:, 1], ly)
+        pos[:, 2] = np.clip(pos[:, 2], 0.0, np.nextafter(lz, 0.0))
+        return pos, vel
+
+    def _le_rebuild(self, positions: np.ndarray, velocities: np.ndarray, lz: float, rate: float) -> None:
+        """A fresh core System with these positions, velocities and box height, offset 0."""
+        snap = self._system.snapshot()
+        p = dict(snap["particles"])
+        p["position"] = np.ascontiguousarray(positions, dtype=float)
+        p["velocity"] = np.ascontiguousarray(velocities, dtype=float)
+        d = snap["domain"]
+        dom = {"lx": d["lx"], "ly": d["ly"], "lz": lz, "wall_z": [0.0, lz], "wall_velocity": np.zeros((2, 3)),
+               "lees_edwards": {"rate": rate, "offset": 0.0}}
+        params = self.config.core_params()
+        params["gravity"] = self._gravity
+        params["drag_time"] = self._drag_time
+        self._system = _core.System(p, dom, params)
 
     # -- state (copies, SI units) -----------------------------------------------------------------
     @property
@@ -92,13 +152,14 @@ class Simulation:
 
     @property
     def positions(self) -> np.ndarray:
-        """Centres (n, 3) [m], free grains and wall grains (see :attr:`kinds`)."""
-        return self._system.position
+        """Centres (n, 3) [m], free grains and wall grains (see :attr:`kinds`); Lees–Edwards:
+        wrapped into the primary cell (0 ≤ z < L_z)."""
+        return self._wrapped()[0]
 
     @property
     def velocities(self) -> np.ndarray:
-        """Velocities (n, 3) [m/s]."""
-        return self._system.velocity
+        """Velocities (n, 3) [m/s]; Lees–Edwards: of the wrapped images (v_x −= n γ̇ L_z)."""
+        return self._wrapped()[1]
 
     @property
     def angular_velocities(self) -> np.ndarray:
@@ -153,7 +214,11 @@ class Simulation:
 
     @property
     def wall_z(self) -> np.ndarray:
-        """Centre planes of the bottom and top wall grains (2,) [m]."""
+        """Centre planes of the bottom and top wall grains (2,) [m]; Lees–Edwards: the virtual
+        planes [−R̄, L_z + R̄], whose inner tangent planes are the cell faces z = 0 and L_z."""
+        if self.lees_edwards:
+            rbar = self.config.particles.radius_mean
+            return np.array([-rbar, self._system.box_lengths[2] + rbar])
         return self._system.wall_z
 
     @property
@@ -281,7 +346,8 @@ class Simulation:
         limit = 0.64 if self.config.dimension == 3 else 0.9
         if not (0.0 < target < limit):
             raise ConfigError(f"phi = {target} is not allowed: the solid fraction must lie in (0, {limit}) in {self.config.dimension}D")
-        self.settle(progress=progress)
+        if not self.lees_edwards:
+            self.settle(progress=progress)
         self.compress(target, progress=progress)
         self.set_drag_time(prep.drag_time)
         self.run_for(prep.hold_time, progress=progress, phase="hold")
@@ -328,6 +394,9 @@ class Simulation:
             )
         steps = max(1, math.ceil(travel / (prep.compress_speed * self.dt)))
         speed = travel / (steps * self.dt)
+        if self.lees_edwards:
+            self._compress_periodic(target_height, steps, progress)
+            return
         self.set_wall_velocity(1, (0.0, 0.0, -speed))
         done = 0
         while done < steps:
@@ -339,12 +408,42 @@ class Simulation:
         self.set_wall_velocity(1, (0.0, 0.0, 0.0))
         self.phase = "compressed"
 
+    def _compress_periodic(self, target_height: float, steps: int, progress: Optional[ProgressFn], chunk: int = 100) -> None:
+        """Lees–Edwards: scale z and L_z from the current height to ``target_height`` [m] linearly
+        in time over ``steps`` steps, one affine rescale per ``chunk`` steps (module docs)."""
+        h0 = self.effective_height
+        done = 0
+        while done < steps:
+            k = min(chunk, steps - done)
+            self.step(k)
+            done += k
+            pos, vel = self._wrapped()
+            lz_old = self.effective_height
+            lz_new = h0 + (target_height - h0) * done / steps if done < steps else target_height
+            pos[:, 2] *= lz_new / lz_old
+            self._le_rebuild(pos, vel, lz_new, 0.0)
+            if progress:
+                progress("compress", done, steps)
+        self.phase = "compressed"
+
     def start_shear(self, v_s: Optional[float] = None) -> None:
-        """Move the walls along ±x at v_w = v_s·2R̄/s (top +x, bottom −x); gravity and drag off."""
+        """Move the walls along ±x at v_w = v_s·2R̄/s (top +x, bottom −x); gravity and drag off.
+        Lees–Edwards: shear the images at γ̇ = 2 v_w/L_z from Δ = 0, adding u_x = γ̇ (z − L_z/2)."""
         v = self.config.shear.v_s if v_s is None else v_s
         vw = v * 2.0 * self.config.particles.radius_mean
         self.set_gravity((0.0, 0.0, 0.0))
         self.set_drag_time(None)
+        if self.lees_edwards:
+            if self._system.coulomb_info().get("enabled"):
+                raise RuntimeError("start_shear of the Lees–Edwards control rebuilds the system: assign charges after it")
+            pos, vel = self._wrapped()
+            lz = self.effective_height
+            rate = 2.0 * vw / lz
+            vel = vel.copy()
+            vel[:, 0] += rate * (pos[:, 2] - 0.5 * lz)
+            self._le_rebuild(pos, vel, lz, rate)
+            self.phase = "shear"
+            return
         self.set_wall_velocity(0, (-vw, 0.0, 0.0))
         self.set_wall_velocity(1, (vw, 0.0, 0.0))
         self.phase = "shear"
@@ -391,6 +490,10 @@ class Simulation:
                 d.attrs["lz"] = np.nan if dom["lz"] is None else dom["lz"]
                 d.create_dataset("wall_z", data=dom["wall_z"])
                 d.create_dataset("wall_velocity", data=dom["wall_velocity"])
+                le = dom.get("lees_edwards")
+                d.attrs["lees_edwards_rate"] = np.nan if le is None else le["rate"]
+                d.attrs["lees_edwards_offset"] = np.nan if le is None else le["offset"]
+                f.attrs["reference_offset"] = snap.get("reference_offset", 0.0)
                 for key in ("reference", "contact_ids", "contact_delta_max", "contact_xi"):
                     f.create_dataset(key, data=snap[key])
                 if "coulomb" in snap:
@@ -437,11 +540,15 @@ class Simulation:
                     "wall_z": dom["wall_z"][()],
                     "wall_velocity": dom["wall_velocity"][()],
                 }
+                rate = float(dom.attrs.get("lees_edwards_rate", np.nan))
+                if not math.isnan(rate):
+                    domain["lees_edwards"] = {"rate": rate, "offset": float(dom.attrs["lees_edwards_offset"])}
                 snap = {
                     "particles": particles,
                     "domain": domain,
                     "time": float(f.attrs["time"]),
                     "step": int(f.attrs["step"]),
+                    "reference_offset": float(f.attrs.get("reference_offset", 0.0)),
                     **{key: f[key][()] for key in ("reference", "contact_ids", "contact_delta_max", "contact_xi")},
                 }
                 if "coulomb" in f:
@@ -479,3 +586,21 @@ class Simulation:
         sim._drag_time = params["drag_time"]
         sim.phase = phase
         return sim
+
+
+def _lees_edwards_insertion(p: dict, d: dict, rbar: float) -> tuple[dict, dict]:
+    """The free grains of a walled insertion in a periodic box: heights above the bottom wall's
+    inner tangent plane, L_z = the walled insertion height (no overlaps across z: a grain's
+    centre is at least its radius from either plane), Lees–Edwards images at rest (γ̇ = 0)."""
+    free = np.asarray(p["kind"]) == KIND_FREE
+    q = {}
+    for key, value in p.items():
+        a = np.asarray(value)
+        q[key] = a[free] if a.ndim >= 1 and a.shape[0] == free.shape[0] else value
+    z_lo = float(d["wall_z"][0]) + rbar
+    lz = float(d["wall_z"][1]) - rbar - z_lo
+    pos = np.array(q["position"], dtype=float)
+    pos[:, 2] -= z_lo
+    q["position"] = pos
+    dom = {"lx": d["lx"], "ly": d["ly"], "lz": lz, "wall_z": [0.0, lz], "wall_velocity": np.zeros((2, 3)), "lees_edwards": {"rate": 0.0, "offset": 0.0}}
+    return q, dom

@@ -381,6 +381,12 @@ impl PySystem {
         (self.inner.domain.lx, self.inner.domain.ly, self.inner.domain.lz)
     }
 
+    /// Lees–Edwards (rate γ̇ [1/s], offset Δ [m]), or None.
+    #[getter]
+    fn lees_edwards(&self) -> Option<(f64, f64)> {
+        self.inner.domain.lees_edwards.map(|le| (le.rate, le.offset))
+    }
+
     /// Contacts in force: (ids (k, 2), delta_max (k,) [m]).
     fn contacts<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let c = self.inner.contact_history().active(self.inner.neighbor_list(), &self.inner.state.id);
