@@ -121,8 +121,18 @@ def paper_2d() -> Config:
     )
 
 
+def paper_lees_edwards() -> Config:
+    """The Lees–Edwards control of the reference case (the paper's closing remark, physics.md §5):
+    the same N = 1000 grains, φ = 0.55, v_s = 10 and charges, but no walls: z periodic with
+    L_z = H_eff = ΣV/(φA) and the images above and below offset along x at γ̇ = 2v_w/H_eff.
+    Expected: no segregation (ΔS ≈ 0, flat histograms across z).
+    """
+    return Config().with_updates(**{"domain.boundary": "lees-edwards"})
+
+
 PRESETS: dict[str, Callable[[], Config]] = {
     "paper-3d": paper_3d,
+    "paper-lees-edwards": paper_lees_edwards,
     "paper-3d-18pC": paper_3d_18pc,
     "paper-2d": paper_2d,
     "smoke": smoke,
@@ -138,4 +148,4 @@ def preset(name: str) -> Config:
         raise ConfigError(f"preset {name!r} does not exist (presets: {', '.join(PRESETS)})") from None
 
 
-__all__ = ["PRESETS", "preset", "paper_2d", "paper_3d", "paper_3d_18pc", "smoke", "demo"]
+__all__ = ["PRESETS", "preset", "paper_2d", "paper_3d", "paper_lees_edwards", "paper_3d_18pc", "smoke", "demo"]

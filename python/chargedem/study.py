@@ -23,7 +23,7 @@ A study file is TOML::
     seeds = 3                            # a count (seeds seed_start, seed_start+1, ...) or a list
     seed_start = 0
     dimension = [3]                      # 3, or 2 (use base_preset = "paper-2d" for the 2D bed's box and walls)
-    boundary = ["walls"]                 # "walls" today; "lees-edwards" once the control exists
+    boundary = ["walls"]                 # "walls" (paper) or "lees-edwards" (the control, domain.boundary)
     vary = { "protocol.production_time" = [60.0, 120.0] }   # any other key as an axis
     set = { "electrostatics.accuracy" = 1e-3 }               # fixed overrides of this grid only
 
@@ -117,7 +117,7 @@ class Grid(_Section):
     seeds: Union[int, list[int]] = Field(1, description="number of seeds, or the seeds themselves")
     seed_start: int = Field(0, ge=0, description="first seed when seeds is a count")
     dimension: Optional[list[int]] = Field(None, description="spatial dimension of the bed (3, or 2 with a 2D base such as the paper-2d preset)")
-    boundary: Optional[list[Literal["walls", "lees-edwards"]]] = Field(None, description="walls (paper) or lees-edwards (control, once it exists)")
+    boundary: Optional[list[Literal["walls", "lees-edwards"]]] = Field(None, description="walls (paper) or lees-edwards (the control: no walls, sheared periodic z)")
     vary: dict[str, list[Any]] = Field(default_factory=dict, description="further axes: dotted config key -> values")
     set: dict[str, Any] = Field(default_factory=dict, description="fixed overrides of this grid: dotted config key -> value")
 
@@ -345,8 +345,7 @@ def _check_supported(g: Grid, source: str) -> None:
                              "the 2D variant is not implemented yet")
     for b in g.boundary or ():
         if b not in bounds:
-            raise StudyError(f"{source}: grid '{g.name}': boundary = {b!r} is not supported by this chargedem (supported: {', '.join(bounds)}); "
-                             "the Lees-Edwards control is not implemented yet")
+            raise StudyError(f"{source}: grid '{g.name}': boundary = {b!r} is not supported by this chargedem (supported: {', '.join(bounds)})")
 
 
 def _base_config(spec: StudyFile, source: str, base_dir: Path) -> Config:

@@ -18,10 +18,18 @@ def test_sweep_dry_run_lists_runs(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_sweep_refuses_an_unsupported_study():
+def test_sweep_dry_run_of_the_lees_edwards_control():
     r = runner.invoke(app, ["sweep", "quick-lees-edwards", "--dry-run"])
+    assert r.exit_code == 0, r.output
+    assert "6 runs" in r.output and "lees-edwards" in r.output
+
+
+def test_sweep_refuses_an_unsupported_study(tmp_path):
+    study = tmp_path / "s.toml"
+    study.write_text('[study]\nname = "s"\n[[grid]]\nname = "g"\ndimension = [4]\n')
+    r = runner.invoke(app, ["sweep", str(study), "--dry-run"])
     assert r.exit_code == 2
-    assert "'lees-edwards' is not supported by this chargedem" in r.output
+    assert "dimension = 4 is not supported by this chargedem" in r.output
 
 
 def test_sweep_unknown_study():

@@ -85,7 +85,6 @@ def test_vary_and_set():
         ('[[grid]]\nname = "g"\nset = { "particles.nn" = 3 }\n', "unknown key 'particles.nn'"),
         ('[base]\n"shear.v_s" = 0\n[[grid]]\nname = "g"\n', "v_s = 0 is not allowed"),
         ('[[grid]]\nname = "g"\ndimension = [4]\n', "dimension = 4 is not supported by this chargedem"),
-        ('[[grid]]\nname = "g"\nboundary = ["lees-edwards"]\n', "'lees-edwards' is not supported by this chargedem"),
         ('[[grid]]\nname = "g"\nboundary = ["open"]\n', "grid.0.boundary.0"),
         ("", "grid is required"),
     ],
@@ -121,6 +120,8 @@ def test_bundled_studies():
     for name in ("quick-2d", "paper-2d"):
         pts = load_study(name).points()
         assert pts and all(p.config.dimension == 2 and p.config.domain.wall_ny == 1 for p in pts)
-    for name in ("quick-lees-edwards", "paper-lees-edwards"):
-        with pytest.raises(StudyError, match="not supported by this chargedem"):
-            load_study(name)
+    for name, n in (("quick-lees-edwards", 6), ("paper-lees-edwards", 40)):
+        pts = load_study(name).points()
+        assert len(pts) == n
+        assert all(p.config.domain.boundary == "lees-edwards" and p.axes["boundary"] == "lees-edwards" for p in pts)
+        assert {p.config.preparation.phi for p in pts} == {0.55}

@@ -257,9 +257,9 @@ def test_reproduce_runs_nothing_new_and_writes_the_report(swept, tmp_path, monke
     out = tmp_path / "repro"
     out.mkdir()
     (out / "quick-3d").symlink_to(d, target_is_directory=True)  # the tiny study stands in for quick-3d
-    # The tiny study stands in for quick-3d; quick-2d is left out (a real 2D sweep is too long
-    # for the default run), so its part reports "no bundled study file".
-    studies = {k: v for k, v in bundled_studies().items() if k != "quick-2d"}
+    # The tiny study stands in for quick-3d; quick-2d and quick-lees-edwards are left out (real
+    # sweeps are too long for the default run), so their parts report "no bundled study file".
+    studies = {k: v for k, v in bundled_studies().items() if k not in ("quick-2d", "quick-lees-edwards")}
     studies["quick-3d"] = d / "study.toml"
     monkeypatch.setattr(rp, "bundled_studies", lambda: studies)
     seen = []
