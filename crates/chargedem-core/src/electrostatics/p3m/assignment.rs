@@ -6,6 +6,10 @@
 //! j = j0 … j0+p−1 with j0 = ⌈u − p/2⌉ and weights W_p(j − u) = M_p(t + k), t = j0 − u + p/2.
 //! The weights sum to one. Fourier transform: Ŵ(k) = [sinc(kh/2)]^p.
 //!
+//! Interpolation of the mesh field back to a charge uses the same weights,
+//! F_i = q_i Σ_j W_p(r_i − r_j) E_j, so that assignment and interpolation are computed once
+//! per charge ([`Stencil`]) and monomorphised per order (the loops unroll).
+//!
 //! Reference: R. W. Hockney, J. W. Eastwood, Computer Simulation Using Particles (1988);
 //! M. Deserno, C. Holm, J. Chem. Phys. 109, 7678 (1998). Order p = 1 … 7.
 
@@ -16,6 +20,23 @@ pub const MAX_ORDER: usize = 7;
 /// returns the first mesh index j0 (not wrapped).
 #[inline]
 pub fn bspline_weights(p: usize, u: f64, w: &mut [f64; MAX_ORDER]) -> i64 {
+    match p {
+        1 => bspline_weights_n::<1>(u, w),
+        2 => bspline_weights_n::<2>(u, w),
+        3 => bspline_weights_n::<3>(u, w),
+        4 => bspline_weights_n::<4>(u, w),
+        5 => bspline_weights_n::<5>(u, w),
+        6 => bspline_weights_n::<6>(u, w),
+        7 => bspline_weights_n::<7>(u, w),
+        _ => panic!("assignment order must be 1..={MAX_ORDER}, got {p}"),
+    }
+}
+
+/// [`bspline_weights`] for a compile-time order `P`: the recursion unrolls and the
+/// reciprocals 1/(n−1) fold to constants (same operations, hence the same bits).
+#[inline(always)]
+pub fn bspline_weights_n<const P: usize>(u: f64, w: &mut [f64; MAX_ORDER]) -> i64 {
+    let p = P;
     let half = 0.5 * p as f64;
     let j0 = (u - half).ceil();
     let t = j0 - u + half; // in [0, 1)
@@ -34,6 +55,111 @@ pub fn bspline_weights(p: usize, u: f64, w: &mut [f64; MAX_ORDER]) -> i64 {
     }
     j0 as i64
 }
+
+/// Offset of index j = 0 in a [`wrap_table`]: every first index j0 ≥ −⌈MAX_ORDER/2⌉.
+pub const WRAP_OFFSET: usize = MAX_ORDER;
+
+/// Table of j mod m for j = −[`WRAP_OFFSET`] … m + 2 MAX_ORDER, times `stride` (the flat
+/// offset of that mesh line), so that the p indices of a charge are table reads instead of
+/// integer divisions.
+pub fn wrap_table(m: usize, stride: usize) -> Vec<usize> {
+    (0..m + 3 * MAX_ORDER).map(|t| (t as i64 - WRAP_OFFSET as i64).rem_euclid(m as i64) as usize * stride).collect()
+}
+
+/// Per charge: the order-p weights along x, y, z and the flat mesh offsets they apply to
+/// (z and y offsets already multiplied by their strides, so that a mesh point is
+/// `iz[c] + iy[b] + ix[a]`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Stencil {
+    /// Weights W_p along x, y, z; entries ≥ p unused.
+    pub w: [[f64; MAX_ORDER]; 3],
+    /// Flat offsets along x, y, z; entries ≥ p unused.
+    pub idx: [[usize; MAX_ORDER]; 3],
+}
+
+/// Computes the stencil of every charge from its mesh coordinates `u` (fractional
+/// coordinate × mesh size) and assigns q W_p onto the real mesh `rho` ([z][y][x], added to);
+/// marks the z-planes touched in `planes`. `wrap` are the tables of [`wrap_table`] for
+/// x, y, z with strides 1, M_x, M_x M_y.
+pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], wrap: &[Vec<usize>; 3], st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], plane_len: usize) {
+    for ((ui, &qi), s) in u.iter().zip(q).zip(st.iter_mut()) {
+        for d in 0..3 {
+            let j0 = bspline_weights_n::<P>(ui[d], &mut s.w[d]);
+            let t = j0 + WRAP_OFFSET as i64;
+            let tab = &wrap[d];
+            // Positions are wrapped (x, y) or inside the box (z), so t is always in the
+            // table; the slow path only guards against misuse.
+            if t >= 0 && (t as usize) + P <= tab.len() {
+                s.idx[d][..P].copy_from_slice(&tab[t as usize..t as usize + P]);
+            } else {
+                let m = (tab.len() - 3 * MAX_ORDER) as i64;
+                let stride = if m > 1 { tab[WRAP_OFFSET + 1] } else { 1 };
+                for k in 0..P {
+                    s.idx[d][k] = (j0 + k as i64).rem_euclid(m) as usize * stride;
+                }
+            }
+        }
+        for c in 0..P {
+            let oz = s.idx[2][c];
+            planes[oz / plane_len] = true;
+            let wz = qi * s.w[2][c];
+            for b in 0..P {
+                let base = oz + s.idx[1][b];
+                let wyz = wz * s.w[1][b];
+                for a in 0..P {
+                    rho[base + s.idx[0][a]] += wyz * s.w[0][a];
+                }
+            }
+        }
+    }
+}
+
+/// Adds s_i Σ_mesh W_p(r_i) E to `forces`, s_i = q_i × `scale`, for the three field
+/// components stored together per mesh point (one pass for all three).
+pub fn interpolate<const P: usize>(st: &[Stencil], q: &[f64], scale: f64, field: &[[f64; 3]], forces: &mut [[f64; 3]]) {
+    for ((s, &qi), f) in st.iter().zip(q).zip(forces.iter_mut()) {
+        let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
+        for c in 0..P {
+            let oz = s.idx[2][c];
+            for b in 0..P {
+                let base = oz + s.idx[1][b];
+                let wyz = s.w[2][c] * s.w[1][b];
+                let (mut sx, mut sy, mut sz) = (0.0, 0.0, 0.0);
+                for a in 0..P {
+                    let e = field[base + s.idx[0][a]];
+                    let w = s.w[0][a];
+                    sx += w * e[0];
+                    sy += w * e[1];
+                    sz += w * e[2];
+                }
+                fx += wyz * sx;
+                fy += wyz * sy;
+                fz += wyz * sz;
+            }
+        }
+        let k = qi * scale;
+        f[0] += k * fx;
+        f[1] += k * fy;
+        f[2] += k * fz;
+    }
+}
+
+/// Runs `$body` with the const order `$P` bound to the runtime order `$p` (1…7).
+macro_rules! with_order {
+    ($p:expr, $P:ident => $body:expr) => {
+        match $p {
+            1 => { const $P: usize = 1; $body }
+            2 => { const $P: usize = 2; $body }
+            3 => { const $P: usize = 3; $body }
+            4 => { const $P: usize = 4; $body }
+            5 => { const $P: usize = 5; $body }
+            6 => { const $P: usize = 6; $body }
+            7 => { const $P: usize = 7; $body }
+            p => panic!("assignment order must be 1..=7, got {p}"),
+        }
+    };
+}
+pub(crate) use with_order;
 
 #[cfg(test)]
 mod tests {

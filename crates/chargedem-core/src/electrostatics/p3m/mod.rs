@@ -41,7 +41,7 @@ pub mod real_space;
 use super::cell::{wrap_unit, Cell};
 use super::special::FRAC_1_SQRT_PI;
 use crate::units::{EPSILON_0, K_E};
-use assignment::{bspline_weights, MAX_ORDER};
+use assignment::{with_order, wrap_table, Stencil, MAX_ORDER};
 use fft3d::Fft3d;
 use influence::Influence;
 use real_space::{PairGeometry, RealSpace};
@@ -156,6 +156,12 @@ struct MeshSetup {
     exy: Vec<Complex64>,
     ez: Vec<Complex64>,
     planes: Vec<bool>,
+    /// Index tables of [`assignment::wrap_table`] for x, y, z.
+    wrap: [Vec<usize>; 3],
+    /// Real charge mesh.
+    rho_r: Vec<f64>,
+    /// (E_x, E_y, E_z) per mesh point (unnormalised, as the inverse FFT leaves them).
+    field: Vec<[f64; 3]>,
 }
 
 /// The P3M solver. Owns its FFT plans, influence functions and all scratch, so that a
@@ -170,8 +176,8 @@ pub struct P3m {
     cart: Vec<[f64; 3]>,
     frac: Vec<[f64; 3]>,
     cellc: Vec<[f64; 3]>,
-    wts: Vec<[[f64; MAX_ORDER]; 3]>,
-    idx: Vec<[[usize; MAX_ORDER]; 3]>,
+    umesh: Vec<[f64; 3]>,
+    stencil: Vec<Stencil>,
     parts: EnergyParts,
     timings: Timings,
 }
@@ -246,8 +252,8 @@ impl P3m {
             cart: Vec::new(),
             frac: Vec::new(),
             cellc: Vec::new(),
-            wts: Vec::new(),
-            idx: Vec::new(),
+            umesh: Vec::new(),
+            stencil: Vec::new(),
             parts: EnergyParts::default(),
             timings: Timings::default(),
         };
@@ -280,6 +286,9 @@ impl P3m {
             exy: vec![zero; total],
             ez: vec![zero; total],
             planes: vec![false; mesh[2]],
+            wrap: [wrap_table(mesh[0], 1), wrap_table(mesh[1], mesh[0]), wrap_table(mesh[2], mesh[0] * mesh[1])],
+            rho_r: vec![0.0; total],
+            field: vec![[0.0; 3]; total],
         });
     }
 
@@ -448,39 +457,22 @@ impl P3m {
         }
 
         let t1 = std::time::Instant::now();
-        // Charge assignment.
-        let zero = Complex64::new(0.0, 0.0);
-        for x in st.rho.iter_mut() {
-            *x = zero;
+        // Charge assignment (the stencils are kept for the interpolation).
+        for x in st.rho_r.iter_mut() {
+            *x = 0.0;
         }
         for b in st.planes.iter_mut() {
             *b = false;
         }
-        self.wts.resize(n, [[0.0; MAX_ORDER]; 3]);
-        self.idx.resize(n, [[0; MAX_ORDER]; 3]);
-        let (mx, my) = (m[0], m[1]);
-        for i in 0..n {
-            let w = &mut self.wts[i];
-            let ix = &mut self.idx[i];
-            for d in 0..3 {
-                let j0 = bspline_weights(p, self.frac[i][d] * m[d] as f64, &mut w[d]);
-                let md = m[d] as i64;
-                for k in 0..p {
-                    ix[d][k] = (j0 + k as i64).rem_euclid(md) as usize;
-                }
-            }
-            for c in 0..p {
-                let iz = ix[2][c];
-                st.planes[iz] = true;
-                let wz = q[i] * w[2][c];
-                for b in 0..p {
-                    let base = (iz * my + ix[1][b]) * mx;
-                    let wyz = wz * w[1][b];
-                    for a in 0..p {
-                        st.rho[base + ix[0][a]].re += wyz * w[0][a];
-                    }
-                }
-            }
+        self.umesh.resize(n, [0.0; 3]);
+        self.stencil.resize(n, Stencil::default());
+        for (u, f) in self.umesh.iter_mut().zip(&self.frac) {
+            *u = [f[0] * m[0] as f64, f[1] * m[1] as f64, f[2] * m[2] as f64];
+        }
+        let plane_len = m[0] * m[1];
+        with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &st.wrap, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len));
+        for (c, &r) in st.rho.iter_mut().zip(&st.rho_r) {
+            *c = Complex64::new(r, 0.0);
         }
 
         let t2 = std::time::Instant::now();
@@ -497,35 +489,12 @@ impl P3m {
         let e_kspace = ek / (2.0 * v);
         st.fft.inverse(&mut st.exy, &st.planes);
         st.fft.inverse(&mut st.ez, &st.planes);
+        for ((f, a), b) in st.field.iter_mut().zip(&st.exy).zip(&st.ez) {
+            *f = [a.re, a.im, b.re];
+        }
         let t3 = std::time::Instant::now();
         let inv_v = 1.0 / v;
-        for i in 0..n {
-            let w = &self.wts[i];
-            let ix = &self.idx[i];
-            let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
-            for c in 0..p {
-                let iz = ix[2][c];
-                for b in 0..p {
-                    let base = (iz * my + ix[1][b]) * mx;
-                    let wyz = w[2][c] * w[1][b];
-                    let (mut sx, mut sy, mut sz) = (0.0, 0.0, 0.0);
-                    for a in 0..p {
-                        let k = base + ix[0][a];
-                        let e = st.exy[k];
-                        sx += w[0][a] * e.re;
-                        sy += w[0][a] * e.im;
-                        sz += w[0][a] * st.ez[k].re;
-                    }
-                    fx += wyz * sx;
-                    fy += wyz * sy;
-                    fz += wyz * sz;
-                }
-            }
-            let s = q[i] * inv_v;
-            forces[i][0] += s * fx;
-            forces[i][1] += s * fy;
-            forces[i][2] += s * fz;
-        }
+        with_order!(p, P => assignment::interpolate::<P>(&self.stencil, q, inv_v, &st.field, forces));
 
         // Self, background and slab terms.
         let q2: f64 = q.iter().map(|x| x * x).sum();
