@@ -119,7 +119,7 @@ def run_bench(
         "steps_per_second_min": min(rates),
         "steps_per_second_max": max(rates),
         "ns_per_particle_step": 1e9 / (median * n_free),
-        "stages": dict(stages),
+        "stages": _stage_split(stages),
         "contacts": sim.contact_count(),
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
     }
@@ -129,5 +129,26 @@ def run_bench(
         result["electrostatics"] = {k: info[k] for k in ("method", "alpha", "r_cut", "mesh", "order", "lz", "predicted_relative") if k in info}
         result["electrostatics_evaluations"] = evaluations
         result["electrostatics_ms_per_evaluation"] = 1e3 * stages["electrostatics"] / max(evaluations, 1)
+        result["electrostatics_real_ms_per_evaluation"] = 1e3 * stages.get("electrostatics_real", 0.0) / max(evaluations, 1)
+        result["electrostatics_mesh_ms_per_evaluation"] = 1e3 * stages.get("electrostatics_mesh", 0.0) / max(evaluations, 1)
         result["electrostatics_interval_steps"] = steps / max(evaluations, 1)
     return result
+
+
+def _stage_split(timers: dict) -> dict:
+    """Seconds per stage as a partition of the step: the electrostatics timer is split into
+    the P3M real-space and mesh parts, and its remainder (update policy, gathering the
+    charges, adding the cached forces) is counted as "other"."""
+    t = dict(timers)
+    real = t.pop("electrostatics_real", 0.0)
+    mesh = t.pop("electrostatics_mesh", 0.0)
+    total = t.pop("electrostatics", 0.0)
+    return {
+        "neighbors": t.pop("neighbors", 0.0),
+        "contacts": t.pop("contacts", 0.0),
+        "electrostatics real-space": real,
+        "electrostatics mesh": mesh,
+        "integration": t.pop("integration", 0.0),
+        "other": t.pop("other", 0.0) + max(total - real - mesh, 0.0) + sum(t.values()),
+    }
+

@@ -32,7 +32,8 @@ def test_bench_reports_rate_and_stages(tmp_path, monkeypatch):
     assert r["model"] == "mechanics" and r["n_particles"] == 150
     assert r["steps_per_second"] > 0
     assert r["ns_per_particle_step"] == 1e9 / (r["steps_per_second"] * 150)
-    assert set(r["stages"]) == {"neighbors", "contacts", "electrostatics", "integration", "other"}
+    assert set(r["stages"]) == {"neighbors", "contacts", "electrostatics real-space", "electrostatics mesh", "integration", "other"}
+    assert r["stages"]["electrostatics real-space"] == 0.0 and r["stages"]["electrostatics mesh"] == 0.0
     assert r["stages"]["contacts"] > 0
     # The prepared state is cached: a second bench does not prepare again.
     cached = list(tmp_path.glob("bench-*.h5"))

@@ -55,8 +55,13 @@ pub struct StageTimes {
     pub neighbors: f64,
     /// Contact forces [s].
     pub contacts: f64,
-    /// Electrostatic forces [s].
+    /// Electrostatic forces [s] (all of it: solver, update policy, bookkeeping).
     pub electrostatics: f64,
+    /// Of `electrostatics`: the P3M real-space pair sum [s].
+    pub electrostatics_real: f64,
+    /// Of `electrostatics`: the P3M mesh part (assignment, FFTs, interpolation, slab
+    /// correction) [s].
+    pub electrostatics_mesh: f64,
     /// Kicks and drifts [s].
     pub integration: f64,
     /// Everything else (body forces, bookkeeping) [s].
@@ -394,8 +399,12 @@ impl System {
         self.body_forces();
         let t2 = Instant::now();
         if let Some(c) = &mut self.coulomb {
+            let before = c.solver_seconds();
             c.update(&self.state, self.list.first(), self.list.second())?;
             c.add_forces(&mut self.state.force);
+            let after = c.solver_seconds();
+            self.timers.electrostatics_real += after.0 - before.0;
+            self.timers.electrostatics_mesh += after.1 - before.1;
         }
         let t3 = Instant::now();
         self.timers.contacts += (t1 - t0).as_secs_f64();

@@ -445,6 +445,8 @@ impl PySystem {
         d.set_item("neighbors", t.neighbors)?;
         d.set_item("contacts", t.contacts)?;
         d.set_item("electrostatics", t.electrostatics)?;
+        d.set_item("electrostatics_real", t.electrostatics_real)?;
+        d.set_item("electrostatics_mesh", t.electrostatics_mesh)?;
         d.set_item("integration", t.integration)?;
         d.set_item("other", t.other)?;
         Ok(d)

@@ -155,6 +155,8 @@ pub struct CoulombTerm {
     zbuf: Vec<f64>,
     mf_w: Vec<([f64; MAX_ORDER], i64)>,
     mf_rho: Vec<f64>,
+    /// P3M only: seconds in the real-space and in the mesh part, summed over evaluations.
+    solver_seconds: (f64, f64),
 }
 
 const EWALD_TOLERANCE: f64 = 1e-12;
@@ -238,6 +240,7 @@ impl CoulombTerm {
             zbuf: Vec::new(),
             mf_w: Vec::new(),
             mf_rho: Vec::new(),
+            solver_seconds: (0.0, 0.0),
         };
         term.evaluate(particles)?;
         if policy == UpdatePolicy::Auto {
@@ -292,6 +295,7 @@ impl CoulombTerm {
             zbuf: Vec::new(),
             mf_w: Vec::new(),
             mf_rho: Vec::new(),
+            solver_seconds: (0.0, 0.0),
         };
         // The split depends only on the saved forces and reference positions: same bits.
         term.split_mean_field();
@@ -307,6 +311,11 @@ impl CoulombTerm {
     fn evaluate(&mut self, particles: &ParticleState) -> Result<()> {
         self.gather(particles);
         self.state.energy = self.solver.compute(&self.pos, &self.q, &mut self.state.forces)?;
+        if let Solver::P3m(p) = &self.solver {
+            let t = p.timings();
+            self.solver_seconds.0 += t.real_space;
+            self.solver_seconds.1 += t.mesh();
+        }
         self.state.reference.copy_from_slice(&self.pos);
         self.state.evaluations += 1;
         self.split_mean_field();
@@ -504,6 +513,13 @@ impl CoulombTerm {
         self.gather(particles);
         self.solver.compute(&self.pos, &self.q, &mut self.scratch)?;
         Ok(self.scratch.clone())
+    }
+
+    /// Seconds spent by the P3M solver in its real-space and in its mesh part (assignment,
+    /// FFTs, interpolation, slab correction), summed over the evaluations of this term
+    /// ((0, 0) for Ewald2d and MMM1D).
+    pub fn solver_seconds(&self) -> (f64, f64) {
+        self.solver_seconds
     }
 
     /// Indices of the charged particles.

@@ -195,6 +195,13 @@ pub struct Timings {
     pub interpolation: f64,
 }
 
+impl Timings {
+    /// The mesh part: assignment, FFTs, interpolation and the slab correction [s].
+    pub fn mesh(&self) -> f64 {
+        self.assignment + self.fft + self.interpolation
+    }
+}
+
 impl std::fmt::Debug for P3m {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("P3m").field("params", &self.params).field("geometry", &self.geometry).field("lz", &self.setup.as_ref().map(|s| s.lz)).finish()
