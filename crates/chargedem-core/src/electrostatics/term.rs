@@ -263,6 +263,8 @@ pub struct CoulombTerm {
     mf_rho: Vec<f64>,
     /// `Extrapolated` only: the extrapolated rest at an evaluation, to measure its error [N].
     pred: Vec<[f64; 3]>,
+    /// P3M only: seconds in the real-space and in the mesh part, summed over evaluations.
+    solver_seconds: (f64, f64),
 }
 
 const EWALD_TOLERANCE: f64 = 1e-12;
@@ -375,6 +377,7 @@ impl CoulombTerm {
             mf_w: Vec::new(),
             mf_rho: Vec::new(),
             pred: Vec::new(),
+            solver_seconds: (0.0, 0.0),
         };
         if let UpdatePolicy::Extrapolated { .. } = policy {
             term.state.extrapolation = Some(Extrapolation { interval: 1, ..Default::default() });
@@ -466,6 +469,7 @@ impl CoulombTerm {
             mf_w: Vec::new(),
             mf_rho: Vec::new(),
             pred: Vec::new(),
+            solver_seconds: (0.0, 0.0),
         };
         // The split depends only on the saved forces and reference positions: same bits.
         term.split_mean_field();
@@ -494,6 +498,11 @@ impl CoulombTerm {
         }
         self.gather(particles);
         self.state.energy = self.solver.compute(&self.pos, &self.q, &mut self.state.forces, self.periodic, domain.shear_offset())?;
+        if let Solver::P3m(p) = &self.solver {
+            let t = p.timings();
+            self.solver_seconds.0 += t.real_space;
+            self.solver_seconds.1 += t.mesh();
+        }
         self.state.reference.copy_from_slice(&self.pos);
         self.state.evaluations += 1;
         self.split_mean_field();
@@ -775,6 +784,13 @@ impl CoulombTerm {
         self.gather(particles);
         self.solver.compute(&self.pos, &self.q, &mut self.scratch, self.periodic, domain.shear_offset())?;
         Ok(self.scratch.clone())
+    }
+
+    /// Seconds spent by the P3M solver in its real-space and in its mesh part (assignment,
+    /// FFTs, interpolation, slab correction), summed over the evaluations of this term
+    /// ((0, 0) for Ewald2d and MMM1D).
+    pub fn solver_seconds(&self) -> (f64, f64) {
+        self.solver_seconds
     }
 
     /// Indices of the charged particles.
