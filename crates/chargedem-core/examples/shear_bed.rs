@@ -3,7 +3,7 @@
 //! (`valgrind --tool=callgrind --collect-atstart=no --toggle-collect='*measured*'` counts
 //! only the measured steps). The prepared bed is cached (see `common/bed.rs`). With
 //! `coulomb` the free grains carry +q/+2q (q = 0.05 pC) and the tuned P3M term runs with
-//! `UpdatePolicy::Auto` at 1e-4 relative accuracy.
+//! `UpdatePolicy::Auto` at 1e-4 relative accuracy; with `extrap`, `UpdatePolicy::AutoExtrapolated`.
 
 mod common;
 
@@ -18,7 +18,9 @@ fn measured(sys: &mut System, steps: u64) {
 fn main() {
     let steps: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(20_000);
     let coulomb = std::env::args().any(|a| a == "coulomb");
-    let mut sys = if coulomb { common::bed::charged_bed(UpdatePolicy::Auto) } else { common::bed::reference_bed() };
+    let extrap = std::env::args().any(|a| a == "extrap");
+    let policy = if extrap { UpdatePolicy::AutoExtrapolated } else { UpdatePolicy::Auto };
+    let mut sys = if coulomb || extrap { common::bed::charged_bed(policy) } else { common::bed::reference_bed() };
     sys.step(200).expect("warm-up");
     let ev0 = sys.coulomb().map_or(0, |c| c.state().evaluations);
     sys.timers = Default::default();

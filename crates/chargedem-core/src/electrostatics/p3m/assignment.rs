@@ -32,6 +32,9 @@ pub fn bspline_weights(p: usize, u: f64, w: &mut [f64; MAX_ORDER]) -> i64 {
     }
 }
 
+/// 1/k for k = 1..MAX_ORDER (index 0 unused), evaluated at compile time.
+const RECIPROCALS: [f64; MAX_ORDER + 1] = [0.0, 1.0, 1.0 / 2.0, 1.0 / 3.0, 1.0 / 4.0, 1.0 / 5.0, 1.0 / 6.0, 1.0 / 7.0];
+
 /// [`bspline_weights`] for a compile-time order `P`: the recursion unrolls and the
 /// reciprocals 1/(n−1) fold to constants (same operations, hence the same bits).
 #[inline(always)]
@@ -45,7 +48,9 @@ pub fn bspline_weights_n<const P: usize>(u: f64, w: &mut [f64; MAX_ORDER]) -> i6
         w[k] = 0.0;
     }
     for n in 2..=p {
-        let inv = 1.0 / (n - 1) as f64;
+        // A table, not 1.0 / (n − 1): the loops are not always unrolled, and a division per
+        // level sat on the critical path (same correctly rounded values, same bits).
+        let inv = RECIPROCALS[n - 1];
         let nf = n as f64;
         for k in (1..n).rev() {
             let x = t + k as f64;
