@@ -63,6 +63,9 @@ class Frame:
     radii: np.ndarray
     masses: np.ndarray
     charges: np.ndarray
+    #: Lees–Edwards only: the box height L_z [m] and the image offset Δ [m] (positions wrapped into the cell).
+    lz: Optional[float] = None
+    shear_offset: float = 0.0
 
     @property
     def free(self) -> np.ndarray:
@@ -81,6 +84,8 @@ def frame(sim) -> Frame:
         radii=sim.radii[order],
         masses=sim.masses[order],
         charges=sim.charges[order],
+        lz=float(sim._system.box_lengths[2]) if getattr(sim, "lees_edwards", False) else None,
+        shear_offset=float(sim.shear_offset) if getattr(sim, "lees_edwards", False) else 0.0,
     )
 
 
@@ -168,7 +173,12 @@ def structural_observables(frame: Frame, labels: np.ndarray, geom: Geometry, n_s
     free = frame.free
     pos = frame.positions[free]
     vel = frame.velocities[free]
-    seg = segregation_analysis(pos, labels, geom.box3, geom.r_cut, n_shuffles=n_shuffles, rng=rng, periodic=(True, True, False))
+    if frame.lz is None:
+        seg = segregation_analysis(pos, labels, geom.box3, geom.r_cut, n_shuffles=n_shuffles, rng=rng, periodic=(True, True, False))
+    else:
+        # Neighbours across the sheared z boundary count too (Lees–Edwards control).
+        seg = segregation_analysis(pos, labels, (geom.lx, geom.ly, frame.lz), geom.r_cut, n_shuffles=n_shuffles, rng=rng,
+                                   periodic=(True, True, True), shear_offset=frame.shear_offset)
     hist = height_histograms(pos[:, 2], labels, geom.z_lo, geom.z_hi, geom.n_slices, strong_label=1, weak_label=0)
     prof = velocity_profile(pos[:, 2], vel[:, 0], geom.z_lo, geom.z_hi, geom.n_slices)
     return {

@@ -237,3 +237,31 @@ def test_shuffle_expectation_matches_exact_enumeration(n, k):
     assert seg.expected_segregation_shuffled(n_like + n_unlike, lab) == pytest.approx(
         np.mean(values), rel=1e-12
     )
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.37e-3, -1.9e-3, 7.3e-3])
+def test_sheared_neighbour_pairs_equal_brute_force(offset):
+    """Lees–Edwards: pairs across the sheared z boundary (image r + (Δ, 0, L_z)) by brute force."""
+    rng = np.random.default_rng(3)
+    box = np.array([5e-3, 4e-3, 6e-3])
+    pos = rng.random((300, 3)) * box
+    r_cut = 1.2e-3
+    pairs, dist = seg.neighbour_pairs(pos, box, r_cut, (True, True, True), shear_offset=offset)
+    d = pos[:, None, :] - pos[None, :, :]
+    nz = np.round(d[..., 2] / box[2])
+    d[..., 0] -= nz * offset
+    d[..., 2] -= nz * box[2]
+    d[..., 0] -= box[0] * np.round(d[..., 0] / box[0])
+    d[..., 1] -= box[1] * np.round(d[..., 1] / box[1])
+    r = np.sqrt((d**2).sum(-1))
+    i, j = np.nonzero(np.triu(r < r_cut, 1))
+    assert len(pairs) == len(i) and len(pairs) > 100
+    np.testing.assert_array_equal(pairs, np.stack([i, j], axis=1))
+    np.testing.assert_allclose(dist, r[i, j], rtol=1e-12)
+    # Some pairs do cross the boundary, so the test means something.
+    assert np.any(np.abs(pos[pairs[:, 0], 2] - pos[pairs[:, 1], 2]) > box[2] / 2)
+
+
+def test_sheared_neighbour_pairs_refuse_positions_outside_the_cell():
+    with pytest.raises(ValueError, match=r"\[0, L_z"):
+        seg.neighbour_pairs(np.array([[0.1, 0.1, 1.5], [0.2, 0.2, 0.2]]), (1.0, 1.0, 1.0), 0.3, (True, True, True), shear_offset=0.1)

@@ -126,7 +126,7 @@ def _tree_coordinates(pos, box, periodic, r_cut):
     return coords, boxsize
 
 
-def neighbour_pairs(positions, box, r_cut, periodic=None):
+def neighbour_pairs(positions, box, r_cut, periodic=None, shear_offset=None):
     """All unordered pairs of particles closer than ``r_cut``.
 
     Parameters
@@ -143,6 +143,10 @@ def neighbour_pairs(positions, box, r_cut, periodic=None):
     periodic : sequence of bool, shape (d,), optional
         Periodic axes. Default ``(True, True, False)`` in 3D (shear cell with
         walls in z) and ``(True, False)`` in 2D.
+    shear_offset : float, optional
+        Lees–Edwards image offset Δ [m] (3D, every axis periodic): the image of r
+        across the top of the box is r + (Δ, 0, L_z). Positions must lie in
+        [0, L_z) along z.
 
     Returns
     -------
@@ -151,6 +155,8 @@ def neighbour_pairs(positions, box, r_cut, periodic=None):
     distances : numpy.ndarray, shape (n_pairs,)
         Minimum-image centre distances [m].
     """
+    if shear_offset is not None:
+        return _sheared_neighbour_pairs(positions, box, r_cut, float(shear_offset))
     pos, box_arr, periodic = _check_geometry(positions, box, periodic)
     r_cut = as_positive_float("r_cut", r_cut)
     for axis, p in enumerate(periodic):
@@ -176,6 +182,41 @@ def neighbour_pairs(positions, box, r_cut, periodic=None):
     pairs, dist = pairs[keep], dist[keep]
     order = np.lexsort((pairs[:, 1], pairs[:, 0]))
     return pairs[order], dist[order]
+
+
+def _sheared_neighbour_pairs(positions, box, r_cut, offset):
+    """:func:`neighbour_pairs` across a Lees–Edwards boundary: the grains within r_cut of
+    the bottom (top) get a ghost at z + L_z, x + Δ (z − L_z, x − Δ); the search then runs
+    periodic in x, y and open in z, and ghost indices map back to their grains."""
+    pos, box_arr, _ = _check_geometry(positions, box, (True, True, True))
+    if pos.shape[1] != 3:
+        raise ValueError("shear_offset needs 3D positions (n, 3)")
+    r_cut = as_positive_float("r_cut", r_cut)
+    lx, ly, lz = (float(b) for b in box_arr)
+    for axis, length in enumerate((lx, ly, lz)):
+        if r_cut > 0.5 * length:
+            raise ValueError(f"r_cut = {r_cut} exceeds half the periodic box length box[{axis}] = {length}; the minimum image would not be unique")
+    z = pos[:, 2]
+    if pos.size and (z.min() < 0.0 or z.max() >= lz):
+        raise ValueError(f"with shear_offset, positions must lie in [0, L_z = {lz}) along z (got {z.min()} .. {z.max()})")
+    if pos.shape[0] < 2:
+        return np.empty((0, 2), dtype=np.intp), np.empty(0)
+    low = np.flatnonzero(z < r_cut)
+    high = np.flatnonzero(z >= lz - r_cut)
+    ghosts_up = pos[low] + np.array([offset, 0.0, lz])
+    ghosts_down = pos[high] - np.array([offset, 0.0, lz])
+    ext = np.concatenate([pos, ghosts_up, ghosts_down])
+    owner = np.concatenate([np.arange(pos.shape[0]), low, high])
+    pairs, dist = neighbour_pairs(ext, (lx, ly, np.inf), r_cut, (True, True, False))
+    a, b = owner[pairs[:, 0]], owner[pairs[:, 1]]
+    keep = a != b
+    a, b, dist = a[keep], b[keep], dist[keep]
+    i, j = np.minimum(a, b), np.maximum(a, b)
+    # A pair straddling the boundary is found once per ghost of either grain: keep one.
+    key = i.astype(np.int64) * pos.shape[0] + j
+    _, first = np.unique(key, return_index=True)
+    out = np.stack([i[first], j[first]], axis=1).astype(np.intp)
+    return out, dist[first]
 
 
 def _counts_from_pairs(pairs, labels, n):
@@ -402,7 +443,7 @@ class SegregationResult:
         return dataclasses.asdict(self)
 
 
-def segregation_analysis(positions, labels, box, r_cut, n_shuffles=100, rng=None, periodic=None):
+def segregation_analysis(positions, labels, box, r_cut, n_shuffles=100, rng=None, periodic=None, shear_offset=None):
     """Compute S_raw, S_shuf, ΔS and the unsquared S with one neighbour search.
 
     Parameters
@@ -421,6 +462,8 @@ def segregation_analysis(positions, labels, box, r_cut, n_shuffles=100, rng=None
         Source of the permutations.
     periodic : sequence of bool, optional
         Periodic axes.
+    shear_offset : float, optional
+        Lees–Edwards image offset [m] (see :func:`neighbour_pairs`).
 
     Returns
     -------
@@ -430,7 +473,7 @@ def segregation_analysis(positions, labels, box, r_cut, n_shuffles=100, rng=None
     lab = _check_labels(labels, pos.shape[0])
     n_shuffles = as_positive_int("n_shuffles", n_shuffles)
     gen = as_rng(rng)
-    pairs, _ = neighbour_pairs(pos, box, r_cut, periodic)
+    pairs, _ = neighbour_pairs(pos, box, r_cut, periodic, shear_offset=shear_offset)
     n = pos.shape[0]
     n_like, n_unlike = _counts_from_pairs(pairs, lab, n)
     s_raw = segregation_from_counts(n_like, n_unlike)
