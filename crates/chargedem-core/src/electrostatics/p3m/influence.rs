@@ -63,6 +63,7 @@ fn is_sheared_xz(cell: &Cell) -> bool {
 /// inner loop over the 125 aliases has no transcendental function. The tilt changes at every
 /// Lees–Edwards evaluation, so this sets the cost of following it (≈ 15× the generic loop).
 /// Same sums, same alias range as the generic loop; equal to it to round-off.
+#[allow(clippy::too_many_arguments)]
 fn sheared_xz(
     coef_xy: &mut [Complex64],
     coef_z: &mut [f64],
@@ -71,9 +72,11 @@ fn sheared_xz(
     m: [usize; 3],
     u2: &[Vec<f64>],
     inv4a2: f64,
+    mr: i64,
 ) {
-    const MR: i64 = 2;
-    let nm = (2 * MR + 1) as usize;
+    let nm = (2 * mr + 1) as usize;
+    #[allow(non_snake_case)]
+    let MR = mr;
     let tp = 2.0 * PI;
     let (bx, bxz, by, bz) = (cell.b[0][0], cell.b[0][2], cell.b[1][1], cell.b[2][2]);
     let big = |j: usize, a: usize, d: usize| (signed(j, m[d]) + (a as i64 - MR) * m[d] as i64) as f64;
@@ -155,11 +158,29 @@ pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64) -> Influence {
 /// for a cell whose shape changes during a run (the Lees–Edwards tilt), where the aliasing
 /// sums must be redone in the new reciprocal lattice at every change.
 pub fn compute_into(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alpha: f64) {
-    compute_impl(infl, cell, m, p, alpha, true);
+    let mr = if is_sheared_xz(cell) { sheared_alias_range(p) } else { ALIAS_RANGE };
+    compute_impl(infl, cell, m, p, alpha, true, mr);
 }
 
-fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alpha: f64, fast: bool) {
-    const MR: i64 = 2;
+/// Aliases m ∈ {−2..2}³ (the orthorhombic and slab cells: unchanged since they were tested).
+const ALIAS_RANGE: i64 = 2;
+
+/// Aliases of the sheared (Lees–Edwards) cell, recomputed at every evaluation: {−1..1}³ for
+/// order p ≥ 4 (27 terms, not 125). The first omitted alias weighs Û² ≤ sinc^{2p}(3π/2)/
+/// sinc^{2p}(π/2) = 3^{−2p} ≤ 1.5e-4 of the leading one at the Nyquist frequency and far less
+/// below it, where the mesh error of any useful setting lives; `alias_range_one_suffices`
+/// measures the change of G against {−2..2}³.
+pub fn sheared_alias_range(p: usize) -> i64 {
+    if p >= 4 {
+        1
+    } else {
+        2
+    }
+}
+
+fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alpha: f64, fast: bool, mr: i64) {
+    #[allow(non_snake_case)]
+    let MR = mr;
     let nm = (2 * MR + 1) as usize;
     // Per-axis tables of Û² factors for each index and alias.
     let u2: Vec<Vec<f64>> = (0..3)
@@ -185,7 +206,7 @@ fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alph
     g_energy.resize(total, 0.0);
     let inv4a2 = 1.0 / (4.0 * alpha * alpha);
     if fast && is_sheared_xz(cell) {
-        sheared_xz(coef_xy, coef_z, g_energy, cell, m, &u2, inv4a2);
+        sheared_xz(coef_xy, coef_z, g_energy, cell, m, &u2, inv4a2, MR);
         return;
     }
     for jz in 0..m[2] {
@@ -241,9 +262,10 @@ mod tests {
         let cell = Cell::new([[3e-3, 0.0, 0.0], [0.0, 2.5e-3, 0.0], [1.1e-3, 0.0, 4e-3]]).unwrap();
         assert!(is_sheared_xz(&cell));
         let (m, p, alpha) = ([8, 6, 10], 5, 2500.0);
-        let fast = compute(&cell, m, p, alpha);
+        let mut fast = compute(&cell, [2, 2, 2], p, alpha);
+        compute_impl(&mut fast, &cell, m, p, alpha, true, 2);
         let mut slow = compute(&cell, [2, 2, 2], p, alpha);
-        compute_impl(&mut slow, &cell, m, p, alpha, false);
+        compute_impl(&mut slow, &cell, m, p, alpha, false, 2);
         let scale = fast.g_energy.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
         let cscale = fast.coef_z.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
         assert!(scale > 0.0 && cscale > 0.0);
@@ -251,6 +273,24 @@ mod tests {
             assert!((fast.g_energy[i] - slow.g_energy[i]).abs() <= 1e-12 * scale, "G_E at {i}");
             assert!((fast.coef_z[i] - slow.coef_z[i]).abs() <= 1e-12 * cscale, "coef_z at {i}");
             assert!((fast.coef_xy[i] - slow.coef_xy[i]).norm() <= 1e-12 * cscale, "coef_xy at {i}");
+        }
+    }
+
+    /// The sheared cell's shorter alias range changes the influence functions by far less
+    /// than any P3M accuracy asked: max |ΔG| / max |G| over the mesh, orders 4–7.
+    #[test]
+    fn alias_range_one_suffices_for_the_sheared_cell() {
+        let cell = Cell::new([[3e-3, 0.0, 0.0], [0.0, 2.5e-3, 0.0], [1.4e-3, 0.0, 4e-3]]).unwrap();
+        for p in 4..=7 {
+            let (m, alpha) = ([12, 10, 16], 2500.0);
+            let mut one = compute(&cell, [2, 2, 2], p, alpha);
+            compute_impl(&mut one, &cell, m, p, alpha, true, 1);
+            let mut two = compute(&cell, [2, 2, 2], p, alpha);
+            compute_impl(&mut two, &cell, m, p, alpha, true, 2);
+            let scale = two.coef_z.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+            let worst = (0..one.coef_z.len()).map(|i| (one.coef_z[i] - two.coef_z[i]).abs().max((one.coef_xy[i] - two.coef_xy[i]).norm())).fold(0.0, f64::max);
+            assert!(worst < 1e-5 * scale, "order {p}: max |ΔG| / max |G| = {:e}", worst / scale);
+            eprintln!("order {p}: max |dG| / max |G| = {:.2e}", worst / scale);
         }
     }
 }
