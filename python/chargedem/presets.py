@@ -84,10 +84,11 @@ def demo() -> Config:
     averages over the last 60 s, two MSD blocks of 60 s, and the Coulomb solver tuned to
     electrostatics.accuracy = 1e-3 instead of 1e-4.
 
-    Why the looser accuracy: at 1e-4 the adaptive update recomputes P3M every ~3 steps and the run
-    makes ~1 000 steps/s for N = 1000; at 1e-3 (rms force error 5e-4 of the Coulomb force, which
-    is itself ~1e-2 of the contact forces) it recomputes every ~25 steps and makes ~6 500 steps/s
-    (mechanics alone: ~15 000). Measured on this 2-core machine, one core idle.
+    Why the looser accuracy: it keeps the demo within its ten minutes on a 2-core machine with
+    room to spare (an rms force error 1e-3 of the Coulomb force, itself ~1e-2 of the contact
+    forces). At the paper's 1e-4 the reference bed runs at ~4 000 steps/s with the default
+    extrapolated Coulomb update (docs/performance.md), so the same run takes about 12 minutes:
+    ``chargedem run --preset demo --set electrostatics.accuracy=1e-4``.
     """
     return Config().with_updates(
         **{
