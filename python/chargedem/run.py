@@ -628,7 +628,15 @@ class Run:
         row = None
         if rel % sc.msd == 0:
             st.msd_steps.append(rel)
-            st.msd_z.append(obs.free_z(sim))
+            z = obs.free_z(sim)
+            if getattr(sim, "lees_edwards", False) and st.msd_z:
+                # Positions come wrapped into the periodic cell: unwrap z by continuity with the
+                # previous MSD sample (grains move far less than L_z/2 in one msd_interval).
+                lz = float(sim._system.box_lengths[2])
+                prev = np.asarray(st.msd_z[-1])
+                d = z - prev
+                z = prev + d - lz * np.round(d / lz)
+            st.msd_z.append(z)
             if rel > 0 and rel % sc.block == 0:
                 self._diffusion_block(rel)
         if rel % sc.sample == 0:

@@ -73,3 +73,23 @@ def test_lees_edwards_checkpoint_is_bit_identical(sheared, tmp_path):
     for s in (a, b):
         assert np.array_equal(s.positions, sim.positions) and np.array_equal(s.velocities, sim.velocities)
         assert np.array_equal(s.forces, sim.forces)
+
+
+def test_lees_edwards_run_unwraps_z_for_the_msd(tmp_path):
+    """`chargedem run` of the control: positions come wrapped into the periodic cell, and a grain
+    crossing the top would add ~L_z² to the MSD of z unless it is unwrapped (as it is)."""
+    import h5py
+
+    from chargedem.presets import smoke
+    from chargedem.run import run
+
+    cfg = smoke().with_updates(**{"domain.boundary": "lees-edwards"})
+    summary = run(cfg, tmp_path / "le", quiet=True, preset="smoke")
+    assert summary["status"] == "finished"
+    sim = Simulation.load_checkpoint(tmp_path / "le" / "checkpoint.h5")
+    lz = float(sim._system.box_lengths[2])
+    with h5py.File(tmp_path / "le" / "timeseries.h5") as f:
+        msd = f["diffusion/msd"][()]
+    # Measured 1.4e-7 m² at the longest lag (D_z = 3.0e-7 m²/s); wrapped heights gave D_z = 3.4e-6.
+    assert 0 < msd.max() < lz**2 / 100, f"MSD of z up to {msd.max():.3e} m² in a box of L_z = {lz:.3e} m"
+    assert 0 < summary["D_z_m2_per_s"] < 1e-6
