@@ -70,7 +70,7 @@ class ContactConfig(_Section):
     k_unload: float = Field(0.08, gt=0, description="unloading stiffness k_u [N/m]; restitution sqrt(k_l/k_u)")
     friction: Literal["haff-werner", "cundall-strack"] = Field("haff-werner", description="tangential law")
     mu: float = Field(0.4, ge=0, le=10, description="friction coefficient μ [1]")
-    gamma_t: Optional[float] = Field(None, ge=0, description="Haff–Werner damping γ_t [kg/s] for every pair type; none: m_t/sticking_time per pair type, m_t = (2/7) m*")
+    gamma_t: Optional[float] = Field(None, ge=0, description="Haff–Werner damping γ_t [kg/s] for every pair type; none: m_t/sticking_time per pair type, m_t = (2/7) m* for spheres, m*/3 for disks")
     sticking_time: float = Field(2.5e-4, gt=0, description="Haff–Werner regularisation time τ_t = m_t/γ_t [s] when gamma_t is unset; the default 250 µs is 5 dt at the paper's dt = 50 µs (γ_t = 0.2 m_t/dt there) and does not follow dt, so that changing dt does not change the friction law")
     k_tangential: Optional[float] = Field(None, gt=0, description="Cundall–Strack stiffness k_t [N/m]; none: (2/7) k_l")
 
@@ -237,9 +237,9 @@ class Config(_Section):
         c = self.contact
         if c.friction != "haff-werner":
             return self
-        tau = c.sticking_time if c.gamma_t is None else (2.0 / 7.0) * 0.5 * self.grain_mass / c.gamma_t if c.gamma_t > 0 else float("inf")
+        tau = c.sticking_time if c.gamma_t is None else self.tangential_mass_factor * 0.5 * self.grain_mass / c.gamma_t if c.gamma_t > 0 else float("inf")
         if self.integrator.dt > tau:
-            what = f"contact.sticking_time = {c.sticking_time:.4g} s" if c.gamma_t is None else f"m_t/γ_t = {tau:.4g} s (contact.gamma_t = {c.gamma_t:.4g} kg/s, grain–grain m_t = m/7)"
+            what = f"contact.sticking_time = {c.sticking_time:.4g} s" if c.gamma_t is None else f"m_t/γ_t = {tau:.4g} s (contact.gamma_t = {c.gamma_t:.4g} kg/s, grain–grain m_t = {self.tangential_mass_factor:.4g} m/2)"
             raise ValueError(f"integrator.dt = {self.integrator.dt:.4g} s must be at most the Haff–Werner regularisation time {what}")
         return self
 
@@ -323,6 +323,12 @@ class Config(_Section):
         return 0.4 if self.dimension == 3 else 0.5
 
     @property
+    def tangential_mass_factor(self) -> float:
+        """m_t/m* of the contact's sliding mode, κ/(1 + κ) with κ = I/(m R²): 2/7 for spheres, 1/3 for disks
+        (written as those fractions, so that the sphere value keeps its bits)."""
+        return 2.0 / 7.0 if self.dimension == 3 else 1.0 / 3.0
+
+    @property
     def wall_speed(self) -> float:
         """v_w = v_s · 2R̄ per second [m/s]."""
         return self.shear.v_s * 2.0 * self.particles.radius_mean
@@ -339,7 +345,7 @@ class Config(_Section):
         c = self.contact
 
         def gamma(reduced_mass: float) -> float:
-            return c.gamma_t if c.gamma_t is not None else (2.0 / 7.0) * reduced_mass / c.sticking_time
+            return c.gamma_t if c.gamma_t is not None else self.tangential_mass_factor * reduced_mass / c.sticking_time
 
         return {
             "dt": dt,

@@ -88,3 +88,13 @@ def test_dt_above_sticking_time_is_refused():
     assert "integrator.dt = 0.0003" in msg and "sticking_time = 0.00025" in msg
     with pytest.raises(ConfigError, match="gamma_t"):
         Config.from_dict({"contact": {"gamma_t": 1e-2}})
+
+
+def test_disks_take_their_own_tangential_mass():
+    """m_t = κ/(1+κ) m* with κ = I/(mR²): 2/7 for spheres, 1/3 for disks (κ = 1/2)."""
+    m = Config().grain_mass
+    sphere = Config().core_params()
+    disk = Config.from_dict({"dimension": 2, "domain": {"ly": 1e-2, "wall_ny": 1}, "preparation": {"phi": 0.75}}).core_params()
+    assert sphere["gamma_grain"] == (2.0 / 7.0) * 0.5 * m / 2.5e-4
+    assert disk["gamma_grain"] == pytest.approx((1.0 / 3.0) * 0.5 * m / 2.5e-4, rel=1e-15)
+    assert disk["gamma_wall"] == pytest.approx((1.0 / 3.0) * m / 2.5e-4, rel=1e-15)
