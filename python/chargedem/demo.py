@@ -1,8 +1,8 @@
 """``make demo``: the paper's reference case (φ = 0.55, v_s = 10) through the run pipeline, shortened.
 
-The ``demo`` preset (:func:`chargedem.presets.demo`) is ``paper-3d`` with 150 s of production
-instead of 500 s, so that preparation, pre-shear and production finish in about 10 minutes on a
-2-core machine. The output directory is a normal run directory (see :mod:`chargedem.run`); a run
+The ``demo`` preset (:func:`chargedem.presets.demo`) is ``paper-3d`` with 120 s of production
+instead of 500 s and the Coulomb accuracy 1e-3 (see the preset), so that preparation, pre-shear
+and production finish in about 10 minutes on a 2-core machine. The output directory is a normal run directory (see :mod:`chargedem.run`); a run
 already in it is replaced, since the demo always starts afresh.
 """
 

@@ -98,3 +98,14 @@ def test_disks_take_their_own_tangential_mass():
     assert sphere["gamma_grain"] == (2.0 / 7.0) * 0.5 * m / 2.5e-4
     assert disk["gamma_grain"] == pytest.approx((1.0 / 3.0) * 0.5 * m / 2.5e-4, rel=1e-15)
     assert disk["gamma_wall"] == pytest.approx((1.0 / 3.0) * m / 2.5e-4, rel=1e-15)
+
+
+def test_every_preset_resolves_for_the_pipeline():
+    """`make demo` and `chargedem run --preset X` start from these: each must schedule."""
+    from chargedem.presets import PRESETS
+    from chargedem.run import resolve
+
+    for name, make in PRESETS.items():
+        cfg = resolve(make())
+        assert cfg.protocol.production_time > 0, name
+    assert resolve(PRESETS["demo"]()).electrostatics.update == "extrapolated"
