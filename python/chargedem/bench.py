@@ -57,6 +57,10 @@ def prepared_state(cfg: Config, pre_shear: float = 1.0, quiet: bool = True) -> S
     return sim
 
 
+#: Steps run after charging and before timing (`--model full`).
+COULOMB_WARMUP_STEPS = 200
+
+
 def bench_bed(n: int, quiet: bool = True) -> tuple[Config, Simulation]:
     """The prepared bed of ``n`` free grains: the reference bed itself for n = 1000; for a
     multiple of 1000, the reference bed tiled k_x × k_y times (:mod:`chargedem.tiling`, same φ
@@ -119,6 +123,9 @@ def run_bench(
     if model == "full":
         base.config = base.config.with_updates(**{"electrostatics.update": update})
         base.assign_charges(reference_charges(base))
+        # The extrapolated update starts at an interval of one step and doubles it while its
+        # error allows: time the production loop, not that ramp.
+        base.step(COULOMB_WARMUP_STEPS)
     elif model != "mechanics":
         raise ValueError(f"model = {model!r} is not allowed: use 'mechanics' or 'full'")
     snapshot_path = cache_dir() / f"bench-current-{os.getpid()}.h5"
@@ -165,6 +172,7 @@ def run_bench(
         result["electrostatics_real_ms_per_evaluation"] = 1e3 * stages.get("electrostatics_real", 0.0) / max(evaluations, 1)
         result["electrostatics_mesh_ms_per_evaluation"] = 1e3 * stages.get("electrostatics_mesh", 0.0) / max(evaluations, 1)
         result["electrostatics_interval_steps"] = steps / max(evaluations, 1)
+        result["warmup_steps"] = COULOMB_WARMUP_STEPS
     return result
 
 

@@ -80,3 +80,13 @@ def test_chain_json_gives_the_exact_four_fold_ground_state(tmp_path):
 def test_chain_refuses_more_strong_sites_than_sites():
     p = chargedem("chain", "--sites", "4", "--strong", "5")
     assert p.returncode == 2 and "--strong 5 is not allowed" in p.stderr
+
+
+def test_bench_full_model_reports_the_coulomb_split(tmp_path, monkeypatch):
+    monkeypatch.setenv("CHARGEDEM_CACHE", str(tmp_path))
+    r = run_bench(steps=100, repeats=1, model="full", config=small_config())
+    assert r["model"] == "full" and r["update"] == "extrapolated" and r["warmup_steps"] == 200
+    assert r["stages"]["electrostatics real-space"] > 0 and r["stages"]["electrostatics mesh"] > 0
+    assert r["electrostatics_evaluations"] >= 1 and r["electrostatics_interval_steps"] >= 1
+    total = r["electrostatics_real_ms_per_evaluation"] + r["electrostatics_mesh_ms_per_evaluation"]
+    assert 0 < total <= r["electrostatics_ms_per_evaluation"] * (1 + 1e-12)
