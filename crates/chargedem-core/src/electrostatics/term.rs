@@ -359,26 +359,8 @@ impl CoulombTerm {
             Accuracy::Absolute(a) => a,
             Accuracy::Relative(r) => r * f_rms,
         };
-        let mut term = CoulombTerm {
-            solver,
-            state: CoulombState { method, params, lz, policy, forces: vec![[0.0; 3]; n], reference: pos.clone(), energy: 0.0, evaluations: 0, steps: 0, line, extrapolation: None },
-            charged,
-            q,
-            pos,
-            scratch: vec![[0.0; 3]; n],
-            report,
-            lx: domain.lx,
-            ly: domain.ly,
-            periodic,
-            disp: Vec::new(),
-            rest: Vec::new(),
-            mf: Vec::new(),
-            zbuf: Vec::new(),
-            mf_w: Vec::new(),
-            mf_rho: Vec::new(),
-            pred: Vec::new(),
-            solver_seconds: (0.0, 0.0),
-        };
+        let state = CoulombState { method, params, lz, policy, forces: vec![[0.0; 3]; n], reference: pos.clone(), energy: 0.0, evaluations: 0, steps: 0, line, extrapolation: None };
+        let mut term = CoulombTerm::assemble(solver, state, charged, q, pos, report, domain, periodic);
         if let UpdatePolicy::Extrapolated { .. } = policy {
             term.state.extrapolation = Some(Extrapolation { interval: 1, ..Default::default() });
         }
@@ -409,7 +391,33 @@ impl CoulombTerm {
         Ok(term)
     }
 
-    fn rms_force(&self) -> f64 {
+    /// The term around a solver and its state, with empty work buffers (made and restored terms alike).
+    #[allow(clippy::too_many_arguments)]
+    fn assemble(solver: Solver, state: CoulombState, charged: Vec<u32>, q: Vec<f64>, pos: Vec<[f64; 3]>, report: Option<TuneReport>, domain: &Domain, periodic: Option<PeriodicBox>) -> Self {
+        let n = charged.len();
+        CoulombTerm {
+            solver,
+            state,
+            charged,
+            q,
+            pos,
+            scratch: vec![[0.0; 3]; n],
+            report,
+            lx: domain.lx,
+            ly: domain.ly,
+            periodic,
+            disp: Vec::new(),
+            rest: Vec::new(),
+            mf: Vec::new(),
+            zbuf: Vec::new(),
+            mf_w: Vec::new(),
+            mf_rho: Vec::new(),
+            pred: Vec::new(),
+            solver_seconds: (0.0, 0.0),
+        }
+    }
+
+        fn rms_force(&self) -> f64 {
         let f = &self.state.forces;
         (f.iter().map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sum::<f64>() / f.len().max(1) as f64).sqrt()
     }
@@ -450,27 +458,8 @@ impl CoulombTerm {
             }
         };
         let q: Vec<f64> = charged.iter().map(|&i| particles.charge[i as usize]).collect();
-        let n = charged.len();
-        let mut term = CoulombTerm {
-            solver,
-            pos: saved.reference.clone(),
-            scratch: vec![[0.0; 3]; n],
-            state: saved,
-            charged,
-            q,
-            report: None,
-            lx: domain.lx,
-            ly: domain.ly,
-            periodic,
-            disp: Vec::new(),
-            rest: Vec::new(),
-            mf: Vec::new(),
-            zbuf: Vec::new(),
-            mf_w: Vec::new(),
-            mf_rho: Vec::new(),
-            pred: Vec::new(),
-            solver_seconds: (0.0, 0.0),
-        };
+        let pos = saved.reference.clone();
+        let mut term = CoulombTerm::assemble(solver, saved, charged, q, pos, None, domain, periodic);
         // The split depends only on the saved forces and reference positions: same bits.
         term.split_mean_field();
         Ok(term)
@@ -706,57 +695,50 @@ impl CoulombTerm {
     /// Add the Coulomb forces in use to `force` (n, 3) [N]: the cached ones, or for the
     /// `Relative` policy the cached forces less their mean field plus the current mean field.
     pub fn add_forces(&self, force: &mut [[f64; 3]]) {
-        if let (UpdatePolicy::Extrapolated { .. }, Some(ex)) = (self.state.policy, &self.state.extrapolation) {
-            let x = self.extrapolation_factor();
-            if ex.previous.is_empty() || x == 0.0 {
-                for ((&i, f), m) in self.charged.iter().zip(&self.rest).zip(&self.mf) {
-                    let t = &mut force[i as usize];
-                    t[0] += f[0];
-                    t[1] += f[1];
-                    t[2] += f[2] + m;
-                }
-            } else {
-                for (((&i, f), p), m) in self.charged.iter().zip(&self.rest).zip(&ex.previous).zip(&self.mf) {
-                    let t = &mut force[i as usize];
-                    t[0] += f[0] + (f[0] - p[0]) * x;
-                    t[1] += f[1] + (f[1] - p[1]) * x;
-                    t[2] += f[2] + (f[2] - p[2]) * x + m;
-                }
-            }
-            return;
-        }
-        if matches!(self.state.policy, UpdatePolicy::Relative { .. }) {
-            for ((&i, f), m) in self.charged.iter().zip(&self.rest).zip(&self.mf) {
-                let t = &mut force[i as usize];
-                t[0] += f[0];
-                t[1] += f[1];
-                t[2] += f[2] + m;
-            }
-            return;
-        }
-        for (&i, f) in self.charged.iter().zip(&self.state.forces) {
-            let t = &mut force[i as usize];
-            t[0] += f[0];
-            t[1] += f[1];
-            t[2] += f[2];
-        }
+        let charged = &self.charged;
+        self.for_each_in_use(|k, v| {
+            let t = &mut force[charged[k] as usize];
+            t[0] += v[0];
+            t[1] += v[1];
+            t[2] += v[2];
+        });
     }
 
     /// The Coulomb forces in use on the charged particles [N] (see [`CoulombTerm::add_forces`]).
     pub fn applied_forces(&self) -> Vec<[f64; 3]> {
-        if matches!(self.state.policy, UpdatePolicy::Extrapolated { .. }) {
-            let mut f = vec![[0.0; 3]; self.state.forces.len()];
-            let mut all = vec![[0.0; 3]; self.charged.iter().map(|&i| i as usize + 1).max().unwrap_or(0)];
-            self.add_forces(&mut all);
-            for (k, &i) in self.charged.iter().enumerate() {
-                f[k] = all[i as usize];
+        let mut out = vec![[0.0; 3]; self.charged.len()];
+        self.for_each_in_use(|k, v| out[k] = v);
+        out
+    }
+
+    /// Calls `f(k, F_k)` for every charge k (in `charged` order) with the force in use [N]:
+    /// the cached force (held policies), the cached rest plus the current mean field
+    /// (`Relative`), or the rest extrapolated from the last two evaluations plus the mean
+    /// field (`Extrapolated`; held until there are two). One loop per policy, no branch inside.
+    #[inline(always)]
+    fn for_each_in_use(&self, mut f: impl FnMut(usize, [f64; 3])) {
+        let extrapolated = match (self.state.policy, &self.state.extrapolation) {
+            (UpdatePolicy::Extrapolated { .. }, Some(ex)) if !ex.previous.is_empty() => Some(&ex.previous),
+            _ => None,
+        };
+        match (self.state.policy, extrapolated) {
+            (_, Some(previous)) => {
+                let x = self.extrapolation_factor();
+                for (k, ((r, p), m)) in self.rest.iter().zip(previous).zip(&self.mf).enumerate() {
+                    f(k, [r[0] + (r[0] - p[0]) * x, r[1] + (r[1] - p[1]) * x, r[2] + (r[2] - p[2]) * x + m]);
+                }
             }
-            return f;
+            (UpdatePolicy::Relative { .. } | UpdatePolicy::Extrapolated { .. }, None) => {
+                for (k, (r, m)) in self.rest.iter().zip(&self.mf).enumerate() {
+                    f(k, [r[0], r[1], r[2] + m]);
+                }
+            }
+            _ => {
+                for (k, v) in self.state.forces.iter().enumerate() {
+                    f(k, *v);
+                }
+            }
         }
-        if matches!(self.state.policy, UpdatePolicy::Relative { .. }) {
-            return self.rest.iter().zip(&self.mf).map(|(f, m)| [f[0], f[1], f[2] + m]).collect();
-        }
-        self.state.forces.clone()
     }
 
     /// Fresh energies of the current configuration [J]: (E_MI, E_dir, E_2D), without touching
