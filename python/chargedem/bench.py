@@ -13,7 +13,7 @@ import resource
 import statistics
 import time
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Callable, Literal, Optional
 
 import numpy as np
 
@@ -38,23 +38,35 @@ def reference_config(n: int = 1000) -> Config:
     return cfg
 
 
-def prepared_state(cfg: Config, pre_shear: float = 1.0, quiet: bool = True) -> Simulation:
-    """The prepared bed, sheared for ``pre_shear`` [s], from the cache or made now."""
-    key = hashlib.sha256((cfg.to_toml() + f"pre_shear={pre_shear}").encode()).hexdigest()[:16]
-    path = cache_dir() / f"bench-{key}.h5"
+def _cached(key_text: str, make: Callable[[], Simulation], what: str, quiet: bool) -> Simulation:
+    """The state cached under the hash of ``key_text``, or ``make()`` saved there; a cache file
+    that does not load (corrupt, older format) is replaced."""
+    from chargedem.simulation import CheckpointError
+
+    path = cache_dir() / f"bench-{hashlib.sha256(key_text.encode()).hexdigest()[:16]}.h5"
     if path.is_file():
         try:
             return Simulation.load_checkpoint(path)
-        except Exception:
+        except CheckpointError:
             path.unlink(missing_ok=True)
     if not quiet:
-        print(f"preparing the reference bed (N = {cfg.particles.n}); cached in {path}")
-    sim = Simulation(cfg)
-    sim.prepare()
-    sim.start_shear()
-    sim.run_for(pre_shear)
+        print(f"{what}; cached in {path}")
+    sim = make()
     sim.save_checkpoint(path)
     return sim
+
+
+def prepared_state(cfg: Config, pre_shear: float = 1.0, quiet: bool = True) -> Simulation:
+    """The prepared bed, sheared for ``pre_shear`` [s], from the cache or made now."""
+
+    def make() -> Simulation:
+        sim = Simulation(cfg)
+        sim.prepare()
+        sim.start_shear()
+        sim.run_for(pre_shear)
+        return sim
+
+    return _cached(cfg.to_toml() + f"pre_shear={pre_shear}", make, f"preparing the reference bed (N = {cfg.particles.n})", quiet)
 
 
 #: Steps run after charging and before timing (`--model full`).
@@ -73,19 +85,13 @@ def bench_bed(n: int, quiet: bool = True) -> tuple[Config, Simulation]:
 
     kx, ky = tile_counts(n // 1000)
     base = prepared_state(reference_config(1000), quiet=quiet)
-    key = hashlib.sha256((base.config.to_toml() + f"tiled={kx}x{ky};pre_shear=1.0+0.2").encode()).hexdigest()[:16]
-    path = cache_dir() / f"bench-{key}.h5"
-    if path.is_file():
-        try:
-            sim = Simulation.load_checkpoint(path)
-            return sim.config, sim
-        except Exception:
-            path.unlink(missing_ok=True)
-    if not quiet:
-        print(f"tiling the reference bed {kx} x {ky} (N = {n}); cached in {path}")
-    sim = tile(base, kx, ky)
-    sim.run_for(0.2)
-    sim.save_checkpoint(path)
+
+    def make() -> Simulation:
+        sim = tile(base, kx, ky)
+        sim.run_for(0.2)
+        return sim
+
+    sim = _cached(base.config.to_toml() + f"tiled={kx}x{ky};pre_shear=1.0+0.2", make, f"tiling the reference bed {kx} x {ky} (N = {n})", quiet)
     return sim.config, sim
 
 

@@ -84,8 +84,8 @@ def frame(sim) -> Frame:
         radii=sim.radii[order],
         masses=sim.masses[order],
         charges=sim.charges[order],
-        lz=float(sim._system.box_lengths[2]) if getattr(sim, "lees_edwards", False) else None,
-        shear_offset=float(sim.shear_offset) if getattr(sim, "lees_edwards", False) else 0.0,
+        lz=sim.periodic_height,
+        shear_offset=sim.shear_offset,
     )
 
 

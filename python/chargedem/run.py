@@ -629,10 +629,10 @@ class Run:
         if rel % sc.msd == 0:
             st.msd_steps.append(rel)
             z = obs.free_z(sim)
-            if getattr(sim, "lees_edwards", False) and st.msd_z:
+            lz = sim.periodic_height
+            if lz is not None and st.msd_z:
                 # Positions come wrapped into the periodic cell: unwrap z by continuity with the
                 # previous MSD sample (grains move far less than L_z/2 in one msd_interval).
-                lz = float(sim._system.box_lengths[2])
                 prev = np.asarray(st.msd_z[-1])
                 d = z - prev
                 z = prev + d - lz * np.round(d / lz)

@@ -97,6 +97,11 @@ class Simulation:
         return self.config.domain.boundary == "lees-edwards"
 
     @property
+    def periodic_height(self) -> Optional[float]:
+        """L_z [m] of the Lees–Edwards box; None for a walled bed."""
+        return float(self._system.box_lengths[2]) if self.lees_edwards else None
+
+    @property
     def shear_offset(self) -> float:
         """Lees–Edwards image offset Δ [m] (0 for walls); not wrapped between list rebuilds."""
         le = self._system.lees_edwards

@@ -87,7 +87,7 @@ def test_lees_edwards_run_unwraps_z_for_the_msd(tmp_path):
     summary = run(cfg, tmp_path / "le", quiet=True, preset="smoke")
     assert summary["status"] == "finished"
     sim = Simulation.load_checkpoint(tmp_path / "le" / "checkpoint.h5")
-    lz = float(sim._system.box_lengths[2])
+    lz = sim.periodic_height
     with h5py.File(tmp_path / "le" / "timeseries.h5") as f:
         msd = f["diffusion/msd"][()]
     # Measured 1.4e-7 m² at the longest lag (D_z = 3.0e-7 m²/s); wrapped heights gave D_z = 3.4e-6.
