@@ -1,0 +1,107 @@
+//! One Coulomb evaluation of the charged reference bed (1000 charges +q/+2q, φ = 0.55), timed
+//! by part, for the tuned setting and for a scan of (order, r_c) settings, each with its
+//! error measured against the 2D Ewald sum.
+//!
+//! `cargo run --release --example p3m_scan -- [ACCURACY] [scan]` (default 1e-4). Prints the
+//! tuner's choice, then per setting: α, r_c, mesh, order, predicted and measured relative rms
+//! error, and the median of 40 evaluations split into real space / assignment / FFT /
+//! interpolation [ms]. Used to calibrate the tuner's cost model (`tune.rs`).
+
+mod common;
+
+use chargedem_core::electrostatics::ewald2d::Ewald2d;
+use chargedem_core::electrostatics::p3m::{Geometry, P3m, P3mParams, Timings};
+use chargedem_core::electrostatics::tune::{predicted_error, tune, Accuracy};
+use chargedem_core::state::Kind;
+
+fn rms(f: &[[f64; 3]]) -> f64 {
+    (f.iter().map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sum::<f64>() / f.len() as f64).sqrt()
+}
+
+fn time(p: &mut P3m, pos: &[[f64; 3]], q: &[f64], reps: usize) -> (Vec<[f64; 3]>, Timings, f64) {
+    let mut f = vec![[0.0; 3]; pos.len()];
+    p.compute(pos, q, &mut f);
+    let mut parts = Vec::new();
+    let mut totals = Vec::new();
+    for _ in 0..reps {
+        let t = std::time::Instant::now();
+        p.compute(pos, q, &mut f);
+        totals.push(t.elapsed().as_secs_f64());
+        parts.push(p.timings());
+    }
+    let mut idx: Vec<usize> = (0..reps).collect();
+    idx.sort_by(|&a, &b| totals[a].partial_cmp(&totals[b]).unwrap());
+    let mid = idx[reps / 2];
+    (f, parts[mid], totals[mid])
+}
+
+fn main() {
+    let acc: f64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(1e-4);
+    let scan = std::env::args().any(|a| a == "scan");
+    let mut sys = common::bed::reference_bed();
+    common::bed::charge(&mut sys);
+    let (mut pos, mut q): (Vec<[f64; 3]>, Vec<f64>) = (Vec::new(), Vec::new());
+    for i in 0..sys.state.len() {
+        if sys.state.kind[i] == Kind::Free {
+            pos.push(sys.state.position[i]);
+            q.push(sys.state.charge[i]);
+        }
+    }
+    let (lx, ly) = (sys.domain.lx, sys.domain.ly);
+    let rep = tune(Accuracy::Relative(acc), &pos, &q, &Geometry::slab(lx, ly)).expect("tune");
+    println!("tuned: {:?}\n  geometry {:?}\n  predicted {:.2e} (real {:.2e} k {:.2e} gap {:.2e} N), model cost {:.3} ms", rep.params, rep.geometry, rep.predicted_relative, rep.predicted_real_space_newton, rep.predicted_kspace_newton, rep.predicted_gap_newton, rep.estimated_cost_seconds * 1e3);
+    let ew = Ewald2d::with_tolerance(lx, ly, 1e-12).expect("ewald");
+    let mut fref = vec![[0.0; 3]; pos.len()];
+    ew.compute(&pos, &q, &mut fref);
+    let f_rms = rms(&fref);
+    let mut run = |params: P3mParams, label: &str| {
+        let mut p = P3m::new(params, rep.geometry).expect("p3m");
+        let (f, t, total) = time(&mut p, &pos, &q, 40);
+        let diff: Vec<[f64; 3]> = f.iter().zip(&fref).map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]]).collect();
+        let pred = predicted_error(&params, &pos, &q, &rep.geometry).unwrap() / f_rms;
+        println!(
+            "{label:6} p {} rc {:.3} mm α {:.0} mesh {:?}: pred {:.2e} meas {:.2e} | total {:.3} ms = real {:.3} assign {:.3} fft {:.3} interp {:.3}",
+            params.order,
+            params.r_cut * 1e3,
+            params.alpha,
+            params.mesh,
+            pred,
+            rms(&diff) / f_rms,
+            total * 1e3,
+            t.real_space * 1e3,
+            t.assignment * 1e3,
+            t.fft * 1e3,
+            t.interpolation * 1e3
+        );
+    };
+    run(rep.params, "tuned");
+    if scan {
+        for order in 3..=7 {
+            for &scale in &[0.7, 0.85, 1.0, 1.2] {
+                let mut params = rep.params;
+                params.order = order;
+                params.r_cut = rep.params.r_cut * scale;
+                params.alpha = rep.params.alpha / scale;
+                // Smallest mesh (same aspect) that meets the k-space share of the target.
+                let target = predicted_error(&rep.params, &pos, &q, &rep.geometry).unwrap();
+                let mut best = None;
+                for m0 in 8..64usize {
+                    let m0 = chargedem_core::electrostatics::p3m::fft_friendly(m0, false);
+                    let h = lx / m0 as f64;
+                    let lz = match rep.geometry {
+                        Geometry::Slab { lz: Some(lz), .. } => lz,
+                        _ => unreachable!(),
+                    };
+                    params.mesh = [m0, chargedem_core::electrostatics::p3m::fft_friendly((ly / h).ceil() as usize, false), chargedem_core::electrostatics::p3m::fft_friendly((lz / h).ceil() as usize, true)];
+                    if predicted_error(&params, &pos, &q, &rep.geometry).unwrap() <= target * 1.05 {
+                        best = Some(params);
+                        break;
+                    }
+                }
+                if let Some(b) = best {
+                    run(b, "scan");
+                }
+            }
+        }
+    }
+}
