@@ -15,9 +15,10 @@ Output (``STUDY_DIR/analysis/``): ``table.csv`` (one row per point and one per f
 column names and a ``unit`` column for fit parameters), ``analysis.json`` (everything, for the
 report) and ``figures/*.png``.
 
-Families. The φ × v_s figures use the points of the "main family": dimension 3, walls, charge
-scale 1 and the most common strong:weak ratio, no ``vary`` axis. The charge figures use every
-point of that dimension and boundary with the main ratio.
+Families. The φ × v_s figures use the points of the "main family": one geometry (3D walls where
+the study has such points, else its most common dimension and boundary: a 2D or a Lees–Edwards
+study; :func:`main_geometry`), charge scale 1 and the most common strong:weak ratio, no ``vary``
+axis. The charge figures use every point of that geometry with the main ratio.
 """
 
 from __future__ import annotations
@@ -169,8 +170,24 @@ def main_ratio(points: list[PointStats]) -> Optional[float]:
     return max(set(ratios), key=ratios.count) if ratios else None
 
 
-def main_family(points: list[PointStats], dimension: int = 3, boundary: str = "walls") -> list[PointStats]:
-    """Charge scale 1, the main ratio, no vary axis."""
+def main_geometry(points: list[PointStats]) -> tuple[int, str]:
+    """(dimension, boundary) of the main family: 3D walls where the study has such points (the paper's
+    case), else the most common geometry (a 2D or a Lees–Edwards study); (3, "walls") for no points."""
+    counts: dict[tuple[int, str], int] = {}
+    for p in points:
+        g = (int(p.key["dimension"]), str(p.key["boundary"]))
+        counts[g] = counts.get(g, 0) + 1
+    if not counts or (3, "walls") in counts:
+        return 3, "walls"
+    return max(sorted(counts), key=lambda g: counts[g])
+
+
+def main_family(points: list[PointStats], dimension: Optional[int] = None, boundary: Optional[str] = None) -> list[PointStats]:
+    """Charge scale 1, the main ratio, no vary axis, in ``dimension`` and ``boundary`` (default: :func:`main_geometry`)."""
+    if dimension is None or boundary is None:
+        d, b = main_geometry(points)
+        dimension = d if dimension is None else dimension
+        boundary = b if boundary is None else boundary
     r = main_ratio(points)
     return [p for p in points if p.key["dimension"] == dimension and p.key["boundary"] == boundary and math.isclose(p.key["charge_scale"], 1.0)
             and p.key["charge_ratio"] == r and not any(k.startswith("vary.") for k in p.key)]
@@ -209,12 +226,13 @@ def _curve(ps: list[PointStats], q: str = "dS_inf"):
 
 def fit_study(points: list[PointStats], options) -> dict[str, Any]:
     """Every fit of the paper that the points allow; each entry is a dict (``None`` values and a ``reason`` where not possible)."""
-    from chargedem.analysis.fits import (PAPER_COLLAPSE_3D, fit_collapsed_segregation_model, fit_linear, fit_quadratic, fit_segregation_model,
+    from chargedem.analysis.fits import (PAPER_COLLAPSE_2D, PAPER_COLLAPSE_3D, fit_collapsed_segregation_model, fit_linear, fit_quadratic, fit_segregation_model,
                                          optimum, scaled_collapse)
 
+    dim, bnd = main_geometry(points)
     fam = main_family(points)
     curves = by_phi(fam)
-    fits: dict[str, Any] = {"phi": {}, "notes": []}
+    fits: dict[str, Any] = {"phi": {}, "notes": [], "geometry": {"dimension": dim, "boundary": bnd}}
     # Optimum per φ.
     opt_phi, opt_v, opt_s = [], [], []
     for phi, ps in curves.items():
@@ -245,7 +263,8 @@ def fit_study(points: list[PointStats], options) -> dict[str, Any]:
     all_v = np.array([p.key["v_s"] for p in fam], float)
     all_s = np.array([p.mean["dS_inf"] for p in fam], float)
     ok = np.isfinite(all_s)
-    ab_s, ab_v, source = PAPER_COLLAPSE_3D[0], PAPER_COLLAPSE_3D[1], "paper"
+    paper_lines = PAPER_COLLAPSE_2D if dim == 2 else PAPER_COLLAPSE_3D
+    ab_s, ab_v, source = paper_lines[0], paper_lines[1], "paper"
     if lv and ls and all_phi.size and np.all(lv.slope * all_phi + lv.intercept > 0) and np.all(ls.slope * all_phi + ls.intercept > 0):
         ab_s, ab_v, source = (ls.slope, ls.intercept), (lv.slope, lv.intercept), "ours"
     coll, why = _try(scaled_collapse, all_phi[ok], all_v[ok], all_s[ok], ab_s, ab_v) if ok.sum() else (None, "no points")
@@ -272,13 +291,13 @@ def fit_study(points: list[PointStats], options) -> dict[str, Any]:
         fits["D_vs_v"] = d.to_dict() if d else {"reason": why}
         vS, S, _ = _curve(ps)
         vE, E, _ = _curve(ps, "dE_abs")
-        if vS.size >= 3 and vE.size == vS.size:
+        if vS.size >= 3 and vE.size == vS.size and np.std(S) > 0 and np.std(E) > 0:
             fits["S_dE_correlation"] = float(np.corrcoef(S, E)[0, 1])
         f, why = _try(fit_segregation_model, vS, S) if vS.size >= 3 else (None, f"{vS.size} v_s values (need 3)")
         fits["model_reference_phi"] = f.to_dict() if f else {"reason": why}
     # Charge magnitudes: the optimum per (φ, charge scale).
     r = main_ratio(points)
-    charged = [p for p in points if p.key["dimension"] == 3 and p.key["boundary"] == "walls" and p.key["charge_ratio"] == r
+    charged = [p for p in points if p.key["dimension"] == dim and p.key["boundary"] == bnd and p.key["charge_ratio"] == r
                and not any(k.startswith("vary.") for k in p.key)]
     charge: dict[str, Any] = {}
     for phi, ps in by_phi(charged).items():
@@ -457,5 +476,5 @@ def write_table(a: Analysis, path: Path) -> None:
                 w.writerow({k: ("" if isinstance(v, float) and not math.isfinite(v) else ("" if v is None else v)) for k, v in row.items()})
 
 
-__all__ = ["analyze", "Analysis", "PointStats", "RunValues", "run_values", "aggregate", "fit_study", "main_family", "by_phi", "write_table",
+__all__ = ["analyze", "Analysis", "PointStats", "RunValues", "run_values", "aggregate", "fit_study", "main_family", "main_geometry", "by_phi", "write_table",
            "run_statuses", "QUANTITIES"]

@@ -68,8 +68,19 @@ def _pe(v, e, spec=".3g"):
     return f"{_f(v, spec)} ± {_f(e, '.2g')}"
 
 
-def claims_3d(a) -> list[Claim]:
-    """The paper's 3D claims, each with the verdict of the analysis ``a``."""
+def claims_3d(a, dimension: int = 3) -> list[Claim]:
+    """The paper's claims, each with the verdict of the analysis ``a``: all of them for the 3D walled
+    study; for the 2D study (``dimension=2``, paper Fig. 5d) those of segregation, its
+    non-monotonic v_s dependence, the two lines in φ (with the paper's 2D numbers) and the
+    collapse, each text prefixed with "2D:"."""
+    from chargedem.analyze import by_phi, main_family, nearest
+
+    if dimension == 2:
+        return [Claim("2D: " + c.text, f"Fig. 5d; {c.where}", c.verdict, c.evidence) for c in _claims_walled(a, 2)]
+    return _claims_walled(a, 3)
+
+
+def _claims_walled(a, dimension: int) -> list[Claim]:
     from chargedem.analyze import by_phi, main_family, nearest
 
     out: list[Claim] = []
@@ -120,7 +131,7 @@ def claims_3d(a) -> list[Claim]:
         out.append(Claim("S_∞ depends non-monotonically on v_s", "Figs. 3b, 5a", "inconclusive", f"{len(ps)} v_s at the reference φ (need 3)"))
 
     # 4. Energy.
-    if len(ps) >= 3:
+    if len(ps) >= 3 and dimension == 3:
         best = max(ps, key=lambda p: p.mean["dS_inf"] if math.isfinite(p.mean["dS_inf"]) else -1)
         corr = fits.get("S_dE_correlation")
         e_rel, e_sem = best.mean["E_rel"], best.sem["E_rel"]
@@ -130,8 +141,9 @@ def claims_3d(a) -> list[Claim]:
                          f"E_MI/E_ini = {_pe(e_rel, e_sem, '.5f')} at the maximum of ΔS_∞; correlation of ΔS_∞ and |ΔE| over v_s: {_f(corr, '.2f')}"))
 
     # 5, 6. Lines in φ.
-    for key, text, paper in (("s_max_vs_phi", "The maximum S_∞ decreases linearly with φ", PAPER_NUMBERS["3d_s_max"]),
-                             ("v_opt_vs_phi", "The optimal v_s decreases linearly with φ", PAPER_NUMBERS["3d_v_opt"])):
+    dk = f"{dimension}d"
+    for key, text, paper in (("s_max_vs_phi", "The maximum S_∞ decreases linearly with φ", PAPER_NUMBERS[f"{dk}_s_max"]),
+                             ("v_opt_vs_phi", "The optimal v_s decreases linearly with φ", PAPER_NUMBERS[f"{dk}_v_opt"])):
         f = fits.get(key) or {}
         if "slope" in f:
             s, e = f["slope"], f.get("slope_err")
@@ -155,6 +167,9 @@ def claims_3d(a) -> list[Claim]:
                          f"R² = {r2:.3f} over {m['n_points']} points, scales from {'our' if c.get('scales_from') == 'ours' else 'the paper’s'} lines"))
     else:
         out.append(Claim("The scaled curves collapse onto S ~ v/(a v² + b v + c)", "Fig. 5c", "inconclusive", m.get("reason", c.get("reason", "not computed"))))
+
+    if dimension == 2:
+        return out
 
     # 8. Charge magnitudes.
     ch = fits.get("charge") or {}
@@ -204,6 +219,47 @@ def claim_chain() -> Claim:
                  f"{len(g.distinct)} distinct up to mirroring; alternating start {alt.sequence}: {alt.energy_exact} = {alt.energy:.4f}")
 
 
+def claim_lees_edwards(le, walled) -> Claim:
+    """The control: with Lees–Edwards boundaries (no walls) ΔS_∞ stays at zero, where the walled bed
+    at the same (φ, v_s) segregates. ``le``, ``walled``: analyses (``walled`` may be None)."""
+    from chargedem.analyze import main_family
+
+    text = "With Lees–Edwards boundaries (no walls) segregation does not occur"
+    where = "text, §3"
+    pts = main_family(le.points)
+    if not pts:
+        return Claim(text, where, "inconclusive", "no finished Lees–Edwards point")
+    wall = {(p.key["phi"], p.key["v_s"]): p for p in (main_family(walled.points) if walled is not None else [])}
+    rows, sig_le, sig_wall, powered = [], [], [], []
+    for p in sorted(pts, key=lambda p: (p.key["phi"], p.key["v_s"])):
+        m, e = p.mean["dS_inf"], p.sem["dS_inf"]
+        if not math.isfinite(m):
+            continue
+        err = e if math.isfinite(e) else float("nan")
+        sig_le.append(math.isfinite(err) and m > 2 * err)
+        w = wall.get((p.key["phi"], p.key["v_s"]))
+        txt = f"φ = {p.key['phi']:g}, v_s = {p.key['v_s']:g}: LE {_pe(m, e, '+.4f')}"
+        if w is not None and math.isfinite(w.mean["dS_inf"]):
+            we = w.sem["dS_inf"] if math.isfinite(w.sem["dS_inf"]) else float("nan")
+            txt += f", walls {_pe(w.mean['dS_inf'], w.sem['dS_inf'], '+.4f')}"
+            # The control has power where the walled bed segregates significantly more than LE.
+            powered.append(math.isfinite(we) and math.isfinite(err) and w.mean["dS_inf"] - m > 2 * math.hypot(we, err))
+            sig_wall.append(math.isfinite(we) and w.mean["dS_inf"] > 2 * we)
+        rows.append(txt)
+    if not rows:
+        return Claim(text, where, "inconclusive", "no finite ΔS_∞ at a Lees–Edwards point")
+    known = all(math.isfinite(p.sem["dS_inf"]) for p in pts)
+    if any(sig_le):
+        verdict = "not supported"
+    elif known and any(powered):
+        verdict = "supported"
+    else:
+        verdict = "inconclusive"
+    why = ("ΔS_∞ ± standard error; supported when no LE point has ΔS_∞ > 2 s.e. and the walled bed segregates "
+           "significantly more (by > 2 s.e.) at one of the same points at least")
+    return Claim(text, where, verdict, "; ".join(rows) + f" ({why})")
+
+
 # -- HTML ------------------------------------------------------------------------------------------------------
 _CSS = """body{font-family:sans-serif;max-width:1100px;margin:1em auto;padding:0 1em;color:#222}
 table{border-collapse:collapse;margin:.5em 0;font-size:90%}td,th{border:1px solid #bbb;padding:3px 6px;text-align:left;vertical-align:top}
@@ -229,12 +285,24 @@ def _table(header: list[str], rows: list[list[Any]], classes: Optional[list[str]
     return "<table>" + h + "".join(body) + "</table>"
 
 
+def _geometry(a) -> tuple[int, str]:
+    g = a.fits.get("geometry") or {}
+    return int(g.get("dimension", 3)), str(g.get("boundary", "walls"))
+
+
+def _part_of(parts: list[Part], dimension: int, boundary: str) -> Optional[Part]:
+    """The first analysed part whose main family has this geometry."""
+    return next((p for p in parts if p.analysis is not None and _geometry(p.analysis) == (dimension, boundary)), None)
+
+
 def _numbers_table(parts: list[Part]) -> str:
     rows = []
-    main = next((p.analysis for p in parts if p.analysis is not None), None)
-    fits = main.fits if main is not None else {}
+    main = _part_of(parts, 3, "walls")
+    fits = main.analysis.fits if main is not None else {}
+    two_d = _part_of(parts, 2, "walls")
+    fits_2d = two_d.analysis.fits if two_d is not None else {}
 
-    def line(key):
+    def line(key, fits=fits):
         f = fits.get(key) or {}
         if "slope" not in f:
             return f.get("reason", "not computed")
@@ -250,12 +318,15 @@ def _numbers_table(parts: list[Part]) -> str:
                  if "a" in c else c.get("reason", "not computed")])
     q = fits.get("T_vs_v") or {}
     rows.append(["T against v_s, R² of the quadratic", f"{PAPER_NUMBERS['temperature_r2']:g}", _f(q.get("r_squared")) if "a" in q else q.get("reason", "not computed")])
-    two_d = next((p for p in parts if "2d" in p.name), None)
-    why = two_d.reason if two_d is not None and two_d.reason else "not run"
+    named = next((p for p in parts if "2d" in p.name), None)
+    why = named.reason if named is not None and named.reason else "not run"
     a, b = PAPER_NUMBERS["2d_s_max"]
-    rows.append(["2D max S_∞ against φ", f"{a:g} φ + {b:g}", why])
+    rows.append(["2D max S_∞ against φ", f"{a:g} φ + {b:g}", line("s_max_vs_phi", fits_2d) if two_d is not None else why])
     a, b = PAPER_NUMBERS["2d_v_opt"]
-    rows.append(["2D optimal v_s against φ [2R̄/s]", f"{a:g} φ + {b:g}", why])
+    rows.append(["2D optimal v_s against φ [2R̄/s]", f"{a:g} φ + {b:g}", line("v_opt_vs_phi", fits_2d) if two_d is not None else why])
+    c2 = (fits_2d.get("collapse") or {}).get("model") or {}
+    if two_d is not None:
+        rows.append(["2D collapse, R² of S ~ v/(a v² + b v + c)", "(Fig. 5d)", _f(c2.get("r_squared")) if "a" in c2 else c2.get("reason", "not computed")])
     from chargedem.analysis.chain import ground_states
 
     g = ground_states()
@@ -308,15 +379,21 @@ def render(parts: list[Part], title: str, scale: str, chain_figure: Optional[Pat
     """The HTML text of the report."""
     from chargedem import __version__
 
-    main = next((p for p in parts if p.analysis is not None), None)
+    main = _part_of(parts, 3, "walls")
     claims = claims_3d(main.analysis) if main is not None else []
     claims.append(claim_chain())
-    le = next((p for p in parts if "lees" in p.name), None)
-    claims.append(Claim("With Lees–Edwards boundaries (no walls) segregation does not occur", "text, §3", "not run" if le is None or le.analysis is None else "inconclusive",
-                        (le.reason if le is not None and le.reason else "no Lees–Edwards study in this reproduction")))
-    two_d = next((p for p in parts if "2d" in p.name), None)
-    claims.append(Claim("2D simulations show the same segregation and collapse, with (−0.53, 0.45) and (−360, 300)", "Fig. 5d", "not run" if two_d is None or two_d.analysis is None else "inconclusive",
-                        (two_d.reason if two_d is not None and two_d.reason else "no 2D study in this reproduction")))
+    le = _part_of(parts, 3, "lees-edwards") or next((p for p in parts if "lees" in p.name), None)
+    if le is not None and le.analysis is not None:
+        claims.append(claim_lees_edwards(le.analysis, main.analysis if main is not None else None))
+    else:
+        claims.append(Claim("With Lees–Edwards boundaries (no walls) segregation does not occur", "text, §3", "not run",
+                            (le.reason if le is not None and le.reason else "no Lees–Edwards study in this reproduction")))
+    two_d = _part_of(parts, 2, "walls") or next((p for p in parts if "2d" in p.name), None)
+    if two_d is not None and two_d.analysis is not None:
+        claims.extend(claims_3d(two_d.analysis, dimension=2))
+    else:
+        claims.append(Claim("2D simulations show the same segregation and collapse, with (−0.53, 0.45) and (−360, 300)", "Fig. 5d", "not run",
+                            (two_d.reason if two_d is not None and two_d.reason else "no 2D study in this reproduction")))
     h = [f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{_esc(title)}</title><style>{_CSS}</style></head><body>"]
     h.append(f"<h1>{_esc(title)}</h1>")
     h.append(f"<p class=\"note\">chargedem {__version__}, scale <b>{_esc(scale)}</b>, written {_dt.datetime.now().isoformat(timespec='seconds')}. "
@@ -366,4 +443,4 @@ def write_report(path: str | Path, parts: list[Part], title: str = "chargedem: r
     return path
 
 
-__all__ = ["write_report", "render", "Part", "Claim", "claims_3d", "claim_chain", "PAPER_NUMBERS"]
+__all__ = ["write_report", "render", "Part", "Claim", "claims_3d", "claim_chain", "claim_lees_edwards", "PAPER_NUMBERS"]

@@ -109,3 +109,71 @@ def test_chain_ground_state():
     assert set(g.sequences) == {"2121121122", "2211211212", "2211121122", "2211211122"}
     c = claim_chain()
     assert c.verdict == "supported" and "25381/630" in c.evidence and "4 degenerate" in c.evidence
+
+
+def _geometry_runs(dimension, boundary, lines, phis, rng, noise=1e-5, v=None, amplitude=1.0):
+    """Synthetic runs of one geometry whose optimum lines are ``lines`` = ((α_s, β_s), (α_v, β_v))."""
+    (a_s, b_s), (a_v, b_v) = lines
+    out = []
+    for phi in phis:
+        for x in (np.geomspace(1, 120, 25) if v is None else v):
+            for seed in (0, 1):
+                s = amplitude * (a_s * phi + b_s) * collapsed_segregation_model(x / (a_v * phi + b_v), SHAPE)
+                vals = {q: 0.0 for q in QUANTITIES}
+                vals.update(dS_inf=s + noise * rng.standard_normal(), T_z=1.0, D_z=1.0, E_rel=1.0, dE_abs=0.0)
+                key = {"dimension": dimension, "boundary": boundary, "phi": phi, "v_s": float(x), "charge_scale": 1.0, "charge_ratio": 2.0}
+                t = np.linspace(0, 10, 11)
+                out.append(RunValues(hash=f"{dimension}{boundary}{phi}-{x}-{seed}", seed=seed, key=key, values=vals, t=t, dS_t=s * (1 - np.exp(-t)),
+                                     E_rel_t=np.ones_like(t), hist_strong=np.ones(10), hist_weak=np.ones(10), n_window=5, average_from=5.0))
+    return out
+
+
+def test_a_2d_study_is_its_own_main_family_with_the_papers_2d_lines():
+    """A study of 2D points only: the fits use them (not an empty 3D family), and the 2D claims
+    carry the paper's 2D numbers."""
+    from chargedem.analyze import Analysis, main_geometry
+    from chargedem.analysis.fits import PAPER_COLLAPSE_2D
+    from chargedem.report import claims_3d
+
+    rng = np.random.default_rng(2)
+    points = aggregate(_geometry_runs(2, "walls", PAPER_COLLAPSE_2D, (0.72, 0.76, 0.80), rng))
+    assert main_geometry(points) == (2, "walls")
+    f = fit_study(points, AnalysisOptions(reference_phi=0.76))
+    assert f["geometry"] == {"dimension": 2, "boundary": "walls"}
+    assert f["v_opt_vs_phi"]["slope"] == pytest.approx(-360.0, rel=0.03)
+    assert f["s_max_vs_phi"]["slope"] == pytest.approx(-0.53, rel=0.03)
+    a = Analysis(study_dir=None, options=AnalysisOptions(reference_phi=0.76), points=points, fits=f, status=[], figures={}, average_from=5.0)
+    claims = claims_3d(a, dimension=2)
+    assert all(c.text.startswith("2D: ") for c in claims)
+    by_text = {c.text.split(" (")[0]: c for c in claims}
+    assert by_text["2D: The optimal v_s decreases linearly with φ"].verdict == "supported"
+    assert "α = -360" in next(c.text for c in claims if "optimal v_s decreases" in c.text)
+    assert not any("charges raise" in c.text for c in claims)
+
+
+def _le_analysis(amplitude, rng, noise):
+    from chargedem.analyze import Analysis
+
+    v = (2.0, 10.0, 45.0)
+    lines = ((-0.4, 0.28), (-170.0, 107.0))
+    pts = aggregate(_geometry_runs(3, "lees-edwards", lines, (0.55,), rng, noise=noise, v=v, amplitude=amplitude))
+    return Analysis(study_dir=None, options=AnalysisOptions(), points=pts, fits=fit_study(pts, AnalysisOptions()), status=[], figures={}, average_from=5.0)
+
+
+@pytest.mark.parametrize("amplitude, expected", [(0.0, "supported"), (1.0, "not supported")])
+def test_lees_edwards_claim_compares_with_the_walled_bed(amplitude, expected):
+    """LE ΔS_∞ at zero where the walled bed segregates: supported; LE segregating like the walls: not supported."""
+    from chargedem.analyze import Analysis
+    from chargedem.report import claim_lees_edwards
+
+    rng = np.random.default_rng(3)
+    walled_pts = aggregate(_geometry_runs(3, "walls", ((-0.4, 0.28), (-170.0, 107.0)), (0.55,), rng, noise=1e-3, v=(2.0, 10.0, 45.0)))
+    walled = Analysis(study_dir=None, options=AnalysisOptions(), points=walled_pts, fits=fit_study(walled_pts, AnalysisOptions()), status=[], figures={},
+                      average_from=5.0)
+    le = _le_analysis(amplitude, rng, noise=1e-3)
+    c = claim_lees_edwards(le, walled)
+    assert c.verdict == expected, c.evidence
+    assert "walls" in c.evidence and "v_s = 10" in c.evidence
+    # Without a walled bed to compare with, a null LE result has no power: inconclusive.
+    if amplitude == 0.0:
+        assert claim_lees_edwards(le, None).verdict == "inconclusive"

@@ -46,6 +46,7 @@ __all__ = [
     "CollapsedModelFit",
     "Optimum",
     "ScaledCollapse",
+    "PAPER_COLLAPSE_2D",
     "PAPER_COLLAPSE_3D",
     "PAPER_COLLAPSE_2D",
     "fit_linear",
@@ -60,6 +61,8 @@ __all__ = [
 
 #: Paper Fig. 3c: ((α_s, β_s), (α_v, β_v)) for the 3D collapse (S and v_s in units of 2R̄/s).
 PAPER_COLLAPSE_3D = ((-0.4, 0.28), (-170.0, 107.0))
+#: The paper's 2D lines (Fig. 5d): max S_∞ = −0.53 φ + 0.45, optimal v_s = −360 φ + 300 [2R̄/s].
+PAPER_COLLAPSE_2D = ((-0.53, 0.45), (-360.0, 300.0))
 #: Paper Fig. 3d: the same for the 2D simulations.
 PAPER_COLLAPSE_2D = ((-0.53, 0.45), (-360.0, 300.0))
 
