@@ -18,6 +18,16 @@ fn rms(f: &[[f64; 3]]) -> f64 {
     (f.iter().map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sum::<f64>() / f.len() as f64).sqrt()
 }
 
+/// User plus system CPU time of this process [s] (from /proc/self/stat, 10 ms ticks).
+fn cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let tail = s.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = tail.split_whitespace().collect();
+    // Fields 14 and 15 (utime, stime) are the 12th and 13th after the command name.
+    let tick = |k: usize| f.get(k).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
 fn time(p: &mut P3m, pos: &[[f64; 3]], q: &[f64], reps: usize) -> (Vec<[f64; 3]>, Timings, f64) {
     let mut f = vec![[0.0; 3]; pos.len()];
     p.compute(pos, q, &mut f);
@@ -50,11 +60,36 @@ fn main() {
     let (lx, ly) = (sys.domain.lx, sys.domain.ly);
     let rep = tune(Accuracy::Relative(acc), &pos, &q, &Geometry::slab(lx, ly)).expect("tune");
     println!("tuned: {:?}\n  geometry {:?}\n  predicted {:.2e} (real {:.2e} k {:.2e} gap {:.2e} N), model cost {:.3} ms", rep.params, rep.geometry, rep.predicted_relative, rep.predicted_real_space_newton, rep.predicted_kspace_newton, rep.predicted_gap_newton, rep.estimated_cost_seconds * 1e3);
+    // Pairs within r_c (minimum image in x, y; r_c < L/2): the real-space work.
+    let rc = rep.params.r_cut;
+    let mut pairs = 0usize;
+    for i in 0..pos.len() {
+        for j in i + 1..pos.len() {
+            let mut d = [pos[i][0] - pos[j][0], pos[i][1] - pos[j][1], pos[i][2] - pos[j][2]];
+            d[0] -= lx * (d[0] / lx).round();
+            d[1] -= ly * (d[1] / ly).round();
+            pairs += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < rc * rc) as usize;
+        }
+    }
+    println!("  {pairs} pairs within r_c = {:.3} mm ({:.1} per charge)", rc * 1e3, 2.0 * pairs as f64 / pos.len() as f64);
+    if std::env::args().any(|a| a == "profile") {
+        // A profile target: 3000 evaluations of the tuned setting, timed in wall-clock and in
+        // CPU time of this process (steadier on a shared machine).
+        let mut p = P3m::new(rep.params, rep.geometry).expect("p3m");
+        let mut f = vec![[0.0; 3]; pos.len()];
+        p.compute(&pos, &q, &mut f);
+        let (t, c) = (std::time::Instant::now(), cpu_seconds());
+        for _ in 0..3000 {
+            p.compute(&pos, &q, &mut f);
+        }
+        println!("profile: {:.3} ms per evaluation (wall), {:.3} ms (CPU)", t.elapsed().as_secs_f64() / 3.0, (cpu_seconds() - c) / 3.0);
+        return;
+    }
     let ew = Ewald2d::with_tolerance(lx, ly, 1e-12).expect("ewald");
     let mut fref = vec![[0.0; 3]; pos.len()];
     ew.compute(&pos, &q, &mut fref);
     let f_rms = rms(&fref);
-    let mut run = |params: P3mParams, label: &str| {
+    let run = |params: P3mParams, label: &str| {
         let mut p = P3m::new(params, rep.geometry).expect("p3m");
         let (f, t, total) = time(&mut p, &pos, &q, 40);
         let diff: Vec<[f64; 3]> = f.iter().zip(&fref).map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]]).collect();
