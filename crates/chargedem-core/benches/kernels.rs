@@ -72,12 +72,13 @@ fn main() {
     if on("fft_round_trip") {
         let m = [20, 20, 48];
         let mut fft = Fft3d::new(m);
-        let mut data = vec![Complex64::new(0.0, 0.0); m[0] * m[1] * m[2]];
+        let mut data = vec![0.0; m[0] * m[1] * m[2]];
+        let mut spec = vec![Complex64::new(0.0, 0.0); fft.spectrum_len()];
         let planes: Vec<bool> = (0..m[2]).map(|z| (12..36).contains(&z)).collect();
         report("fft_round_trip", sample(reps, inner, || {
-            fft.forward(&mut data, &planes);
-            fft.inverse(&mut data, &planes);
-        }), " (fwd + inv, 20x20x48)");
+            fft.forward(&mut data, &mut spec, &planes);
+            fft.inverse(&mut spec, &mut data, &planes);
+        }), " (r2c fwd + c2r inv, 20x20x48)");
     }
     if on("p3m") {
         let sys = bed::charged(bed::reference_bed(), UpdatePolicy::EveryStep);

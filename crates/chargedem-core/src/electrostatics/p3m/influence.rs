@@ -9,7 +9,8 @@
 //!
 //! with D(k) = k the ik-differentiation operator (the Nyquist component of each n_d set to
 //! zero so that the differentiated fields stay real), m ∈ {−2..2}³ and G(0) = 0.
-//! The cell enters only through b_d, so triclinic cells work unchanged.
+//! The cell enters only through b_d, so triclinic cells work unchanged. The coefficients
+//! are kept on the half spectrum k_x ≥ 0 of the real-to-complex FFT ([`Influence`]).
 //!
 //! Reference: Hockney & Eastwood (1988) §8-22; Deserno & Holm, J. Chem. Phys. 109, 7678
 //! (1998), eq. (31); the energy form as in Ballenegger, Cerdà, Holm, JCTC 8, 936 (2012).
@@ -17,7 +18,6 @@
 
 use super::super::cell::Cell;
 use crate::units::EPSILON_0;
-use rustfft::num_complex::Complex64;
 use std::f64::consts::PI;
 
 /// Signed FFT frequency of index j on a mesh of size m.
@@ -30,15 +30,32 @@ pub fn signed(j: usize, m: usize) -> i64 {
     }
 }
 
-/// Precomputed spectral coefficients, all in [z][y][x] order.
+/// Precomputed spectral coefficients on the half spectrum of [`super::fft3d::Fft3d`]:
+/// k_x = 0…H−1 with H = M_x/2 + 1, [z][y][k_x] order, length H M_y M_z. The other half
+/// follows from G(−k) = G(k), D(−k) = −D(k).
 #[derive(Clone, Debug)]
 pub struct Influence {
-    /// G_F (D_y − i D_x): multiplies ρ̂ to give Ê_x + iÊ_y.
-    pub coef_xy: Vec<Complex64>,
-    /// G_F D_z: Ê_z = −i G_F D_z ρ̂.
-    pub coef_z: Vec<f64>,
-    /// G_E.
-    pub g_energy: Vec<f64>,
+    /// G_F D (the three components): Ê_d = −i G_F D_d ρ̂.
+    pub coef: Vec<[f64; 3]>,
+    /// w G_E with the Hermitian weight w of the half spectrum (1 at k_x = 0 and, for even
+    /// M_x, at k_x = M_x/2; 2 otherwise), so that Σ over the half spectrum of
+    /// w G_E |ρ̂|² is the full-mesh sum Σ_k G_E |ρ̂|².
+    pub g_energy_w: Vec<f64>,
+}
+
+/// Number of k_x values of the half spectrum for M_x: M_x/2 + 1.
+pub fn half_x(mx: usize) -> usize {
+    mx / 2 + 1
+}
+
+/// Hermitian weight of half-spectrum index `jx` for M_x = `mx` (see [`Influence`]).
+#[inline]
+pub fn hermitian_weight(jx: usize, mx: usize) -> f64 {
+    if jx == 0 || 2 * jx == mx {
+        1.0
+    } else {
+        2.0
+    }
 }
 
 fn sinc(x: f64) -> f64 {
@@ -65,9 +82,8 @@ fn is_sheared_xz(cell: &Cell) -> bool {
 /// Same sums, same alias range as the generic loop; equal to it to round-off.
 #[allow(clippy::too_many_arguments)]
 fn sheared_xz(
-    coef_xy: &mut [Complex64],
-    coef_z: &mut [f64],
-    g_energy: &mut [f64],
+    coef: &mut [[f64; 3]],
+    g_energy_w: &mut [f64],
     cell: &Cell,
     m: [usize; 3],
     u2: &[Vec<f64>],
@@ -94,7 +110,8 @@ fn sheared_xz(
         })
         .collect();
     let zrow = m[2] * nm;
-    let tz: Vec<(f64, f64)> = (0..m[0] * nm * zrow)
+    let hx = half_x(m[0]);
+    let tz: Vec<(f64, f64)> = (0..hx * nm * zrow)
         .map(|i| {
             let (ix, iz) = (i / zrow, i % zrow);
             let k = tp * (big(ix / nm, ix % nm, 0) * bxz + big(iz / nm, iz % nm, 2) * bz);
@@ -106,8 +123,8 @@ fn sheared_xz(
     let inv_eps = 1.0 / EPSILON_0;
     for jz in 0..m[2] {
         for jy in 0..m[1] {
-            for jx in 0..m[0] {
-                let idx = (jz * m[1] + jy) * m[0] + jx;
+            for jx in 0..hx {
+                let idx = (jz * m[1] + jy) * hx + jx;
                 let j = [jx, jy, jz];
                 let n = [0, 1, 2].map(|d| signed(j[d], m[d]));
                 if n == [0, 0, 0] {
@@ -135,11 +152,10 @@ fn sheared_xz(
                 }
                 let den = sums[0][jx] * sums[1][jy] * sums[2][jz];
                 let den2 = den * den;
-                g_energy[idx] = inv_eps * num_e / den2;
+                g_energy_w[idx] = hermitian_weight(jx, m[0]) * inv_eps * num_e / den2;
                 if d2 > 0.0 {
                     let g = inv_eps * num_f / (d2 * den2);
-                    coef_xy[idx] = Complex64::new(g * dk[1], -g * dk[0]);
-                    coef_z[idx] = g * dk[2];
+                    coef[idx] = dk.map(|d| g * d);
                 }
             }
         }
@@ -148,7 +164,7 @@ fn sheared_xz(
 
 /// Computes the influence functions for mesh `m`, assignment order `p`, splitting `alpha`.
 pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64) -> Influence {
-    let mut infl = Influence { coef_xy: Vec::new(), coef_z: Vec::new(), g_energy: Vec::new() };
+    let mut infl = Influence { coef: Vec::new(), g_energy_w: Vec::new() };
     compute_into(&mut infl, cell, m, p, alpha);
     infl
 }
@@ -196,23 +212,22 @@ fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alph
             t
         })
         .collect();
-    let total = m[0] * m[1] * m[2];
-    let Influence { coef_xy, coef_z, g_energy } = infl;
-    coef_xy.clear();
-    coef_xy.resize(total, Complex64::new(0.0, 0.0));
-    coef_z.clear();
-    coef_z.resize(total, 0.0);
-    g_energy.clear();
-    g_energy.resize(total, 0.0);
+    let hx = half_x(m[0]);
+    let total = hx * m[1] * m[2];
+    let Influence { coef, g_energy_w } = infl;
+    coef.clear();
+    coef.resize(total, [0.0; 3]);
+    g_energy_w.clear();
+    g_energy_w.resize(total, 0.0);
     let inv4a2 = 1.0 / (4.0 * alpha * alpha);
     if fast && is_sheared_xz(cell) {
-        sheared_xz(coef_xy, coef_z, g_energy, cell, m, &u2, inv4a2, MR);
+        sheared_xz(coef, g_energy_w, cell, m, &u2, inv4a2, MR);
         return;
     }
     for jz in 0..m[2] {
         for jy in 0..m[1] {
-            for jx in 0..m[0] {
-                let idx = (jz * m[1] + jy) * m[0] + jx;
+            for jx in 0..hx {
+                let idx = (jz * m[1] + jy) * hx + jx;
                 let j = [jx, jy, jz];
                 let n = [0, 1, 2].map(|d| signed(j[d], m[d]));
                 if n == [0, 0, 0] {
@@ -242,11 +257,10 @@ fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alph
                     }
                 }
                 let den2 = den * den;
-                g_energy[idx] = num_e / den2;
+                g_energy_w[idx] = hermitian_weight(jx, m[0]) * num_e / den2;
                 if d2 > 0.0 {
                     let g = num_f / (d2 * den2);
-                    coef_xy[idx] = Complex64::new(g * dk[1], -g * dk[0]);
-                    coef_z[idx] = g * dk[2];
+                    coef[idx] = dk.map(|d| g * d);
                 }
             }
         }
@@ -257,6 +271,11 @@ fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alph
 mod tests {
     use super::*;
 
+    /// |Δ(G_F D_x, G_F D_y)|, the change of the packed G_F (D_y − i D_x) these tests bounded.
+    fn xy_diff(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+        (a[0] - b[0]).hypot(a[1] - b[1])
+    }
+
     #[test]
     fn sheared_fast_path_equals_the_generic_sums() {
         let cell = Cell::new([[3e-3, 0.0, 0.0], [0.0, 2.5e-3, 0.0], [1.1e-3, 0.0, 4e-3]]).unwrap();
@@ -266,13 +285,13 @@ mod tests {
         compute_impl(&mut fast, &cell, m, p, alpha, true, 2);
         let mut slow = compute(&cell, [2, 2, 2], p, alpha);
         compute_impl(&mut slow, &cell, m, p, alpha, false, 2);
-        let scale = fast.g_energy.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
-        let cscale = fast.coef_z.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+        let scale = fast.g_energy_w.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+        let cscale = fast.coef.iter().fold(0.0f64, |a, b| a.max(b[2].abs()));
         assert!(scale > 0.0 && cscale > 0.0);
-        for i in 0..fast.g_energy.len() {
-            assert!((fast.g_energy[i] - slow.g_energy[i]).abs() <= 1e-12 * scale, "G_E at {i}");
-            assert!((fast.coef_z[i] - slow.coef_z[i]).abs() <= 1e-12 * cscale, "coef_z at {i}");
-            assert!((fast.coef_xy[i] - slow.coef_xy[i]).norm() <= 1e-12 * cscale, "coef_xy at {i}");
+        for i in 0..fast.g_energy_w.len() {
+            assert!((fast.g_energy_w[i] - slow.g_energy_w[i]).abs() <= 1e-12 * scale, "G_E at {i}");
+            assert!((fast.coef[i][2] - slow.coef[i][2]).abs() <= 1e-12 * cscale, "coef_z at {i}");
+            assert!(xy_diff(&fast.coef[i], &slow.coef[i]) <= 1e-12 * cscale, "coef_xy at {i}");
         }
     }
 
@@ -287,8 +306,8 @@ mod tests {
             compute_impl(&mut one, &cell, m, p, alpha, true, 1);
             let mut two = compute(&cell, [2, 2, 2], p, alpha);
             compute_impl(&mut two, &cell, m, p, alpha, true, 2);
-            let scale = two.coef_z.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
-            let worst = (0..one.coef_z.len()).map(|i| (one.coef_z[i] - two.coef_z[i]).abs().max((one.coef_xy[i] - two.coef_xy[i]).norm())).fold(0.0, f64::max);
+            let scale = two.coef.iter().fold(0.0f64, |a, b| a.max(b[2].abs()));
+            let worst = (0..one.coef.len()).map(|i| (one.coef[i][2] - two.coef[i][2]).abs().max(xy_diff(&one.coef[i], &two.coef[i]))).fold(0.0, f64::max);
             assert!(worst < 1e-5 * scale, "order {p}: max |ΔG| / max |G| = {:e}", worst / scale);
             eprintln!("order {p}: max |dG| / max |G| = {:.2e}", worst / scale);
         }

@@ -4,7 +4,8 @@
 //! Splitting 1/r = erfc(αr)/r + erf(αr)/r, with V the volume of the (extended) mesh box:
 //! - real space: E_r = k_e Σ_{i<j,n} q_i q_j erfc(α r)/r over pairs within r_c ([`real_space`]);
 //! - mesh: charges assigned with order-p cardinal B-splines ([`assignment`]), one forward
-//!   and two inverse 3D FFTs ([`fft3d`]; E_x + iE_y share one transform), ik-differentiation,
+//!   real-to-complex and three complex-to-real inverse 3D FFTs on the half spectrum
+//!   ([`fft3d`]; together the work of two complex transforms), ik-differentiation,
 //!   Hockney–Eastwood optimal influence functions ([`influence`]):
 //!   E_k = (1/2V) Σ_k G_E(k) |ρ̂(k)|², F_i = q_i Σ_mesh W_p E;
 //! - self term: −k_e (α/√π) Σ q_i²; neutralising background: −Q²/(8ε0 V α²);
@@ -152,13 +153,13 @@ struct MeshSetup {
     h_cover: f64,
     infl: Influence,
     fft: Fft3d,
+    /// Half spectra ([`fft3d`]) of ρ and of E_x, E_y, E_z.
     rho: Vec<Complex64>,
-    exy: Vec<Complex64>,
-    ez: Vec<Complex64>,
+    spec_e: [Vec<Complex64>; 3],
     planes: Vec<bool>,
     /// Index tables of [`assignment::wrap_table`] for x, y, z.
     wrap: [Vec<usize>; 3],
-    /// Real charge mesh.
+    /// Real charge mesh (the forward FFT leaves garbage in it).
     rho_r: Vec<f64>,
     /// (E_x, E_y, E_z) per mesh point (unnormalised, as the inverse FFT leaves them).
     field: Vec<[f64; 3]>,
@@ -189,7 +190,7 @@ pub struct Timings {
     pub real_space: f64,
     /// B-spline weights and charge assignment.
     pub assignment: f64,
-    /// Forward FFT, influence function, two inverse FFTs.
+    /// Forward FFT, influence function, three inverse FFTs.
     pub fft: f64,
     /// Force interpolation and the self, background and slab terms.
     pub interpolation: f64,
@@ -278,6 +279,8 @@ impl P3m {
     fn build(&mut self, cell: Cell, mesh: [usize; 3], lz: f64, h_cover: f64) {
         let infl = influence::compute(&cell, mesh, self.params.order, self.params.alpha);
         let total = mesh[0] * mesh[1] * mesh[2];
+        let fft = Fft3d::new(mesh);
+        let half = fft.spectrum_len();
         let zero = Complex64::new(0.0, 0.0);
         if self.first.is_none() {
             self.first = Some((mesh, lz));
@@ -288,10 +291,9 @@ impl P3m {
             lz,
             h_cover,
             infl,
-            fft: Fft3d::new(mesh),
-            rho: vec![zero; total],
-            exy: vec![zero; total],
-            ez: vec![zero; total],
+            fft,
+            rho: vec![zero; half],
+            spec_e: [vec![zero; half], vec![zero; half], vec![zero; half]],
             planes: vec![false; mesh[2]],
             wrap: [wrap_table(mesh[0], 1), wrap_table(mesh[1], mesh[0]), wrap_table(mesh[2], mesh[0] * mesh[1])],
             rho_r: vec![0.0; total],
@@ -501,26 +503,33 @@ impl P3m {
         }
         let plane_len = m[0] * m[1];
         with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &st.wrap, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len));
-        for (c, &r) in st.rho.iter_mut().zip(&st.rho_r) {
-            *c = Complex64::new(r, 0.0);
-        }
 
         let t2 = std::time::Instant::now();
-        // Mesh: forward FFT, energy, ik-differentiated fields, two inverse FFTs.
-        st.fft.forward(&mut st.rho, &st.planes);
+        // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w), ik-differentiated
+        // fields Ê_d = −i G_F D_d ρ̂ on the half spectrum, three c2r inverse FFTs.
+        st.fft.forward(&mut st.rho_r, &mut st.rho, &st.planes);
         let mut ek = 0.0;
-        for k in 0..st.rho.len() {
-            let r = st.rho[k];
-            ek += st.infl.g_energy[k] * r.norm_sqr();
-            st.exy[k] = st.infl.coef_xy[k] * r;
-            let cz = st.infl.coef_z[k];
-            st.ez[k] = Complex64::new(cz * r.im, -cz * r.re);
+        let [sx, sy, sz] = &mut st.spec_e;
+        let len = st.rho.len();
+        let (rho, gw, coef) = (&st.rho[..], &st.infl.g_energy_w[..len], &st.infl.coef[..len]);
+        let (sx, sy, sz) = (&mut sx[..len], &mut sy[..len], &mut sz[..len]);
+        for k in 0..len {
+            let r = rho[k];
+            ek += gw[k] * r.norm_sqr();
+            let c = coef[k];
+            sx[k] = Complex64::new(c[0] * r.im, -c[0] * r.re);
+            sy[k] = Complex64::new(c[1] * r.im, -c[1] * r.re);
+            sz[k] = Complex64::new(c[2] * r.im, -c[2] * r.re);
         }
         let e_kspace = ek / (2.0 * v);
-        st.fft.inverse(&mut st.exy, &st.planes);
-        st.fft.inverse(&mut st.ez, &st.planes);
-        for ((f, a), b) in st.field.iter_mut().zip(&st.exy).zip(&st.ez) {
-            *f = [a.re, a.im, b.re];
+        let mx = m[0];
+        for (d, spec) in st.spec_e.iter_mut().enumerate() {
+            let field = &mut st.field;
+            st.fft.inverse_rows(spec, &st.planes, |r, row| {
+                for (f, &e) in field[r * mx..(r + 1) * mx].iter_mut().zip(row) {
+                    f[d] = e;
+                }
+            });
         }
         let t3 = std::time::Instant::now();
         let inv_v = 1.0 / v;
