@@ -10,10 +10,18 @@
 //! (Chebyshev interpolation; absolute error below 1e-14), so a pair costs one sqrt, one
 //! division and two short Horner sums, and there is no singular point to interpolate.
 //!
-//! Neighbour structure: a cell list rebuilt on every call (counting sort, no allocation
-//! once sized). Cells are at least r_c/2 wide; a half stencil visits each pair once.
-//! Periodic axes wrap with an explicit lattice shift, so cells with several images in range
-//! (small boxes, triclinic cells) are handled exactly. The slab's z axis is not periodic.
+//! Neighbour structure. General case: a cell list rebuilt on every call (counting sort, no
+//! allocation once sized). Cells are at least r_c/2 wide; a half stencil visits each pair
+//! once. Periodic axes wrap with an explicit lattice shift, so cells with several images in
+//! range (small boxes, triclinic cells) are handled exactly. The slab's z axis is not periodic.
+//!
+//! Slab with r_c (1 + [`SKIN`]) < min(L_x, L_y)/2 (the usual case): a pair list with a skin,
+//! kept while no charge has moved more than half the skin since it was built (granular
+//! charges move little between evaluations), so that a call visits ~1.3 candidates per pair
+//! instead of ~4.6. Each pair's separation is the minimum image of the current positions and
+//! the list is in a canonical order (i ascending, then j ascending), so the forces do not
+//! depend on when the list was built: a run continued from a checkpoint (fresh list) gives
+//! the same bits.
 
 use super::super::special::{erf, FRAC_1_SQRT_PI};
 
@@ -23,6 +31,9 @@ const DT: f64 = 1.0 / 16.0;
 
 /// Cells per cutoff length along each axis of the cell list.
 const SUBDIVISION: f64 = 2.0;
+
+/// Skin of the slab pair list as a fraction of r_c.
+pub const SKIN: f64 = 0.1;
 
 /// Tabulated E1(t) = erf(√t)/√t and E2(t) = 2 E1'(t) on [0, t_max].
 #[derive(Clone, Debug)]
@@ -165,13 +176,31 @@ pub struct RealSpace {
     cand_j: Vec<usize>,
     cand_d: Vec<[f64; 4]>,
     segs: Vec<(usize, usize, [f64; 3])>,
+    list: PairList,
+}
+
+/// The slab pair list: partners j > i within r_c (1 + SKIN) of each i at the last build
+/// (original indices, ascending), and the positions then.
+#[derive(Clone, Debug, Default)]
+struct PairList {
+    built: bool,
+    lengths: [f64; 2],
+    reference: Vec<[f64; 3]>,
+    start: Vec<usize>,
+    partner: Vec<u32>,
+    builds: usize,
+    /// Build scratch: cell of each charge, charges by cell, one i's candidates.
+    cell_of: Vec<usize>,
+    cell_start: Vec<usize>,
+    by_cell: Vec<u32>,
+    scratch: Vec<u32>,
 }
 
 impl RealSpace {
     /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` [m].
     pub fn new(alpha: f64, r_cut: f64) -> RealSpace {
         let table = ScreenTable::new(alpha * alpha * r_cut * r_cut);
-        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new() }
+        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default() }
     }
 
     /// Cells per axis and stencil reach for extent `w` (perpendicular width for periodic
@@ -198,6 +227,18 @@ impl RealSpace {
     /// `cart` are the (wrapped) Cartesian positions, `cell_coord` the coordinates in [0, 1)
     /// used to bin particles along each axis.
     pub fn compute(&mut self, cart: &[[f64; 3]], cell_coord: &[[f64; 3]], q: &[f64], g: &PairGeometry, forces: &mut [[f64; 3]]) -> f64 {
+        if g.periodic == [true, true, false] && g.a[0][1] == 0.0 && g.a[1][0] == 0.0 {
+            let (lx, ly) = (g.a[0][0], g.a[1][1]);
+            if self.r_cut * (1.0 + SKIN) < 0.5 * lx.min(ly) {
+                return self.compute_listed(cart, q, [lx, ly], forces);
+            }
+        }
+        self.list.built = false;
+        self.compute_cells(cart, cell_coord, q, g, forces)
+    }
+
+    /// The general path (any periodicity and cell, any r_c): a cell list built in this call.
+    pub(crate) fn compute_cells(&mut self, cart: &[[f64; 3]], cell_coord: &[[f64; 3]], q: &[f64], g: &PairGeometry, forces: &mut [[f64; 3]]) -> f64 {
         let n = cart.len();
         let nc = g.ncell;
         let ncells = nc[0] * nc[1] * nc[2];
@@ -371,12 +412,255 @@ impl RealSpace {
         }
         energy
     }
+
+    /// Number of pair-list builds so far (slab path).
+    pub fn list_builds(&self) -> usize {
+        self.list.builds
+    }
+
+    /// The slab path: the pair list (rebuilt when needed), then the pairs within r_c.
+    fn compute_listed(&mut self, cart: &[[f64; 3]], q: &[f64], l: [f64; 2], forces: &mut [[f64; 3]]) -> f64 {
+        let n = cart.len();
+        let reach = self.r_cut * (1.0 + SKIN);
+        let half_skin2 = (0.5 * SKIN * self.r_cut).powi(2);
+        let inv = [1.0 / l[0], 1.0 / l[1]];
+        let list = &mut self.list;
+        let mut rebuild = !list.built || list.reference.len() != n || list.lengths != l;
+        if !rebuild {
+            for (p, r) in cart.iter().zip(&list.reference) {
+                let mut dx = p[0] - r[0];
+                dx -= l[0] * (dx * inv[0]).round_ties_even();
+                let mut dy = p[1] - r[1];
+                dy -= l[1] * (dy * inv[1]).round_ties_even();
+                let dz = p[2] - r[2];
+                if dx * dx + dy * dy + dz * dz > half_skin2 {
+                    rebuild = true;
+                    break;
+                }
+            }
+        }
+        if rebuild {
+            list.build(cart, l, reach);
+        }
+        let rc2 = self.r_cut * self.r_cut;
+        let (a1, a2) = (self.alpha, self.alpha * self.alpha);
+        let a3 = a1 * a2;
+        let table = &self.table;
+        let list = &self.list;
+        let max_partners = (0..n).map(|i| list.start[i + 1] - list.start[i]).max().unwrap_or(0);
+        let (cj, cd) = (&mut self.cand_j, &mut self.cand_d);
+        if cj.len() < max_partners {
+            cj.resize(max_partners, 0);
+            cd.resize(max_partners, [0.0; 4]);
+        }
+        let mut energy = 0.0;
+        for i in 0..n {
+            let xi = cart[i];
+            let partners = &list.partner[list.start[i]..list.start[i + 1]];
+            let mut m = 0;
+            for &j in partners {
+                // SAFETY: j < n (built from these positions); m ≤ number seen < cj.len() = cd.len().
+                let xj = unsafe { cart.get_unchecked(j as usize) };
+                let mut dx = xi[0] - xj[0];
+                dx -= l[0] * (dx * inv[0]).round_ties_even();
+                let mut dy = xi[1] - xj[1];
+                dy -= l[1] * (dy * inv[1]).round_ties_even();
+                let dz = xi[2] - xj[2];
+                let r2 = dx * dx + dy * dy + dz * dz;
+                unsafe {
+                    *cj.get_unchecked_mut(m) = j as usize;
+                    *cd.get_unchecked_mut(m) = [dx, dy, dz, r2];
+                }
+                m += (r2 < rc2) as usize;
+            }
+            let qi = q[i];
+            let mut fi = [0.0; 3];
+            let mut e = 0.0;
+            for k in 0..m {
+                let (j, [dx, dy, dz, r2]) = unsafe { (*cj.get_unchecked(k), *cd.get_unchecked(k)) };
+                let (e1, e2) = table.eval(a2 * r2);
+                let rinv = 1.0 / r2.sqrt();
+                let qq = qi * unsafe { *q.get_unchecked(j) };
+                e += qq * (rinv - a1 * e1);
+                let fr = qq * (rinv * rinv * rinv + a3 * e2);
+                let (fx, fy, fz) = (fr * dx, fr * dy, fr * dz);
+                fi[0] += fx;
+                fi[1] += fy;
+                fi[2] += fz;
+                let fj = unsafe { forces.get_unchecked_mut(j) };
+                fj[0] -= fx;
+                fj[1] -= fy;
+                fj[2] -= fz;
+            }
+            let f = &mut forces[i];
+            f[0] += fi[0];
+            f[1] += fi[1];
+            f[2] += fi[2];
+            energy += e;
+        }
+        energy
+    }
+}
+
+impl PairList {
+    /// Partners j > i within `reach` [m] (minimum image in x, y; `reach` < min(L)/2), each
+    /// i's ascending, from a cell list with cells at least `reach` wide.
+    fn build(&mut self, cart: &[[f64; 3]], l: [f64; 2], reach: f64) {
+        let n = cart.len();
+        let zmin = cart.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+        let zmax = cart.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
+        let h = (zmax - zmin).max(0.0);
+        let nc = [((l[0] / reach).floor() as usize).clamp(1, 256), ((l[1] / reach).floor() as usize).clamp(1, 256), ((h / reach).floor() as usize).clamp(1, 256)];
+        let ncells = nc[0] * nc[1] * nc[2];
+        let cell = |p: &[f64; 3]| {
+            let sx = (p[0] / l[0]).rem_euclid(1.0);
+            let sy = (p[1] / l[1]).rem_euclid(1.0);
+            let sz = if h > 0.0 { (p[2] - zmin) / h } else { 0.0 };
+            let c = [((sx * nc[0] as f64) as usize).min(nc[0] - 1), ((sy * nc[1] as f64) as usize).min(nc[1] - 1), ((sz * nc[2] as f64) as usize).min(nc[2] - 1)];
+            c
+        };
+        self.cell_of.clear();
+        self.cell_start.clear();
+        self.cell_start.resize(ncells + 1, 0);
+        for p in cart {
+            let c = cell(p);
+            let id = (c[2] * nc[1] + c[1]) * nc[0] + c[0];
+            self.cell_of.push(id);
+            self.cell_start[id + 1] += 1;
+        }
+        for c in 0..ncells {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.by_cell.clear();
+        self.by_cell.resize(n, 0);
+        let mut fill = self.cell_start[..ncells].to_vec();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            self.by_cell[fill[c]] = i as u32;
+            fill[c] += 1;
+        }
+        let r2max = reach * reach;
+        let inv = [1.0 / l[0], 1.0 / l[1]];
+        self.start.clear();
+        self.start.push(0);
+        self.partner.clear();
+        let mut near: Vec<usize> = Vec::with_capacity(27);
+        for i in 0..n {
+            let c = self.cell_of[i];
+            let (cx, cy, cz) = (c % nc[0], (c / nc[0]) % nc[1], c / (nc[0] * nc[1]));
+            // The distinct cells of the 3×3×3 stencil (fewer than three cells on an axis
+            // would visit a cell twice).
+            near.clear();
+            for oz in -1i64..=1 {
+                let z = cz as i64 + oz;
+                if z < 0 || z >= nc[2] as i64 {
+                    continue;
+                }
+                for oy in -1i64..=1 {
+                    let y = (cy as i64 + oy).rem_euclid(nc[1] as i64) as usize;
+                    for ox in -1i64..=1 {
+                        let x = (cx as i64 + ox).rem_euclid(nc[0] as i64) as usize;
+                        near.push((z as usize * nc[1] + y) * nc[0] + x);
+                    }
+                }
+            }
+            near.sort_unstable();
+            near.dedup();
+            self.scratch.clear();
+            let xi = cart[i];
+            for &cc in &near {
+                for &j in &self.by_cell[self.cell_start[cc]..self.cell_start[cc + 1]] {
+                    if (j as usize) <= i {
+                        continue;
+                    }
+                    let xj = cart[j as usize];
+                    let mut dx = xi[0] - xj[0];
+                    dx -= l[0] * (dx * inv[0]).round_ties_even();
+                    let mut dy = xi[1] - xj[1];
+                    dy -= l[1] * (dy * inv[1]).round_ties_even();
+                    let dz = xi[2] - xj[2];
+                    if dx * dx + dy * dy + dz * dz < r2max {
+                        self.scratch.push(j);
+                    }
+                }
+            }
+            self.scratch.sort_unstable();
+            self.partner.extend_from_slice(&self.scratch);
+            self.start.push(self.partner.len());
+        }
+        self.reference.clear();
+        self.reference.extend_from_slice(cart);
+        self.lengths = l;
+        self.built = true;
+        self.builds += 1;
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::electrostatics::special::erfc;
+
+    /// A random slab of `n` charges in L × L × h, its binning coordinates and geometry.
+    fn slab(n: usize, l: f64, h: f64, seed: u64, rs: &RealSpace) -> (Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<f64>, PairGeometry) {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let cart: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen::<f64>() * l, rng.gen::<f64>() * l, (rng.gen::<f64>() - 0.5) * h]).collect();
+        let q: Vec<f64> = (0..n).map(|_| if rng.gen::<bool>() { 2.0 } else { 1.0 }).collect();
+        let cc = binning(&cart, l, h);
+        let (ncell, reach) = rs.layout([l, l, h], [true, true, false]);
+        (cart, cc, q, PairGeometry { periodic: [true, true, false], a: [[l, 0.0, 0.0], [0.0, l, 0.0], [0.0; 3]], ncell, reach })
+    }
+
+    fn binning(cart: &[[f64; 3]], l: f64, h: f64) -> Vec<[f64; 3]> {
+        let zmin = cart.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+        cart.iter().map(|p| [(p[0] / l).rem_euclid(1.0), (p[1] / l).rem_euclid(1.0), ((p[2] - zmin) / h).clamp(0.0, 1.0)]).collect()
+    }
+
+    #[test]
+    fn slab_pair_list_matches_the_cell_list_and_does_not_depend_on_its_build_time() {
+        use rand::{Rng, SeedableRng};
+        let (l, h, alpha, rc) = (10.0, 9.0, 1.05, 2.5);
+        let mut listed = RealSpace::new(alpha, rc);
+        let (mut cart, _, q, g) = slab(600, l, h, 7, &listed);
+        let mut f_list = vec![[0.0; 3]; cart.len()];
+        listed.compute(&cart, &binning(&cart, l, h), &q, &g, &mut f_list);
+        assert_eq!(listed.list_builds(), 1);
+        // Moves below half the skin (some across the periodic sides): the list is kept.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let step = 0.5 * SKIN * rc / 3f64.sqrt() * 0.9;
+        for p in cart.iter_mut() {
+            for c in p.iter_mut() {
+                *c += step * (2.0 * rng.gen::<f64>() - 1.0);
+            }
+            p[0] = p[0].rem_euclid(l);
+            p[1] = p[1].rem_euclid(l);
+        }
+        let cc = binning(&cart, l, h);
+        let mut f_kept = vec![[0.0; 3]; cart.len()];
+        let e_kept = listed.compute(&cart, &cc, &q, &g, &mut f_kept);
+        assert_eq!(listed.list_builds(), 1, "moves below half the skin keep the list");
+        let mut fresh = RealSpace::new(alpha, rc);
+        let mut f_fresh = vec![[0.0; 3]; cart.len()];
+        let e_fresh = fresh.compute(&cart, &cc, &q, &g, &mut f_fresh);
+        assert_eq!(e_kept.to_bits(), e_fresh.to_bits());
+        assert!(f_kept.iter().zip(&f_fresh).all(|(a, b)| (0..3).all(|d| a[d].to_bits() == b[d].to_bits())), "a kept list gives the bits of a fresh one");
+        // Against the general cell-list path.
+        let mut cells = RealSpace::new(alpha, rc);
+        let mut f_cells = vec![[0.0; 3]; cart.len()];
+        let e_cells = cells.compute_cells(&cart, &cc, &q, &g, &mut f_cells);
+        let scale = f_cells.iter().map(|f| f[0].abs().max(f[1].abs()).max(f[2].abs())).fold(0.0, f64::max);
+        assert!((e_kept - e_cells).abs() <= 1e-12 * e_cells.abs(), "{e_kept} vs {e_cells}");
+        for (a, b) in f_kept.iter().zip(&f_cells) {
+            for d in 0..3 {
+                assert!((a[d] - b[d]).abs() <= 1e-12 * scale, "{a:?} vs {b:?}");
+            }
+        }
+        // A move beyond half the skin rebuilds it.
+        cart[0][2] += 0.6 * SKIN * rc;
+        let mut f = vec![[0.0; 3]; cart.len()];
+        listed.compute(&cart, &binning(&cart, l, h), &q, &g, &mut f);
+        assert_eq!(listed.list_builds(), 2);
+    }
 
     #[test]
     fn table_matches_direct_kernel() {
