@@ -52,6 +52,6 @@ fn main() {
     if let Some(c) = sys.coulomb() {
         let ev = c.state().evaluations - ev0;
         println!("coulomb: {:?} lz {:.3e}", c.state().params, c.state().lz);
-        println!("coulomb: {:?}; {} evaluations in {} steps ({:.1} steps per evaluation)", c.state().policy, ev, steps, steps as f64 / ev.max(1) as f64);
+        println!("coulomb: {:?}; {} evaluations in {} steps ({:.1} steps per evaluation); {} real-space pair-list builds in all", c.state().policy, ev, steps, steps as f64 / ev.max(1) as f64, c.pair_list_builds());
     }
 }

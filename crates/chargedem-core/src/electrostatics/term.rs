@@ -780,6 +780,14 @@ impl CoulombTerm {
         &self.charged
     }
 
+    /// Builds of the P3M real-space pair list so far (0 for other solvers).
+    pub fn pair_list_builds(&self) -> usize {
+        match &self.solver {
+            Solver::P3m(p) => p.pair_list_builds(),
+            _ => 0,
+        }
+    }
+
     /// The saved state (for checkpoints).
     pub fn state(&self) -> &CoulombState {
         &self.state

@@ -379,6 +379,11 @@ impl P3m {
         self.timings
     }
 
+    /// Number of builds of the real-space pair list so far (slab geometry; 0 otherwise).
+    pub fn pair_list_builds(&self) -> usize {
+        self.real.list_builds()
+    }
+
     /// The terms of the energy returned by the last call [J].
     pub fn energy_parts(&self) -> EnergyParts {
         self.parts

@@ -149,6 +149,34 @@ impl ScreenTable {
     }
 }
 
+/// Force factors `fr[k] = q_i q_k (1/r³ + α³ E2(α² r²))` and pair energies
+/// `e[k] = q_i q_k (1/r − α E1(α² r²))` for the squared distances `r2` (< r_c²) and the
+/// partner charges `qj`; `a1 = α`, `a2 = α²`, `a3 = α³`. A loop over contiguous arrays with
+/// no other stores, so that it vectorises (table gathers, sqrt and division several pairs at
+/// a time); the operations are those of [`ScreenTable::eval`] and the scalar expression, in
+/// the same order, so the bits do not depend on the vector width.
+#[inline(never)]
+fn screened_kernel(table: &ScreenTable, a1: f64, a2: f64, a3: f64, qi: f64, r2: &[f64], qj: &[f64], fr: &mut [f64], e: &mut [f64]) {
+    let m = r2.len();
+    let (qj, fr, e) = (&qj[..m], &mut fr[..m], &mut e[..m]);
+    let last = table.coef.len() - 1;
+    let coef = &table.coef[..];
+    for k in 0..m {
+        let r2k = r2[k];
+        let x = a2 * r2k * (1.0 / DT);
+        let i = (x as usize).min(last);
+        let u = 2.0 * (x - i as f64) - 1.0;
+        // SAFETY: i ≤ last < coef.len().
+        let c = unsafe { coef.get_unchecked(i) };
+        let e1 = c[0] + u * (c[1] + u * (c[2] + u * (c[3] + u * (c[4] + u * c[5]))));
+        let e2 = c[6] + u * (c[7] + u * (c[8] + u * (c[9] + u * (c[10] + u * c[11]))));
+        let rinv = 1.0 / r2k.sqrt();
+        let qq = qi * qj[k];
+        e[k] = qq * (rinv - a1 * e1);
+        fr[k] = qq * (rinv * rinv * rinv + a3 * e2);
+    }
+}
+
 /// Geometry of the short-range sum for one call.
 pub struct PairGeometry {
     /// Whether axis d is periodic.
@@ -177,6 +205,11 @@ pub struct RealSpace {
     cand_d: Vec<[f64; 4]>,
     segs: Vec<(usize, usize, [f64; 3])>,
     list: PairList,
+    /// Kernel scratch over the pairs of one particle: r², q_j, force factor, energy.
+    kr2: Vec<f64>,
+    kq: Vec<f64>,
+    kfr: Vec<f64>,
+    ke: Vec<f64>,
 }
 
 /// The slab pair list: partners j > i within r_c (1 + SKIN) of each i at the last build
@@ -200,7 +233,7 @@ impl RealSpace {
     /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` [m].
     pub fn new(alpha: f64, r_cut: f64) -> RealSpace {
         let table = ScreenTable::new(alpha * alpha * r_cut * r_cut);
-        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default() }
+        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default(), kr2: Vec::new(), kq: Vec::new(), kfr: Vec::new(), ke: Vec::new() }
     }
 
     /// Cells per axis and stencil reach for extent `w` (perpendicular width for periodic
@@ -449,6 +482,7 @@ impl RealSpace {
         let list = &self.list;
         let max_partners = (0..n).map(|i| list.start[i + 1] - list.start[i]).max().unwrap_or(0);
         let (cj, cd) = (&mut self.cand_j, &mut self.cand_d);
+        let (kr2, kq, kfr, ke) = (&mut self.kr2, &mut self.kq, &mut self.kfr, &mut self.ke);
         if cj.len() < max_partners {
             cj.resize(max_partners, 0);
             cd.resize(max_partners, [0.0; 4]);
@@ -474,15 +508,26 @@ impl RealSpace {
                 m += (r2 < rc2) as usize;
             }
             let qi = q[i];
+            if kr2.len() < m {
+                kr2.resize(m, 0.0);
+                kq.resize(m, 0.0);
+                kfr.resize(m, 0.0);
+                ke.resize(m, 0.0);
+            }
+            for k in 0..m {
+                // SAFETY: k < m ≤ cj.len() = cd.len(); cj[k] < n = q.len().
+                unsafe {
+                    *kr2.get_unchecked_mut(k) = cd.get_unchecked(k)[3];
+                    *kq.get_unchecked_mut(k) = *q.get_unchecked(*cj.get_unchecked(k));
+                }
+            }
+            screened_kernel(table, a1, a2, a3, qi, &kr2[..m], &kq[..m], &mut kfr[..m], &mut ke[..m]);
             let mut fi = [0.0; 3];
             let mut e = 0.0;
             for k in 0..m {
-                let (j, [dx, dy, dz, r2]) = unsafe { (*cj.get_unchecked(k), *cd.get_unchecked(k)) };
-                let (e1, e2) = table.eval(a2 * r2);
-                let rinv = 1.0 / r2.sqrt();
-                let qq = qi * unsafe { *q.get_unchecked(j) };
-                e += qq * (rinv - a1 * e1);
-                let fr = qq * (rinv * rinv * rinv + a3 * e2);
+                let (j, [dx, dy, dz, _]) = unsafe { (*cj.get_unchecked(k), *cd.get_unchecked(k)) };
+                let fr = kfr[k];
+                e += ke[k];
                 let (fx, fy, fz) = (fr * dx, fr * dy, fr * dz);
                 fi[0] += fx;
                 fi[1] += fy;
