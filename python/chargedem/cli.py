@@ -336,7 +336,7 @@ def analyze(
 
 @app.command()
 def reproduce(
-    scale: str = typer.Option("quick", "--scale", help="quick (about an hour on 2 cores, trimmed) or paper (the full study, for a cluster)"),
+    scale: str = typer.Option("quick", "--scale", help="quick (trimmed: about 3 h on 2 cores, see docs/study.md) or paper (the full study, for a cluster)"),
     out: Optional[Path] = typer.Option(None, "--out", help="output directory (default: runs/reproduce-<scale>)"),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)"),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help="LocalCluster workers (default: one per core)"),
