@@ -81,7 +81,7 @@ use super::direct;
 use super::ewald2d::Ewald2d;
 use super::ewald3d::Ewald3d;
 use super::line::{Mmm1d, Mmm1dParams};
-use super::p3m::assignment::{bspline_weights, MAX_ORDER};
+use super::p3m::assignment::{bspline_weights_n, MAX_ORDER};
 use super::p3m::{fft_friendly, Geometry, P3m, P3mParams};
 use super::tune::{tune, Accuracy, TuneReport};
 use crate::domain::Domain;
@@ -569,7 +569,7 @@ impl CoulombTerm {
         let (mut lo, mut hi) = (i64::MAX, i64::MIN);
         for (k, &z) in self.zbuf.iter().enumerate() {
             let w = &mut self.mf_w[k];
-            w.1 = bspline_weights(P, z * inv, &mut w.0);
+            w.1 = bspline_weights_n::<P>(z * inv, &mut w.0);
             lo = lo.min(w.1);
             hi = hi.max(w.1 + P as i64 - 1);
         }
