@@ -198,7 +198,9 @@ fn search(pr: &Problem, target: f64) -> Option<(P3mParams, f64, f64, f64, usize)
             let mut m0 = p.max(2);
             let mut found = None;
             while m0 <= 1024 {
-                m0 = fft_friendly(m0, false);
+                // Even M_x: the real-to-complex transform along x (realfft) halves an even
+                // length; an odd one runs as a full complex transform.
+                m0 = fft_friendly(m0, true);
                 let h = pr.l[0] / m0 as f64;
                 let m = [
                     m0,
