@@ -112,7 +112,14 @@ def _claims_walled(a, dimension: int) -> list[Claim]:
         early = float(best.dS_t[:k].mean()) if best.dS_t.size else float("nan")
         s_inf, sem = best.mean["dS_inf"], best.sem["dS_inf"]
         err = sem if math.isfinite(sem) else 0.0
-        verdict = "supported" if s_inf - early > 2 * err and s_inf > early else ("not supported" if s_inf <= early else "inconclusive")
+        # Growth to a positive S_∞: both beyond twice the standard error; S_∞ below its early
+        # value, or significantly negative (the weak grains at the walls), contradicts it.
+        if s_inf > 2 * err and s_inf - early > 2 * err:
+            verdict = "supported"
+        elif s_inf <= early or s_inf < -2 * err:
+            verdict = "not supported"
+        else:
+            verdict = "inconclusive"
         out.append(Claim("S grows with time until it saturates at S_∞", f"Fig. 3a (φ = {phi_ref:g}, v_s = {best.key['v_s']:g})", verdict,
                          f"ΔS over the first tenth of the run {early:+.4f}, ΔS_∞ = {_pe(s_inf, sem, '+.4f')} (standard error)"))
 

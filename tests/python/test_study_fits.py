@@ -177,3 +177,15 @@ def test_lees_edwards_claim_compares_with_the_walled_bed(amplitude, expected):
     # Without a walled bed to compare with, a null LE result has no power: inconclusive.
     if amplitude == 0.0:
         assert claim_lees_edwards(le, None).verdict == "inconclusive"
+
+
+def test_growth_claim_needs_a_positive_s_inf():
+    """S(t) that moves but stays negative (anti-segregation) does not support "S grows until it saturates"."""
+    from chargedem.analyze import Analysis
+    from chargedem.report import claims_3d
+
+    rng = np.random.default_rng(4)
+    points = aggregate(_geometry_runs(3, "walls", ((-0.4, 0.28), (-170.0, 107.0)), (0.55,), rng, v=(2.0, 10.0, 45.0), amplitude=-1.0))
+    a = Analysis(study_dir=None, options=AnalysisOptions(), points=points, fits=fit_study(points, AnalysisOptions()), status=[], figures={}, average_from=5.0)
+    growth = next(c for c in claims_3d(a) if c.text.startswith("S grows with time"))
+    assert growth.verdict == "not supported", growth.evidence
