@@ -73,8 +73,6 @@ def claims_3d(a, dimension: int = 3) -> list[Claim]:
     study; for the 2D study (``dimension=2``, paper Fig. 5d) those of segregation, its
     non-monotonic v_s dependence, the two lines in φ (with the paper's 2D numbers) and the
     collapse, each text prefixed with "2D:"."""
-    from chargedem.analyze import by_phi, main_family, nearest
-
     if dimension == 2:
         return [Claim("2D: " + c.text, f"Fig. 5d; {c.where}", c.verdict, c.evidence) for c in _claims_walled(a, 2)]
     return _claims_walled(a, 3)

@@ -142,39 +142,87 @@ impl ScreenTable {
         let x = t * (1.0 / DT);
         let i = (x as usize).min(self.coef.len() - 1);
         let u = 2.0 * (x - i as f64) - 1.0;
-        let c = &self.coef[i];
+        // SAFETY: i ≤ len − 1 (clamped above); unchecked so that loops over `eval` vectorise.
+        let c = unsafe { self.coef.get_unchecked(i) };
         let a = c[0] + u * (c[1] + u * (c[2] + u * (c[3] + u * (c[4] + u * c[5]))));
         let b = c[6] + u * (c[7] + u * (c[8] + u * (c[9] + u * (c[10] + u * c[11]))));
         (a, b)
     }
 }
 
-/// Force factors `fr[k] = q_i q_k (1/r³ + α³ E2(α² r²))` and pair energies
-/// `e[k] = q_i q_k (1/r − α E1(α² r²))` for the squared distances `r2` (< r_c²) and the
-/// partner charges `qj`; `a1 = α`, `a2 = α²`, `a3 = α³`. A loop over contiguous arrays with
-/// no other stores, so that it vectorises (table gathers, sqrt and division several pairs at
-/// a time); the operations are those of [`ScreenTable::eval`] and the scalar expression, in
-/// the same order, so the bits do not depend on the vector width.
+/// Scratch of [`pair_sum`]: per pair r², q_j, force factor and energy.
+#[derive(Clone, Debug, Default)]
+struct KernelScratch {
+    r2: Vec<f64>,
+    q: Vec<f64>,
+    fr: Vec<f64>,
+    e: Vec<f64>,
+}
+
+/// The pairs of one charge i (charge `qi`), compacted to those within r_c: partner indices
+/// `cj` and separations `cd` = [dx, dy, dz, r²]; `q_of(j)` gives q_j. Adds −F_ij to `fs[j]`
+/// and returns (Σ_j F_ij, Σ_j U_ij), both without k_e; `a = [α, α², α³]`.
+///
+/// The kernel runs as its own pass over contiguous arrays (no stores to j), so that it
+/// vectorises (table gathers, sqrt and division several pairs at a time); its operations are
+/// those of the scalar expression in the same order, so the bits do not depend on the
+/// vector width. The sums then run in pair order.
+#[inline(always)]
+fn pair_sum(table: &ScreenTable, a: [f64; 3], qi: f64, q_of: impl Fn(usize) -> f64, cj: &[usize], cd: &[[f64; 4]], k: &mut KernelScratch, fs: &mut [[f64; 3]]) -> ([f64; 3], f64) {
+    let m = cj.len();
+    if k.r2.len() < m {
+        for v in [&mut k.r2, &mut k.q, &mut k.fr, &mut k.e] {
+            v.resize(m, 0.0);
+        }
+    }
+    let (r2, qj, fr, e) = (&mut k.r2[..m], &mut k.q[..m], &mut k.fr[..m], &mut k.e[..m]);
+    for p in 0..m {
+        r2[p] = cd[p][3];
+        qj[p] = q_of(cj[p]);
+    }
+    screened_kernel(table, a, qi, r2, qj, fr, e);
+    let mut fi = [0.0; 3];
+    let mut energy = 0.0;
+    for p in 0..m {
+        let [dx, dy, dz, _] = cd[p];
+        let (fx, fy, fz) = (fr[p] * dx, fr[p] * dy, fr[p] * dz);
+        fi[0] += fx;
+        fi[1] += fy;
+        fi[2] += fz;
+        energy += e[p];
+        // SAFETY: the partner indices are < fs.len() (callers' invariant).
+        let fj = unsafe { fs.get_unchecked_mut(cj[p]) };
+        fj[0] -= fx;
+        fj[1] -= fy;
+        fj[2] -= fz;
+    }
+    (fi, energy)
+}
+
+/// The kernel pass of [`pair_sum`]: force factors `fr` = q_i q_j (1/r³ + α³ E2) and energies
+/// `e` = q_i q_j (1/r − α E1) from `r2` and `qj`. Not inlined: as a function of its own slices
+/// it vectorises (inlined into the caller it did not).
 #[inline(never)]
-fn screened_kernel(table: &ScreenTable, a1: f64, a2: f64, a3: f64, qi: f64, r2: &[f64], qj: &[f64], fr: &mut [f64], e: &mut [f64]) {
+fn screened_kernel(table: &ScreenTable, a: [f64; 3], qi: f64, r2: &[f64], qj: &[f64], fr: &mut [f64], e: &mut [f64]) {
     let m = r2.len();
     let (qj, fr, e) = (&qj[..m], &mut fr[..m], &mut e[..m]);
-    let last = table.coef.len() - 1;
-    let coef = &table.coef[..];
-    for k in 0..m {
-        let r2k = r2[k];
-        let x = a2 * r2k * (1.0 / DT);
-        let i = (x as usize).min(last);
-        let u = 2.0 * (x - i as f64) - 1.0;
-        // SAFETY: i ≤ last < coef.len().
-        let c = unsafe { coef.get_unchecked(i) };
-        let e1 = c[0] + u * (c[1] + u * (c[2] + u * (c[3] + u * (c[4] + u * c[5]))));
-        let e2 = c[6] + u * (c[7] + u * (c[8] + u * (c[9] + u * (c[10] + u * c[11]))));
-        let rinv = 1.0 / r2k.sqrt();
-        let qq = qi * qj[k];
-        e[k] = qq * (rinv - a1 * e1);
-        fr[k] = qq * (rinv * rinv * rinv + a3 * e2);
+    for p in 0..m {
+        let (e1, e2) = table.eval(a[1] * r2[p]);
+        let rinv = 1.0 / r2[p].sqrt();
+        let qq = qi * qj[p];
+        e[p] = qq * (rinv - a[0] * e1);
+        fr[p] = qq * (rinv * rinv * rinv + a[2] * e2);
     }
+}
+
+/// Minimum-image separation x_i − x_j in x and y (periods `l`, reciprocals `inv`), plain in z.
+#[inline(always)]
+fn min_image(xi: &[f64; 3], xj: &[f64; 3], l: [f64; 2], inv: [f64; 2]) -> [f64; 3] {
+    let mut dx = xi[0] - xj[0];
+    dx -= l[0] * (dx * inv[0]).round_ties_even();
+    let mut dy = xi[1] - xj[1];
+    dy -= l[1] * (dy * inv[1]).round_ties_even();
+    [dx, dy, xi[2] - xj[2]]
 }
 
 /// Geometry of the short-range sum for one call.
@@ -205,11 +253,7 @@ pub struct RealSpace {
     cand_d: Vec<[f64; 4]>,
     segs: Vec<(usize, usize, [f64; 3])>,
     list: PairList,
-    /// Kernel scratch over the pairs of one particle: r², q_j, force factor, energy.
-    kr2: Vec<f64>,
-    kq: Vec<f64>,
-    kfr: Vec<f64>,
-    ke: Vec<f64>,
+    kernel: KernelScratch,
 }
 
 /// The slab pair list: partners j > i within r_c (1 + SKIN) of each i at the last build
@@ -221,6 +265,8 @@ struct PairList {
     reference: Vec<[f64; 3]>,
     start: Vec<usize>,
     partner: Vec<u32>,
+    /// Largest number of partners of one i.
+    max_partners: usize,
     builds: usize,
     /// Build scratch: cell of each charge, charges by cell, one i's candidates.
     cell_of: Vec<usize>,
@@ -233,7 +279,7 @@ impl RealSpace {
     /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` [m].
     pub fn new(alpha: f64, r_cut: f64) -> RealSpace {
         let table = ScreenTable::new(alpha * alpha * r_cut * r_cut);
-        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default(), kr2: Vec::new(), kq: Vec::new(), kfr: Vec::new(), ke: Vec::new() }
+        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default(), kernel: KernelScratch::default() }
     }
 
     /// Cells per axis and stencil reach for extent `w` (perpendicular width for periodic
@@ -315,6 +361,7 @@ impl RealSpace {
         cj.resize(n, 0);
         cd.resize(n, [0.0; 4]);
         let segs = &mut self.segs;
+        let kernel = &mut self.kernel;
         let [nx, ny, nz] = nc;
         let r = g.reach;
         // Half stencil by rows: rows (oz, oy) lexicographically positive take all ox in
@@ -410,24 +457,7 @@ impl RealSpace {
                         for &(j0, j1, sh) in segs.iter() {
                             compact(j0..j1, sh, &mut m);
                         }
-                        let mut fi = [0.0; 3];
-                        let mut e = 0.0;
-                        for k in 0..m {
-                            let (j, [dx, dy, dz, r2]) = unsafe { (*cj.get_unchecked(k), *cd.get_unchecked(k)) };
-                            let (e1, e2) = table.eval(a2 * r2);
-                            let rinv = 1.0 / r2.sqrt();
-                            let qq = xi[3] * unsafe { xs.get_unchecked(j)[3] };
-                            e += qq * (rinv - a1 * e1);
-                            let fr = qq * (rinv * rinv * rinv + a3 * e2);
-                            let (fx, fy, fz) = (fr * dx, fr * dy, fr * dz);
-                            fi[0] += fx;
-                            fi[1] += fy;
-                            fi[2] += fz;
-                            let fj = unsafe { fs.get_unchecked_mut(j) };
-                            fj[0] -= fx;
-                            fj[1] -= fy;
-                            fj[2] -= fz;
-                        }
+                        let (fi, e) = pair_sum(table, [a1, a2, a3], xi[3], |j| xs[j][3], &cj[..m], &cd[..m], kernel, fs);
                         let f = &mut fs[i];
                         f[0] += fi[0];
                         f[1] += fi[1];
@@ -454,89 +484,39 @@ impl RealSpace {
     /// The slab path: the pair list (rebuilt when needed), then the pairs within r_c.
     fn compute_listed(&mut self, cart: &[[f64; 3]], q: &[f64], l: [f64; 2], forces: &mut [[f64; 3]]) -> f64 {
         let n = cart.len();
-        let reach = self.r_cut * (1.0 + SKIN);
         let half_skin2 = (0.5 * SKIN * self.r_cut).powi(2);
         let inv = [1.0 / l[0], 1.0 / l[1]];
         let list = &mut self.list;
-        let mut rebuild = !list.built || list.reference.len() != n || list.lengths != l;
-        if !rebuild {
-            for (p, r) in cart.iter().zip(&list.reference) {
-                let mut dx = p[0] - r[0];
-                dx -= l[0] * (dx * inv[0]).round_ties_even();
-                let mut dy = p[1] - r[1];
-                dy -= l[1] * (dy * inv[1]).round_ties_even();
-                let dz = p[2] - r[2];
-                if dx * dx + dy * dy + dz * dz > half_skin2 {
-                    rebuild = true;
-                    break;
-                }
-            }
-        }
-        if rebuild {
-            list.build(cart, l, reach);
+        let moved = |(p, r): (&[f64; 3], &[f64; 3])| {
+            let d = min_image(p, r, l, inv);
+            d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > half_skin2
+        };
+        if !list.built || list.reference.len() != n || list.lengths != l || cart.iter().zip(&list.reference).any(moved) {
+            list.build(cart, l, self.r_cut * (1.0 + SKIN));
         }
         let rc2 = self.r_cut * self.r_cut;
-        let (a1, a2) = (self.alpha, self.alpha * self.alpha);
-        let a3 = a1 * a2;
-        let table = &self.table;
+        let a = [self.alpha, self.alpha * self.alpha, self.alpha.powi(3)];
         let list = &self.list;
-        let max_partners = (0..n).map(|i| list.start[i + 1] - list.start[i]).max().unwrap_or(0);
         let (cj, cd) = (&mut self.cand_j, &mut self.cand_d);
-        let (kr2, kq, kfr, ke) = (&mut self.kr2, &mut self.kq, &mut self.kfr, &mut self.ke);
-        if cj.len() < max_partners {
-            cj.resize(max_partners, 0);
-            cd.resize(max_partners, [0.0; 4]);
+        if cj.len() < list.max_partners {
+            cj.resize(list.max_partners, 0);
+            cd.resize(list.max_partners, [0.0; 4]);
         }
         let mut energy = 0.0;
         for i in 0..n {
             let xi = cart[i];
-            let partners = &list.partner[list.start[i]..list.start[i + 1]];
             let mut m = 0;
-            for &j in partners {
-                // SAFETY: j < n (built from these positions); m ≤ number seen < cj.len() = cd.len().
-                let xj = unsafe { cart.get_unchecked(j as usize) };
-                let mut dx = xi[0] - xj[0];
-                dx -= l[0] * (dx * inv[0]).round_ties_even();
-                let mut dy = xi[1] - xj[1];
-                dy -= l[1] * (dy * inv[1]).round_ties_even();
-                let dz = xi[2] - xj[2];
-                let r2 = dx * dx + dy * dy + dz * dz;
+            for &j in &list.partner[list.start[i]..list.start[i + 1]] {
+                // SAFETY: j < n (built from these positions); m ≤ number seen ≤ max_partners ≤ cj.len() = cd.len().
+                let d = min_image(&xi, unsafe { cart.get_unchecked(j as usize) }, l, inv);
+                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                 unsafe {
                     *cj.get_unchecked_mut(m) = j as usize;
-                    *cd.get_unchecked_mut(m) = [dx, dy, dz, r2];
+                    *cd.get_unchecked_mut(m) = [d[0], d[1], d[2], r2];
                 }
                 m += (r2 < rc2) as usize;
             }
-            let qi = q[i];
-            if kr2.len() < m {
-                kr2.resize(m, 0.0);
-                kq.resize(m, 0.0);
-                kfr.resize(m, 0.0);
-                ke.resize(m, 0.0);
-            }
-            for k in 0..m {
-                // SAFETY: k < m ≤ cj.len() = cd.len(); cj[k] < n = q.len().
-                unsafe {
-                    *kr2.get_unchecked_mut(k) = cd.get_unchecked(k)[3];
-                    *kq.get_unchecked_mut(k) = *q.get_unchecked(*cj.get_unchecked(k));
-                }
-            }
-            screened_kernel(table, a1, a2, a3, qi, &kr2[..m], &kq[..m], &mut kfr[..m], &mut ke[..m]);
-            let mut fi = [0.0; 3];
-            let mut e = 0.0;
-            for k in 0..m {
-                let (j, [dx, dy, dz, _]) = unsafe { (*cj.get_unchecked(k), *cd.get_unchecked(k)) };
-                let fr = kfr[k];
-                e += ke[k];
-                let (fx, fy, fz) = (fr * dx, fr * dy, fr * dz);
-                fi[0] += fx;
-                fi[1] += fy;
-                fi[2] += fz;
-                let fj = unsafe { forces.get_unchecked_mut(j) };
-                fj[0] -= fx;
-                fj[1] -= fy;
-                fj[2] -= fz;
-            }
+            let (fi, e) = pair_sum(&self.table, a, q[i], |j| q[j], &cj[..m], &cd[..m], &mut self.kernel, forces);
             let f = &mut forces[i];
             f[0] += fi[0];
             f[1] += fi[1];
@@ -588,6 +568,7 @@ impl PairList {
         self.start.clear();
         self.start.push(0);
         self.partner.clear();
+        self.max_partners = 0;
         let mut near: Vec<usize> = Vec::with_capacity(27);
         for i in 0..n {
             let c = self.cell_of[i];
@@ -617,18 +598,14 @@ impl PairList {
                     if (j as usize) <= i {
                         continue;
                     }
-                    let xj = cart[j as usize];
-                    let mut dx = xi[0] - xj[0];
-                    dx -= l[0] * (dx * inv[0]).round_ties_even();
-                    let mut dy = xi[1] - xj[1];
-                    dy -= l[1] * (dy * inv[1]).round_ties_even();
-                    let dz = xi[2] - xj[2];
-                    if dx * dx + dy * dy + dz * dz < r2max {
+                    let d = min_image(&xi, &cart[j as usize], l, inv);
+                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2max {
                         self.scratch.push(j);
                     }
                 }
             }
             self.scratch.sort_unstable();
+            self.max_partners = self.max_partners.max(self.scratch.len());
             self.partner.extend_from_slice(&self.scratch);
             self.start.push(self.partner.len());
         }
