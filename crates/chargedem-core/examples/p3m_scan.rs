@@ -6,6 +6,11 @@
 //! tuner's choice, then per setting: α, r_c, mesh, order, predicted and measured relative rms
 //! error, and the median of 40 evaluations split into real space / assignment / FFT /
 //! interpolation [ms]. Used to calibrate the tuner's cost model (`tune.rs`).
+//!
+//! `-- [ACCURACY] profile`: 3000 evaluations of the tuned setting (a profiler target).
+//! `-- [ACCURACY] ab ORDER,RC_MM,MX,MY,MZ`: the tuned setting against the given one
+//! (α scaled as 1/r_c from the tuned α), in alternating blocks of 200 evaluations, so that
+//! both see the same machine; prints the medians over blocks and their ratio.
 
 mod common;
 
@@ -72,7 +77,36 @@ fn main() {
         }
     }
     println!("  {pairs} pairs within r_c = {:.3} mm ({:.1} per charge)", rc * 1e3, 2.0 * pairs as f64 / pos.len() as f64);
-    if std::env::args().any(|a| a == "profile") {
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(k) = args.iter().position(|a| a == "ab") {
+        let v: Vec<f64> = args.get(k + 1).expect("ab needs ORDER,RC_MM,MX,MY,MZ").split(',').map(|x| x.parse().expect("a number")).collect();
+        assert_eq!(v.len(), 5, "ab needs ORDER,RC_MM,MX,MY,MZ");
+        let rc = v[1] * 1e-3;
+        let other = P3mParams { alpha: rep.params.alpha * rep.params.r_cut / rc, r_cut: rc, mesh: [v[2] as usize, v[3] as usize, v[4] as usize], order: v[0] as usize };
+        let mut solvers = [P3m::new(rep.params, rep.geometry).expect("p3m"), P3m::new(other, rep.geometry).expect("p3m")];
+        let mut f = vec![[0.0; 3]; pos.len()];
+        let mut blocks = [Vec::new(), Vec::new()];
+        for s in solvers.iter_mut() {
+            s.compute(&pos, &q, &mut f);
+        }
+        for _ in 0..15 {
+            for (s, b) in solvers.iter_mut().zip(blocks.iter_mut()) {
+                let t = std::time::Instant::now();
+                for _ in 0..200 {
+                    s.compute(&pos, &q, &mut f);
+                }
+                b.push(t.elapsed().as_secs_f64() / 200.0);
+            }
+        }
+        let med = |b: &mut Vec<f64>| {
+            b.sort_by(|x, y| x.partial_cmp(y).unwrap());
+            b[b.len() / 2]
+        };
+        let (a, b) = (med(&mut blocks[0]), med(&mut blocks[1]));
+        println!("ab: tuned {:?} {:.3} ms, other {:?} (α {:.0}) {:.3} ms, other/tuned {:.3}", rep.params, a * 1e3, other, other.alpha, b * 1e3, b / a);
+        return;
+    }
+    if args.iter().any(|a| a == "profile") {
         // A profile target: 3000 evaluations of the tuned setting, timed in wall-clock and in
         // CPU time of this process (steadier on a shared machine).
         let mut p = P3m::new(rep.params, rep.geometry).expect("p3m");

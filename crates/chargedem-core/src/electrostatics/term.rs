@@ -81,7 +81,7 @@ use super::direct;
 use super::ewald2d::Ewald2d;
 use super::ewald3d::Ewald3d;
 use super::line::{Mmm1d, Mmm1dParams};
-use super::p3m::assignment::{bspline_weights_n, MAX_ORDER};
+use super::p3m::assignment::cubic_weights;
 use super::p3m::{fft_friendly, Geometry, P3m, P3mParams};
 use super::tune::{tune, Accuracy, TuneReport};
 use crate::domain::Domain;
@@ -259,8 +259,10 @@ pub struct CoulombTerm {
     /// `Relative` only: mean-field force F_z [N] at the current positions.
     mf: Vec<f64>,
     zbuf: Vec<f64>,
-    mf_w: Vec<([f64; MAX_ORDER], i64)>,
+    mf_w: Vec<([f64; 4], i64)>,
     mf_rho: Vec<f64>,
+    /// Per-node partial sums of the mean-field charge (see `mean_field`).
+    mf_lanes: Vec<[f64; 4]>,
     /// `Extrapolated` only: the extrapolated rest at an evaluation, to measure its error [N].
     pred: Vec<[f64; 3]>,
     /// P3M only: seconds in the real-space and in the mesh part, summed over evaluations.
@@ -412,6 +414,7 @@ impl CoulombTerm {
             zbuf: Vec::new(),
             mf_w: Vec::new(),
             mf_rho: Vec::new(),
+            mf_lanes: Vec::new(),
             pred: Vec::new(),
             solver_seconds: (0.0, 0.0),
         }
@@ -564,27 +567,32 @@ impl CoulombTerm {
             self.mf.fill(0.0);
             return;
         }
-        self.mf_w.resize(n, ([0.0; MAX_ORDER], 0));
+        self.mf_w.resize(n, ([0.0; 4], 0));
         let inv = 1.0 / width;
         let (mut lo, mut hi) = (i64::MAX, i64::MIN);
-        for (k, &z) in self.zbuf.iter().enumerate() {
-            let w = &mut self.mf_w[k];
-            w.1 = bspline_weights_n::<P>(z * inv, &mut w.0);
-            lo = lo.min(w.1);
-            hi = hi.max(w.1 + P as i64 - 1);
+        for (w, &z) in self.mf_w.iter_mut().zip(&self.zbuf) {
+            let (c, j0) = cubic_weights(z * inv);
+            *w = (c, j0);
+            lo = lo.min(j0);
+            hi = hi.max(j0 + P as i64 - 1);
         }
         if n == 0 {
             return;
         }
         let nodes = (hi - lo + 1) as usize;
-        self.mf_rho.clear();
-        self.mf_rho.resize(nodes, 0.0);
+        // Four partial sums per node, charge k into lane k mod 4: with a few nodes per slab
+        // height, one sum per node would chain every charge's update through store-to-load
+        // forwarding of the same few addresses.
+        self.mf_lanes.clear();
+        self.mf_lanes.resize(nodes, [0.0; 4]);
         for (k, w) in self.mf_w.iter().enumerate() {
             let base = (w.1 - lo) as usize;
             for a in 0..P {
-                self.mf_rho[base + a] += self.q[k] * w.0[a];
+                self.mf_lanes[base + a][k & 3] += self.q[k] * w.0[a];
             }
         }
+        self.mf_rho.clear();
+        self.mf_rho.extend(self.mf_lanes.iter().map(|l| (l[0] + l[1]) + (l[2] + l[3])));
         let qt: f64 = self.mf_rho.iter().sum();
         let pf = 1.0 / (2.0 * crate::units::EPSILON_0 * self.lx * self.ly);
         // Node field: Q_below − Q_above with Q_above = Q − Q_below − ρ_m (sign(0) = 0).

@@ -78,11 +78,19 @@ struct Problem {
 /// the 2D Ewald sum), so the search aims at `SAFETY` × target.
 pub const SAFETY: f64 = 0.6;
 
-/// Cost model constants [s] per unit (measured on the 1000-charge slab, one core).
+/// Cost model constants [s] per unit, fitted to the measured parts of 21 settings (orders
+/// 3–7, four cutoffs each) on the reference 1000-charge slab, one core
+/// (`examples/p3m_scan -- 1e-4 scan`): real space 12–14 ns per pair within r_c on the pair
+/// list, charge assignment plus interpolation 0.55–0.68 ns per charge and stencil point
+/// (×4: weights, assignment, three field components), and 0.39–0.44 ns per point·log₂ for
+/// a forward and three inverse real-to-complex transforms of 2^a 3^b meshes.
 const C_CANDIDATE: f64 = 2.5e-9;
-const C_PAIR: f64 = 12.0e-9;
-const C_WEIGHT: f64 = 1.2e-9;
-const C_FFT: f64 = 1.0e-9;
+const C_PAIR: f64 = 12.5e-9;
+const C_WEIGHT: f64 = 0.6e-9;
+const C_FFT: f64 = 0.42e-9;
+/// Slab: evaluations per pair-list build in a sheared run (`examples/shear_bed … extrap`
+/// prints the count), over which the candidate search of a build is spread.
+const LIST_REUSE: f64 = 14.0;
 
 fn cost(pr: &Problem, r_c: f64, p: usize, m: [usize; 3]) -> f64 {
     let n = pr.n as f64;
@@ -90,9 +98,13 @@ fn cost(pr: &Problem, r_c: f64, p: usize, m: [usize; 3]) -> f64 {
     let pairs = 0.5 * n * rho * 4.0 / 3.0 * std::f64::consts::PI * r_c.powi(3);
     let s = 2.5 * r_c;
     let cand = 0.5 * n * rho * s * s * s.min(pr.h_occ.max(r_c));
+    // The slab real space runs on a kept pair list (see `real_space`) when the skinned
+    // cutoff is below half the shorter period; otherwise every call searches the cells.
+    let list = pr.slab && r_c * (1.0 + super::p3m::real_space::SKIN) < pr.r_max;
+    let search = if list { cand / LIST_REUSE } else { cand };
     let mt = (m[0] * m[1] * m[2]) as f64;
     let fft = 3.0 * mt * mt.log2() * 0.8;
-    C_CANDIDATE * cand + C_PAIR * pairs.min(cand) + C_WEIGHT * 4.0 * n * (p * p * p) as f64 + C_FFT * fft
+    C_CANDIDATE * search + C_PAIR * pairs.min(cand) + C_WEIGHT * 4.0 * n * (p * p * p) as f64 + C_FFT * fft
 }
 
 fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, String> {

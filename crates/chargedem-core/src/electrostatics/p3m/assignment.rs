@@ -10,6 +10,10 @@
 //! F_i = q_i Σ_j W_p(r_i − r_j) E_j, so that assignment and interpolation are computed once
 //! per charge ([`Stencil`]) and monomorphised per order (the loops unroll).
 //!
+//! Charges are visited in mesh-row order ([`mesh_order`]: by the z, y mesh row of their
+//! position, a counting sort), so that consecutive stencils share cache lines of the mesh;
+//! in id order each of the p² rows a stencil touches is a cache miss.
+//!
 //! Reference: R. W. Hockney, J. W. Eastwood, Computer Simulation Using Particles (1988);
 //! M. Deserno, C. Holm, J. Chem. Phys. 109, 7678 (1998). Order p = 1 … 7.
 
@@ -61,6 +65,20 @@ pub fn bspline_weights_n<const P: usize>(u: f64, w: &mut [f64; MAX_ORDER]) -> i6
     j0 as i64
 }
 
+/// Order-4 (cubic) weights in closed form, as [`bspline_weights_n::<4>`] up to rounding:
+/// with t = j0 − u + 2 ∈ [0, 1), W = (t³, −3t³ + 3t² + 3t + 1, 3t³ − 6t² + 4, (1 − t)³)/6.
+/// Independent operations instead of the recursion's chain: the per-step mean field of the
+/// Coulomb term evaluates these for every charge.
+#[inline(always)]
+pub fn cubic_weights(u: f64) -> ([f64; 4], i64) {
+    let j0 = (u - 2.0).ceil();
+    let t = j0 - u + 2.0;
+    let (t2, s) = (t * t, 1.0 - t);
+    let t3 = t2 * t;
+    const SIXTH: f64 = 1.0 / 6.0;
+    ([t3 * SIXTH, (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) * SIXTH, (3.0 * t3 - 6.0 * t2 + 4.0) * SIXTH, s * s * s * SIXTH], j0 as i64)
+}
+
 /// Offset of index j = 0 in a [`wrap_table`]: every first index j0 ≥ −⌈MAX_ORDER/2⌉.
 pub const WRAP_OFFSET: usize = MAX_ORDER;
 
@@ -82,12 +100,43 @@ pub struct Stencil {
     pub idx: [[usize; MAX_ORDER]; 3],
 }
 
+/// Fills `order` with the charge indices sorted by the mesh row (z, then y) of their mesh
+/// coordinates `u` (stable: ties keep index order), by counting sort into `counts` (scratch,
+/// resized to M_y M_z + 1). Deterministic, O(n + M_y M_z), no allocation once sized.
+pub fn mesh_order(u: &[[f64; 3]], m: [usize; 3], counts: &mut Vec<u32>, keys: &mut Vec<u32>, order: &mut Vec<u32>) {
+    let rows = m[1] * m[2];
+    counts.clear();
+    counts.resize(rows + 1, 0);
+    keys.clear();
+    keys.extend(u.iter().map(|ui| {
+        let y = (ui[1].floor() as i64).rem_euclid(m[1] as i64) as usize;
+        let z = (ui[2].floor() as i64).clamp(0, m[2] as i64 - 1) as usize;
+        (z * m[1] + y) as u32
+    }));
+    for &k in keys.iter() {
+        counts[k as usize + 1] += 1;
+    }
+    for r in 0..rows {
+        counts[r + 1] += counts[r];
+    }
+    order.clear();
+    order.resize(u.len(), 0);
+    for (i, &k) in keys.iter().enumerate() {
+        let slot = &mut counts[k as usize];
+        order[*slot as usize] = i as u32;
+        *slot += 1;
+    }
+}
+
 /// Computes the stencil of every charge from its mesh coordinates `u` (fractional
 /// coordinate × mesh size) and assigns q W_p onto the real mesh `rho` ([z][y][x], added to);
 /// marks the z-planes touched in `planes`. `wrap` are the tables of [`wrap_table`] for
-/// x, y, z with strides 1, M_x, M_x M_y.
-pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], wrap: &[Vec<usize>; 3], st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], plane_len: usize) {
-    for ((ui, &qi), s) in u.iter().zip(q).zip(st.iter_mut()) {
+/// x, y, z with strides 1, M_x, M_x M_y. Charges are taken in `order` (a permutation of
+/// 0…n−1, see [`mesh_order`]); `st[k]` is the stencil of charge `order[k]`.
+#[allow(clippy::too_many_arguments)]
+pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[Vec<usize>; 3], st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], plane_len: usize) {
+    for (&i, s) in order.iter().zip(st.iter_mut()) {
+        let (ui, qi) = (&u[i as usize], q[i as usize]);
         for d in 0..3 {
             let j0 = bspline_weights_n::<P>(ui[d], &mut s.w[d]);
             let t = j0 + WRAP_OFFSET as i64;
@@ -104,15 +153,28 @@ pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], wrap: &[Vec<usize>; 3],
                 }
             }
         }
+        // Local copies: the stores into rho would otherwise force reloads of the stencil.
+        let (w, idx) = (s.w, s.idx);
+        let wx: [f64; P] = std::array::from_fn(|a| w[0][a]);
+        // An x run that does not wrap is a contiguous slice (one bounds check, vector code).
+        let x0 = idx[0][0];
+        let contiguous = idx[0][P - 1] == x0 + P - 1;
         for c in 0..P {
-            let oz = s.idx[2][c];
+            let oz = idx[2][c];
             planes[oz / plane_len] = true;
-            let wz = qi * s.w[2][c];
+            let wz = qi * w[2][c];
             for b in 0..P {
-                let base = oz + s.idx[1][b];
-                let wyz = wz * s.w[1][b];
-                for a in 0..P {
-                    rho[base + s.idx[0][a]] += wyz * s.w[0][a];
+                let base = oz + idx[1][b];
+                let wyz = wz * w[1][b];
+                if contiguous {
+                    let row = &mut rho[base + x0..base + x0 + P];
+                    for a in 0..P {
+                        row[a] += wyz * wx[a];
+                    }
+                } else {
+                    for a in 0..P {
+                        rho[base + idx[0][a]] += wyz * wx[a];
+                    }
                 }
             }
         }
@@ -120,29 +182,44 @@ pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], wrap: &[Vec<usize>; 3],
 }
 
 /// Adds s_i Σ_mesh W_p(r_i) E to `forces`, s_i = q_i × `scale`, for the three field
-/// components stored together per mesh point (one pass for all three).
-pub fn interpolate<const P: usize>(st: &[Stencil], q: &[f64], scale: f64, field: &[[f64; 3]], forces: &mut [[f64; 3]]) {
-    for ((s, &qi), f) in st.iter().zip(q).zip(forces.iter_mut()) {
+/// components stored together per mesh point (one pass for all three). `st[k]` is the
+/// stencil of charge `order[k]`, as [`assign`] left them.
+pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, field: &[[f64; 3]], forces: &mut [[f64; 3]]) {
+    for (s, &i) in st.iter().zip(order) {
         let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
+        let x0 = s.idx[0][0];
+        let contiguous = s.idx[0][P - 1] == x0 + P - 1;
         for c in 0..P {
             let oz = s.idx[2][c];
             for b in 0..P {
                 let base = oz + s.idx[1][b];
                 let wyz = s.w[2][c] * s.w[1][b];
                 let (mut sx, mut sy, mut sz) = (0.0, 0.0, 0.0);
-                for a in 0..P {
-                    let e = field[base + s.idx[0][a]];
-                    let w = s.w[0][a];
-                    sx += w * e[0];
-                    sy += w * e[1];
-                    sz += w * e[2];
+                // Same products and sums in the same order on both paths (same bits).
+                if contiguous {
+                    let row = &field[base + x0..base + x0 + P];
+                    for a in 0..P {
+                        let (e, w) = (row[a], s.w[0][a]);
+                        sx += w * e[0];
+                        sy += w * e[1];
+                        sz += w * e[2];
+                    }
+                } else {
+                    for a in 0..P {
+                        let e = field[base + s.idx[0][a]];
+                        let w = s.w[0][a];
+                        sx += w * e[0];
+                        sy += w * e[1];
+                        sz += w * e[2];
+                    }
                 }
                 fx += wyz * sx;
                 fy += wyz * sy;
                 fz += wyz * sz;
             }
         }
-        let k = qi * scale;
+        let k = q[i as usize] * scale;
+        let f = &mut forces[i as usize];
         f[0] += k * fx;
         f[1] += k * fy;
         f[2] += k * fz;
@@ -169,6 +246,39 @@ pub(crate) use with_order;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A stable sort by (z row, y row): every index once, keys non-decreasing, ties in index
+    /// order; y wraps and z is clamped into the mesh.
+    #[test]
+    fn mesh_order_sorts_by_row() {
+        let m = [4usize, 3, 5];
+        let u: Vec<[f64; 3]> = (0..40).map(|i| [((i * 7) % 13) as f64 * 0.3, ((i * 5) % 11) as f64 * 0.4 - 1.0, ((i * 3) % 17) as f64 * 0.33]).collect();
+        let (mut counts, mut keys, mut order) = (Vec::new(), Vec::new(), Vec::new());
+        mesh_order(&u, m, &mut counts, &mut keys, &mut order);
+        let key = |ui: &[f64; 3]| ((ui[2].floor() as i64).clamp(0, 4) * 3 + (ui[1].floor() as i64).rem_euclid(3)) as u32;
+        let mut seen = order.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..40).collect::<Vec<u32>>());
+        for w in order.windows(2) {
+            let (a, b) = (key(&u[w[0] as usize]), key(&u[w[1] as usize]));
+            assert!(a < b || (a == b && w[0] < w[1]), "{w:?}: keys {a} {b}");
+        }
+    }
+
+    /// The closed-form cubic weights equal the recursion's to rounding, with the same j0.
+    #[test]
+    fn cubic_closed_form_matches_recursion() {
+        let mut w = [0.0; MAX_ORDER];
+        for i in 0..2000 {
+            let u = -7.3 + 0.01137 * i as f64;
+            let j0 = bspline_weights_n::<4>(u, &mut w);
+            let (c, k0) = cubic_weights(u);
+            assert_eq!(j0, k0, "u = {u}");
+            for a in 0..4 {
+                assert!((c[a] - w[a]).abs() <= 4e-16, "u = {u}, a = {a}: {} vs {}", c[a], w[a]);
+            }
+        }
+    }
 
     #[test]
     fn partition_of_unity_and_known_values() {

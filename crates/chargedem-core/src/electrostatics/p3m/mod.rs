@@ -112,12 +112,17 @@ pub fn slab_covered_height(lz: f64, lx: f64, ly: f64, gap_factor: f64) -> f64 {
     (lz / gap_factor).min(lz - lx.max(ly)).max(0.0)
 }
 
-/// Smallest n' ≥ n of the form 2^a 3^b 5^c 7^d (cheap FFT lengths), even if `even`.
+/// Smallest n' ≥ n of the form 2^a 3^b (cheap FFT lengths), even if `even`.
+///
+/// Factors 5 and 7 are left out on measurement: RustFFT runs lengths 10, 14, 15, 20 and 25
+/// at 3–5× the time per point·log₂ of 8, 12, 16, 18, 24 and 27, and the x axis of a
+/// real-to-complex mesh of 20 runs at length 10 (`examples/fft_sizes`). A 24×24×54 mesh
+/// transforms in the time of a 20×20×42 one and lets the tuner take a shorter cutoff.
 pub fn fft_friendly(n: usize, even: bool) -> usize {
     let mut m = n.max(1);
     loop {
         let mut r = m;
-        for f in [2, 3, 5, 7] {
+        for f in [2, 3] {
             while r % f == 0 {
                 r /= f;
             }
@@ -153,9 +158,10 @@ struct MeshSetup {
     h_cover: f64,
     infl: Influence,
     fft: Fft3d,
-    /// Half spectra ([`fft3d`]) of ρ and of E_x, E_y, E_z.
+    /// Half spectra ([`fft3d`]) of ρ and of one field component at a time (one buffer for
+    /// E_x, E_y, E_z in turn: less memory to bring back into cache at each evaluation).
     rho: Vec<Complex64>,
-    spec_e: [Vec<Complex64>; 3],
+    spec_e: Vec<Complex64>,
     planes: Vec<bool>,
     /// Index tables of [`assignment::wrap_table`] for x, y, z.
     wrap: [Vec<usize>; 3],
@@ -179,6 +185,10 @@ pub struct P3m {
     cellc: Vec<[f64; 3]>,
     umesh: Vec<[f64; 3]>,
     stencil: Vec<Stencil>,
+    /// Mesh-row visiting order of the charges and its counting-sort scratch.
+    order: Vec<u32>,
+    order_counts: Vec<u32>,
+    order_keys: Vec<u32>,
     parts: EnergyParts,
     timings: Timings,
 }
@@ -262,6 +272,9 @@ impl P3m {
             cellc: Vec::new(),
             umesh: Vec::new(),
             stencil: Vec::new(),
+            order: Vec::new(),
+            order_counts: Vec::new(),
+            order_keys: Vec::new(),
             parts: EnergyParts::default(),
             timings: Timings::default(),
         };
@@ -293,7 +306,7 @@ impl P3m {
             infl,
             fft,
             rho: vec![zero; half],
-            spec_e: [vec![zero; half], vec![zero; half], vec![zero; half]],
+            spec_e: vec![zero; half],
             planes: vec![false; mesh[2]],
             wrap: [wrap_table(mesh[0], 1), wrap_table(mesh[1], mesh[0]), wrap_table(mesh[2], mesh[0] * mesh[1])],
             rho_r: vec![0.0; total],
@@ -507,28 +520,23 @@ impl P3m {
             *u = [f[0] * m[0] as f64, f[1] * m[1] as f64, f[2] * m[2] as f64];
         }
         let plane_len = m[0] * m[1];
-        with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &st.wrap, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len));
+        assignment::mesh_order(&self.umesh, m, &mut self.order_counts, &mut self.order_keys, &mut self.order);
+        with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &self.order, &st.wrap, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len));
 
         let t2 = std::time::Instant::now();
         // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w), ik-differentiated
         // fields Ê_d = −i G_F D_d ρ̂ on the half spectrum, three c2r inverse FFTs.
         st.fft.forward(&mut st.rho_r, &mut st.rho, &st.planes);
-        let mut ek = 0.0;
-        let [sx, sy, sz] = &mut st.spec_e;
         let len = st.rho.len();
-        let (rho, gw, coef) = (&st.rho[..], &st.infl.g_energy_w[..len], &st.infl.coef[..len]);
-        let (sx, sy, sz) = (&mut sx[..len], &mut sy[..len], &mut sz[..len]);
-        for k in 0..len {
-            let r = rho[k];
-            ek += gw[k] * r.norm_sqr();
-            let c = coef[k];
-            sx[k] = Complex64::new(c[0] * r.im, -c[0] * r.re);
-            sy[k] = Complex64::new(c[1] * r.im, -c[1] * r.re);
-            sz[k] = Complex64::new(c[2] * r.im, -c[2] * r.re);
-        }
+        let (rho, gw) = (&st.rho[..], &st.infl.g_energy_w[..len]);
+        let ek: f64 = rho.iter().zip(gw).map(|(r, &g)| g * r.norm_sqr()).sum();
         let e_kspace = ek / (2.0 * v);
         let mx = m[0];
-        for (d, spec) in st.spec_e.iter_mut().enumerate() {
+        for d in 0..3 {
+            let spec = &mut st.spec_e[..len];
+            for ((s, r), c) in spec.iter_mut().zip(&st.rho[..len]).zip(&st.infl.coef[..len]) {
+                *s = Complex64::new(c[d] * r.im, -c[d] * r.re);
+            }
             let field = &mut st.field;
             st.fft.inverse_rows(spec, &st.planes, |r, row| {
                 for (f, &e) in field[r * mx..(r + 1) * mx].iter_mut().zip(row) {
@@ -538,7 +546,7 @@ impl P3m {
         }
         let t3 = std::time::Instant::now();
         let inv_v = 1.0 / v;
-        with_order!(p, P => assignment::interpolate::<P>(&self.stencil, q, inv_v, &st.field, forces));
+        with_order!(p, P => assignment::interpolate::<P>(&self.stencil, &self.order, q, inv_v, &st.field, forces));
 
         // Self, background and slab terms.
         let q2: f64 = q.iter().map(|x| x * x).sum();
