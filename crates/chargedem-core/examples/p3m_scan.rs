@@ -112,11 +112,26 @@ fn main() {
         let mut p = P3m::new(rep.params, rep.geometry).expect("p3m");
         let mut f = vec![[0.0; 3]; pos.len()];
         p.compute(&pos, &q, &mut f);
+        // P3M_FLUSH_KB=K: stream through K KiB of other memory before each evaluation, as
+        // the mechanics steps between evaluations of a run do (cold caches).
+        let flush_kb: usize = std::env::var("P3M_FLUSH_KB").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
+        let mut junk = vec![0.0f64; flush_kb * 128];
+        let mut flush_time = 0.0;
         let (t, c) = (std::time::Instant::now(), cpu_seconds());
         for _ in 0..3000 {
+            if flush_kb > 0 {
+                let t0 = std::time::Instant::now();
+                for x in junk.iter_mut() {
+                    *x += 1.0;
+                }
+                std::hint::black_box(&junk);
+                flush_time += t0.elapsed().as_secs_f64();
+            }
             p.compute(&pos, &q, &mut f);
         }
-        println!("profile: {:.3} ms per evaluation (wall), {:.3} ms (CPU)", t.elapsed().as_secs_f64() / 3.0, (cpu_seconds() - c) / 3.0);
+        let wall = t.elapsed().as_secs_f64() - flush_time;
+        let c = c + flush_time;
+        println!("profile: {:.3} ms per evaluation (wall), {:.3} ms (CPU, less the flushes' wall time)", wall / 3.0, (cpu_seconds() - c) / 3.0);
         return;
     }
     let ew = Ewald2d::with_tolerance(lx, ly, 1e-12).expect("ewald");

@@ -82,7 +82,7 @@ use super::ewald2d::Ewald2d;
 use super::ewald3d::Ewald3d;
 use super::line::{Mmm1d, Mmm1dParams};
 use super::p3m::assignment::cubic_weights;
-use super::p3m::{fft_friendly, Geometry, P3m, P3mParams};
+use super::p3m::{Geometry, P3m, P3mParams};
 use super::tune::{tune, Accuracy, TuneReport};
 use crate::domain::Domain;
 use crate::error::{Error, Result};
@@ -334,11 +334,18 @@ impl CoulombTerm {
                     Geometry::Slab { lz: Some(l), .. } => (l, z_span(&pos)),
                     _ => return Err(Error::Setup("tuner returned a slab without L_z".into())),
                 };
-                // Cover every configuration between the wall planes with the tuned gap.
+                // Cover every configuration between the wall planes with the tuned gap, and
+                // tune again in that box: the mesh search then sees the real L_z (scaling
+                // M_z alone and rounding it up to a cheap FFT length cost up to 20 % more mesh).
                 let h_walls = domain.wall_z[1] - domain.wall_z[0];
                 let lz = tuned_lz + (h_walls - h_data).max(0.0);
-                let mut params = rep.params;
-                params.mesh[2] = fft_friendly((params.mesh[2] as f64 * lz / tuned_lz).ceil() as usize, true);
+                let rep = if lz > tuned_lz {
+                    let boxed = Geometry::Slab { lx: domain.lx, ly: domain.ly, gap_factor: super::p3m::DEFAULT_GAP_FACTOR, lz: Some(lz) };
+                    tune(accuracy, &pos, &q, &boxed).map_err(Error::Setup)?
+                } else {
+                    rep
+                };
+                let params = rep.params;
                 let solver = build_p3m(params, lz, domain)?;
                 (Solver::P3m(Box::new(solver)), params, lz, Some(rep))
             }
