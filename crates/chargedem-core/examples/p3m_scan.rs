@@ -7,7 +7,9 @@
 //! error, and the median of 40 evaluations split into real space / assignment / FFT /
 //! interpolation [ms]. Used to calibrate the tuner's cost model (`tune.rs`).
 //!
-//! `-- [ACCURACY] profile`: 3000 evaluations of the tuned setting (a profiler target).
+//! `-- [ACCURACY] profile`: 3000 evaluations of the tuned setting (a profiler target); with
+//! `P3M_FLUSH_KB=K` in the environment, K KiB of other memory are streamed through before each
+//! evaluation (cold caches, as after the mechanics steps of a run).
 //! `-- [ACCURACY] ab ORDER,RC_MM,MX,MY,MZ`: the tuned setting against the given one
 //! (α scaled as 1/r_c from the tuned α), in alternating blocks of 200 evaluations, so that
 //! both see the same machine; prints the medians over blocks and their ratio.
