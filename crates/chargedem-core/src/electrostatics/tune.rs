@@ -83,7 +83,8 @@ pub const SAFETY: f64 = 0.6;
 /// (`examples/p3m_scan -- 1e-4 scan`): real space 12–14 ns per pair within r_c on the pair
 /// list, charge assignment plus interpolation 0.55–0.68 ns per charge and stencil point
 /// (×4: weights, assignment, three field components), and 0.39–0.44 ns per point·log₂ for
-/// a forward and three inverse real-to-complex transforms of 2^a 3^b meshes.
+/// a forward and three inverse real-to-complex transforms of 2^a 3^b meshes. They were
+/// measured in one window of a host whose speed drifts; the choice depends on their ratios.
 const C_CANDIDATE: f64 = 2.5e-9;
 const C_PAIR: f64 = 12.5e-9;
 const C_WEIGHT: f64 = 0.6e-9;
