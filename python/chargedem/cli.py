@@ -21,6 +21,23 @@ def _fail(message: str) -> None:
     raise typer.Exit(code=2)
 
 
+def describe_fit(label: str, f: dict) -> str:
+    """One line for a fit of ``chargedem analyze``: a line (slope, intercept) or a quadratic (R² only),
+    or the reason it was not computed. A line through 2 points (a parabola through 3) has R² = 1 and
+    no uncertainty; the line says so rather than print a perfect R²."""
+    def g(x, spec: str) -> str:
+        return "nan" if x is None else format(x, spec)
+
+    n = f.get("n_points")
+    exact = f" (through {n} points: exact, no uncertainty)" if n is not None and n <= (3 if "a" in f else 2) else (f", {n} points" if n else "")
+    if "slope" in f:
+        return (f"{label}: slope {g(f['slope'], '.4g')} +- {g(f.get('slope_err'), '.2g')}, intercept {g(f['intercept'], '.4g')} "
+                f"+- {g(f.get('intercept_err'), '.2g')}, R2 = {g(f.get('r_squared'), '.3f')}{exact}")
+    if "a" in f:
+        return f"{label}: R2 = {g(f.get('r_squared'), '.3f')}{exact}"
+    return f"{label}: {f.get('reason', 'not computed')}"
+
+
 @app.command()
 def validate(json_output: bool = typer.Option(False, "--json", help="print a JSON list instead of a table")) -> None:
     """Run the physical validation cases; exit status 1 if any fails."""
@@ -324,13 +341,7 @@ def analyze(
     n_fin = sum(1 for s in a.status if s["state"] == "finished")
     console.print(f"{len(a.points)} points from {n_fin} finished runs of {len(a.status)}", highlight=False)
     for key, label in (("s_max_vs_phi", "max dS_inf vs phi"), ("v_opt_vs_phi", "optimal v_s vs phi"), ("T_vs_v", "T vs v_s (quadratic)"), ("D_vs_v", "D_z vs v_s")):
-        f = a.fits.get(key) or {}
-        if "slope" in f:
-            console.print(f"{label}: slope {f['slope']:.4g} +- {f['slope_err']:.2g}, intercept {f['intercept']:.4g} +- {f['intercept_err']:.2g}, R2 = {f['r_squared']:.3f}", highlight=False)
-        elif "a" in f:
-            console.print(f"{label}: R2 = {f['r_squared']:.3f}", highlight=False)
-        else:
-            console.print(f"{label}: {f.get('reason', 'not computed')}", highlight=False)
+        console.print(describe_fit(label, a.fits.get(key) or {}), highlight=False)
     console.print(f"table: {study_dir / 'analysis' / 'table.csv'}; figures: {study_dir / 'analysis' / 'figures'}/ ({len(a.figures)} drawn)", highlight=False)
 
 
