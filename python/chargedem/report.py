@@ -128,10 +128,19 @@ def _claims_walled(a, dimension: int) -> list[Claim]:
         k = max(range(len(vals)), key=lambda i: vals[i])
         interior = 0 < k < len(vals) - 1
         margin = min(vals[k] - vals[0] - 2 * math.hypot(errs[k], errs[0]), vals[k] - vals[-1] - 2 * math.hypot(errs[k], errs[-1])) if interior else -1
-        verdict = "supported" if interior and margin > 0 else ("inconclusive" if interior else "not supported")
+        # The claim is about the segregation: an interior maximum of a ΔS_∞ that is nowhere
+        # positive beyond noise (the weak grains at the walls, or none) does not support it.
+        positive = vals[k] > 2 * errs[k]
+        if interior and margin > 0 and positive:
+            verdict = "supported"
+        elif not interior or vals[k] < -2 * errs[k]:
+            verdict = "not supported"
+        else:
+            verdict = "inconclusive"
         out.append(Claim("S_∞ depends non-monotonically on v_s: maximal at a moderate shear velocity", f"Figs. 3b, 5a (φ = {phi_ref:g})", verdict,
                          f"maximum ΔS_∞ = {vals[k]:+.4f} at v_s = {ps[k].key['v_s']:g} " + ("(interior" if interior else "(at the edge")
-                         + f" of v_s = {ps[0].key['v_s']:g}…{ps[-1].key['v_s']:g}); ends {vals[0]:+.4f}, {vals[-1]:+.4f}"))
+                         + f" of v_s = {ps[0].key['v_s']:g}…{ps[-1].key['v_s']:g}); ends {vals[0]:+.4f}, {vals[-1]:+.4f}"
+                         + ("" if positive else f"; the maximum is not a positive ΔS_∞ beyond 2 s.e. ({2 * errs[k]:.4f})")))
     else:
         out.append(Claim("S_∞ depends non-monotonically on v_s", "Figs. 3b, 5a", "inconclusive", f"{len(ps)} v_s at the reference φ (need 3)"))
 

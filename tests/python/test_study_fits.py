@@ -111,14 +111,14 @@ def test_chain_ground_state():
     assert c.verdict == "supported" and "25381/630" in c.evidence and "4 degenerate" in c.evidence
 
 
-def _geometry_runs(dimension, boundary, lines, phis, rng, noise=1e-5, v=None, amplitude=1.0):
+def _geometry_runs(dimension, boundary, lines, phis, rng, noise=1e-5, v=None, amplitude=1.0, offset=0.0):
     """Synthetic runs of one geometry whose optimum lines are ``lines`` = ((α_s, β_s), (α_v, β_v))."""
     (a_s, b_s), (a_v, b_v) = lines
     out = []
     for phi in phis:
         for x in (np.geomspace(1, 120, 25) if v is None else v):
             for seed in (0, 1):
-                s = amplitude * (a_s * phi + b_s) * collapsed_segregation_model(x / (a_v * phi + b_v), SHAPE)
+                s = amplitude * (a_s * phi + b_s) * collapsed_segregation_model(x / (a_v * phi + b_v), SHAPE) + offset
                 vals = {q: 0.0 for q in QUANTITIES}
                 vals.update(dS_inf=s + noise * rng.standard_normal(), T_z=1.0, D_z=1.0, E_rel=1.0, dE_abs=0.0)
                 key = {"dimension": dimension, "boundary": boundary, "phi": phi, "v_s": float(x), "charge_scale": 1.0, "charge_ratio": 2.0}
@@ -189,3 +189,17 @@ def test_growth_claim_needs_a_positive_s_inf():
     a = Analysis(study_dir=None, options=AnalysisOptions(), points=points, fits=fit_study(points, AnalysisOptions()), status=[], figures={}, average_from=5.0)
     growth = next(c for c in claims_3d(a) if c.text.startswith("S grows with time"))
     assert growth.verdict == "not supported", growth.evidence
+
+
+@pytest.mark.parametrize("offset, expected", [(0.0, "supported"), (-0.5, "not supported")])
+def test_non_monotonic_claim_needs_a_positive_maximum(offset, expected):
+    """An interior maximum of a ΔS_∞ that is negative everywhere (as the quick 2D strip gave) is no
+    support for "maximal at a moderate shear velocity"; the same curve above zero is."""
+    from chargedem.analyze import Analysis
+    from chargedem.report import claims_3d
+
+    rng = np.random.default_rng(5)
+    points = aggregate(_geometry_runs(3, "walls", ((-0.4, 0.28), (-170.0, 107.0)), (0.55,), rng, v=(2.0, 10.0, 45.0), noise=1e-4, offset=offset))
+    a = Analysis(study_dir=None, options=AnalysisOptions(), points=points, fits=fit_study(points, AnalysisOptions()), status=[], figures={}, average_from=5.0)
+    claim = next(c for c in claims_3d(a) if c.text.startswith("S_∞ depends non-monotonically"))
+    assert claim.verdict == expected, claim.evidence
