@@ -83,7 +83,7 @@ use super::ewald3d::Ewald3d;
 use super::line::{Mmm1d, Mmm1dParams};
 use super::p3m::assignment::cubic_weights;
 use super::p3m::{Geometry, P3m, P3mParams};
-use super::tune::{tune, Accuracy, TuneReport};
+use super::tune::{tune, tune_slab_spanning, Accuracy, TuneReport};
 use crate::domain::Domain;
 use crate::error::{Error, Result};
 use crate::state::ParticleState;
@@ -329,21 +329,13 @@ impl CoulombTerm {
             }
             Method::Ewald3d => (Solver::Ewald3d(EWALD_TOLERANCE, None), NO_P3M, EWALD_TOLERANCE, None),
             Method::P3m => {
-                let rep = tune(accuracy, &pos, &q, &Geometry::slab(domain.lx, domain.ly)).map_err(Error::Setup)?;
-                let (tuned_lz, h_data) = match rep.geometry {
-                    Geometry::Slab { lz: Some(l), .. } => (l, z_span(&pos)),
-                    _ => return Err(Error::Setup("tuner returned a slab without L_z".into())),
-                };
-                // Cover every configuration between the wall planes with the tuned gap, and
-                // tune again in that box: the mesh search then sees the real L_z (scaling
-                // M_z alone and rounding it up to a cheap FFT length cost up to 20 % more mesh).
+                // The box covers every configuration between the wall planes with the tuned
+                // gap, and the mesh is searched in that box.
                 let h_walls = domain.wall_z[1] - domain.wall_z[0];
-                let lz = tuned_lz + (h_walls - h_data).max(0.0);
-                let rep = if lz > tuned_lz {
-                    let boxed = Geometry::Slab { lx: domain.lx, ly: domain.ly, gap_factor: super::p3m::DEFAULT_GAP_FACTOR, lz: Some(lz) };
-                    tune(accuracy, &pos, &q, &boxed).map_err(Error::Setup)?
-                } else {
-                    rep
+                let rep = tune_slab_spanning(accuracy, &pos, &q, domain.lx, domain.ly, h_walls).map_err(Error::Setup)?;
+                let lz = match rep.geometry {
+                    Geometry::Slab { lz: Some(l), .. } => l,
+                    _ => return Err(Error::Setup("tuner returned a slab without L_z".into())),
                 };
                 let params = rep.params;
                 let solver = build_p3m(params, lz, domain)?;

@@ -169,16 +169,17 @@ pub fn gap_error(f_near: f64, gap: f64, l_max: f64) -> f64 {
     f_near * (-2.0 * std::f64::consts::PI * gap / l_max).exp()
 }
 
-/// Sets the slab box height for an absolute target: L_z = max(g H_w, H_w + gap), with the
-/// gap making [`gap_error`] ≤ [`GAP_SHARE`] × target (unless L_z was given).
-fn fit_box_height(pr: &mut Problem, f_near: f64, target: f64) {
+/// Sets the slab box height for an absolute target: L_z = max(g H_w, H_w + gap) + extra,
+/// with the gap making [`gap_error`] ≤ [`GAP_SHARE`] × target (unless L_z was given) and
+/// `extra` [m] the room for the slab to grow beyond its current height H_w.
+fn fit_box_height(pr: &mut Problem, f_near: f64, target: f64, extra: f64) {
     if let Geometry::Slab { lx, ly, gap_factor, .. } = pr.geometry {
         if pr.lz_fixed {
             return;
         }
         let lmax = lx.max(ly);
         let gap = (lmax / (2.0 * std::f64::consts::PI)) * (f_near / (GAP_SHARE * target)).ln().max(0.0);
-        let lz = slab_box_height(pr.h_w, lx, ly, gap_factor).max(pr.h_w + gap);
+        let lz = slab_box_height(pr.h_w, lx, ly, gap_factor).max(pr.h_w + gap) + extra;
         pr.l[2] = lz;
         pr.geometry = Geometry::Slab { lx, ly, gap_factor, lz: Some(lz) };
     }
@@ -246,7 +247,23 @@ fn search(pr: &Problem, target: f64) -> Option<(P3mParams, f64, f64, f64, usize)
 /// If there are no charges, the lengths differ, the geometry is invalid, or no mesh up to
 /// 1024 points per axis reaches the target.
 pub fn tune(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<TuneReport, String> {
+    tune_with_room(target, pos, q, geometry, 0.0)
+}
+
+/// As [`tune`] for a slab (periods `lx`, `ly` [m], L_z from the data) whose charges may later
+/// span up to `span` [m] in z (the distance between the walls): the box gets the gap that the
+/// target needs plus span − H_w, and the mesh is searched in that box.
+///
+/// # Errors
+/// As [`tune`].
+pub fn tune_slab_spanning(target: Accuracy, pos: &[[f64; 3]], q: &[f64], lx: f64, ly: f64, span: f64) -> Result<TuneReport, String> {
+    tune_with_room(target, pos, q, &Geometry::slab(lx, ly), span)
+}
+
+/// [`tune`], with a slab box that leaves room for the charges to span `span` [m] in z (0: none).
+fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry, span: f64) -> Result<TuneReport, String> {
     let mut pr = problem(pos, q, geometry)?;
+    let extra = (span - pr.h_w).max(0.0);
     let n = pr.n as f64;
     // Force scale: near field k_e q²/d² plus, for a slab, the mean field of the net charge.
     let d = (pr.v_occ / n).cbrt();
@@ -269,7 +286,7 @@ pub fn tune(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) 
     if !(target_newton.is_finite() && target_newton > 0.0) {
         return Err(format!("tune: target must be finite and positive, got {target:?} ({target_newton} N)"));
     }
-    fit_box_height(&mut pr, f_near, target_newton);
+    fit_box_height(&mut pr, f_near, target_newton, extra);
     let dfg = current_gap_error(&pr, f_near);
     let (params, dfr, dfk, c, count) =
         search(&pr, target_newton).ok_or_else(|| format!("tune: no mesh up to 1024 reaches {target_newton:e} N"))?;

@@ -194,25 +194,13 @@ pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], sca
             for b in 0..P {
                 let base = oz + s.idx[1][b];
                 let wyz = s.w[2][c] * s.w[1][b];
-                let (mut sx, mut sy, mut sz) = (0.0, 0.0, 0.0);
                 // Same products and sums in the same order on both paths (same bits).
-                if contiguous {
+                let [sx, sy, sz] = if contiguous {
                     let row = &field[base + x0..base + x0 + P];
-                    for a in 0..P {
-                        let (e, w) = (row[a], s.w[0][a]);
-                        sx += w * e[0];
-                        sy += w * e[1];
-                        sz += w * e[2];
-                    }
+                    row_sum::<P>(&s.w[0], |a| row[a])
                 } else {
-                    for a in 0..P {
-                        let e = field[base + s.idx[0][a]];
-                        let w = s.w[0][a];
-                        sx += w * e[0];
-                        sy += w * e[1];
-                        sz += w * e[2];
-                    }
-                }
+                    row_sum::<P>(&s.w[0], |a| field[base + s.idx[0][a]])
+                };
                 fx += wyz * sx;
                 fy += wyz * sy;
                 fz += wyz * sz;
@@ -224,6 +212,19 @@ pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], sca
         f[1] += k * fy;
         f[2] += k * fz;
     }
+}
+
+/// Σ_a w_a E(a) over the P points of one x run, E(a) the field at its a-th point.
+#[inline(always)]
+fn row_sum<const P: usize>(w: &[f64; MAX_ORDER], e: impl Fn(usize) -> [f64; 3]) -> [f64; 3] {
+    let mut s = [0.0; 3];
+    for a in 0..P {
+        let (e, w) = (e(a), w[a]);
+        s[0] += w * e[0];
+        s[1] += w * e[1];
+        s[2] += w * e[2];
+    }
+    s
 }
 
 /// Runs `$body` with the const order `$P` bound to the runtime order `$p` (1…7).

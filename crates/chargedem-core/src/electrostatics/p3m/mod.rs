@@ -534,7 +534,7 @@ impl P3m {
         let mx = m[0];
         for d in 0..3 {
             let spec = &mut st.spec_e[..len];
-            for ((s, r), c) in spec.iter_mut().zip(&st.rho[..len]).zip(&st.infl.coef[..len]) {
+            for ((s, r), c) in spec.iter_mut().zip(rho).zip(&st.infl.coef[..len]) {
                 *s = Complex64::new(c[d] * r.im, -c[d] * r.re);
             }
             let field = &mut st.field;
