@@ -1,4 +1,8 @@
-"""The paper's whole study in one call: ``chargedem reproduce [--scale quick|paper] [--out DIR]``.
+"""The paper's whole study in one call: ``chargedem reproduce [--scale quick|standard|paper] [--out DIR]``.
+
+Scales: ``quick`` checks the whole pipeline in about an hour on 2 cores (its verdicts are mostly
+inconclusive); ``standard`` is the trimmed study of ``docs/study.md`` (about 5 h on 2 cores);
+``paper`` is the full study, for a cluster.
 
 For the scale S, the bundled studies ``S-3d`` (reference case, φ × v_s grid, charge magnitudes),
 ``S-2d`` and ``S-lees-edwards`` are each swept into ``OUT/<study name>/`` and analysed; then
@@ -15,7 +19,7 @@ from typing import Callable, Optional
 from chargedem.report import Part, write_report
 from chargedem.study import StudyError, bundled_studies, load_study
 
-SCALES = ("quick", "paper")
+SCALES = ("quick", "standard", "paper")
 PARTS = (("3d", "3D: reference case, φ × v_s grid, charge magnitudes"), ("2d", "2D variant (Fig. 5d)"), ("lees-edwards", "Lees–Edwards control"))
 
 

@@ -21,7 +21,7 @@ def test_sweep_dry_run_lists_runs(tmp_path):
 def test_sweep_dry_run_of_the_lees_edwards_control():
     r = runner.invoke(app, ["sweep", "quick-lees-edwards", "--dry-run"])
     assert r.exit_code == 0, r.output
-    assert "6 runs" in r.output and "lees-edwards" in r.output
+    assert "4 runs" in r.output and "lees-edwards" in r.output
 
 
 def test_sweep_refuses_an_unsupported_study(tmp_path):
@@ -44,7 +44,7 @@ def test_analyze_needs_a_study_directory(tmp_path):
 
 def test_reproduce_scale_is_checked(tmp_path):
     r = runner.invoke(app, ["reproduce", "--scale", "huge", "--out", str(tmp_path / "r"), "--quiet"])
-    assert r.exit_code == 2 and "quick, paper" in r.output
+    assert r.exit_code == 2 and "quick, standard, paper" in r.output
 
 
 def test_describe_fit_says_when_a_fit_is_exact():

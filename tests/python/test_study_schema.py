@@ -107,20 +107,25 @@ def test_base_config_file(tmp_path):
 
 def test_bundled_studies():
     names = set(bundled_studies())
-    assert {"quick-3d", "paper-3d", "quick-2d", "paper-2d", "quick-lees-edwards", "paper-lees-edwards"} <= names
-    quick = load_study("quick-3d")
-    assert len(quick.points()) == 50
-    assert quick.spec.study.notes  # the trims are stated
+    for scale in ("quick", "standard", "paper"):
+        assert {f"{scale}-3d", f"{scale}-2d", f"{scale}-lees-edwards"} <= names
+    for name, n, production in (("quick-3d", 30, 60.0), ("standard-3d", 50, 120.0)):
+        s = load_study(name)
+        assert len(s.points()) == n
+        assert {p.config.protocol.production_time for p in s.points()} == {production}
+        assert s.spec.study.notes  # the trims are stated
+    # The quick scale is a subset of the standard one's points in everything but the times.
+    assert {(p.axes["phi"], p.axes["v_s"]) for p in load_study("quick-3d").points()} <= {(p.axes["phi"], p.axes["v_s"]) for p in load_study("standard-3d").points()}
     paper = load_study("paper-3d")
     pts = paper.points()
     phase = [p for p in pts if "phase" in p.grids]
     assert len(phase) == 6 * 8 * 20
     assert {p.config.protocol.production_time for p in pts} == {500.0}
     assert paper.spec.analysis.average_from == 300.0
-    for name in ("quick-2d", "paper-2d"):
+    for name in ("quick-2d", "standard-2d", "paper-2d"):
         pts = load_study(name).points()
         assert pts and all(p.config.dimension == 2 and p.config.domain.wall_ny == 1 for p in pts)
-    for name, n in (("quick-lees-edwards", 6), ("paper-lees-edwards", 40)):
+    for name, n in (("quick-lees-edwards", 4), ("standard-lees-edwards", 6), ("paper-lees-edwards", 40)):
         pts = load_study(name).points()
         assert len(pts) == n
         assert all(p.config.domain.boundary == "lees-edwards" and p.axes["boundary"] == "lees-edwards" for p in pts)
