@@ -68,6 +68,15 @@ def _pe(v, e, spec=".3g"):
     return f"{_f(v, spec)} ± {_f(e, '.2g')}"
 
 
+
+def _line_quality(f: dict) -> str:
+    """R² and the point count of a line fit in φ; a line through two points is exact, so it gets
+    neither an R² nor an uncertainty, and the text says so."""
+    n = f.get("n_points")
+    if n is not None and n <= 2:
+        return f"through {n} φ: exact, no R² or uncertainty"
+    return f"R² = {_f(f.get('r_squared'))}, {n} φ"
+
 def claims_3d(a, dimension: int = 3) -> list[Claim]:
     """The paper's claims, each with the verdict of the analysis ``a``: all of them for the 3D walled
     study; for the 2D study (``dimension=2``, paper Fig. 5d) those of segregation, its
@@ -167,7 +176,7 @@ def _claims_walled(a, dimension: int) -> list[Claim]:
             else:
                 verdict = "inconclusive"
             out.append(Claim(f"{text} (paper: α = {paper[0]:g}, β = {paper[1]:g})", "Fig. 5b", verdict,
-                             f"ours: α = {_pe(s, e)}, β = {_pe(f['intercept'], f.get('intercept_err'))}, R² = {_f(f.get('r_squared'))}, {f['n_points']} φ"))
+                             f"ours: α = {_pe(s, e)}, β = {_pe(f['intercept'], f.get('intercept_err'))}, {_line_quality(f)}"))
         else:
             out.append(Claim(f"{text} (paper: α = {paper[0]:g}, β = {paper[1]:g})", "Fig. 5b", "inconclusive", f.get("reason", "not computed")))
 
@@ -320,7 +329,7 @@ def _numbers_table(parts: list[Part]) -> str:
         f = fits.get(key) or {}
         if "slope" not in f:
             return f.get("reason", "not computed")
-        return f"{_pe(f['slope'], f.get('slope_err'))} φ + {_pe(f['intercept'], f.get('intercept_err'))}  (R² = {_f(f.get('r_squared'))}, {f['n_points']} φ)"
+        return f"{_pe(f['slope'], f.get('slope_err'))} φ + {_pe(f['intercept'], f.get('intercept_err'))}  ({_line_quality(f)})"
 
     a, b = PAPER_NUMBERS["3d_s_max"]
     rows.append(["3D max S_∞ against φ", f"{a:g} φ + {b:g}", line("s_max_vs_phi")])

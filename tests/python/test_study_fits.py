@@ -203,3 +203,20 @@ def test_non_monotonic_claim_needs_a_positive_maximum(offset, expected):
     a = Analysis(study_dir=None, options=AnalysisOptions(), points=points, fits=fit_study(points, AnalysisOptions()), status=[], figures={}, average_from=5.0)
     claim = next(c for c in claims_3d(a) if c.text.startswith("S_∞ depends non-monotonically"))
     assert claim.verdict == expected, claim.evidence
+
+
+def test_phi_line_through_two_points_is_reported_as_exact():
+    """With two φ the lines of Fig. 5b pass through both points: the report must not print the
+    R² = 1 of that fit as if it were a good fit, and the verdict stays inconclusive."""
+    from chargedem.analyze import Analysis
+    from chargedem.report import claims_3d
+
+    rng = np.random.default_rng(7)
+    for phis, exact in (((0.52, 0.58), True), ((0.52, 0.55, 0.58), False)):
+        points = aggregate(_geometry_runs(3, "walls", ((-0.4, 0.28), (-170.0, 107.0)), phis, rng, v=(2.0, 10.0, 45.0), noise=1e-4))
+        a = Analysis(study_dir=None, options=AnalysisOptions(), points=points, fits=fit_study(points, AnalysisOptions()), status=[], figures={}, average_from=5.0)
+        claim = next(c for c in claims_3d(a) if c.text.startswith("The maximum S_∞ decreases linearly"))
+        assert ("exact, no R²" in claim.evidence) is exact, claim.evidence
+        assert ("R² = " in claim.evidence) is not exact, claim.evidence
+        if exact:
+            assert claim.verdict == "inconclusive"

@@ -69,6 +69,10 @@ pub struct Stale {
     pub near: bool,
 }
 
+/// Particles per task of the threaded pass: a fixed size, so that the work split (and with it
+/// nothing else: every particle's arithmetic is its own) does not depend on the thread count.
+pub const CHUNK: usize = 2048;
+
 /// `KICKS` half kicks (1 or 2) and one drift in a single pass over the particles, with the
 /// displacement checks of the neighbor lists folded in. Each particle gets exactly the
 /// operations of [`kick`] (`KICKS` times) followed by [`drift`], in the same order, so the
@@ -76,6 +80,8 @@ pub struct Stale {
 /// half kick of one step and the opening one of the next (the forces do not change between).
 /// `list_ref`/`near_ref` are the reference positions and `list_limit2`/`near_limit2` the
 /// squared displacement limits [m²]; a reference array of the wrong length counts as stale.
+/// With a `pool`, runs of [`CHUNK`] particles go to its threads (the same bits: nothing is
+/// summed across particles, and the stale flags are ORed).
 #[allow(clippy::too_many_arguments)]
 pub fn kick_drift_check<const KICKS: usize>(
     state: &mut ParticleState,
@@ -86,20 +92,89 @@ pub fn kick_drift_check<const KICKS: usize>(
     list_limit2: f64,
     near_ref: &[[f64; 3]],
     near_limit2: f64,
+    pool: Option<&rayon::ThreadPool>,
 ) -> Stale {
+    use rayon::prelude::*;
     let n = state.len();
     let mut stale = Stale { list: list_ref.len() != n, near: near_ref.len() != n };
-    let check_list = !stale.list;
-    let check_near = !stale.near;
+    let limits = Limits { list: (!stale.list).then_some((list_ref, list_limit2)), near: (!stale.near).then_some((near_ref, near_limit2)) };
     let wv = domain.wall_velocity;
     let s = &mut *state;
     let (kind, inv_mass, inv_inertia) = (&s.kind[..n], &s.inv_mass[..n], &s.inv_inertia[..n]);
     let (force, torque) = (&s.force[..n], &s.torque[..n]);
     let (velocity, omega, position) = (&mut s.velocity[..n], &mut s.omega[..n], &mut s.position[..n]);
+    let consts = KickDrift { half_dt, dt, wv };
+    let (far_list, far_near) = match pool {
+        Some(pool) if n > CHUNK => pool.install(|| {
+            velocity
+                .par_chunks_mut(CHUNK)
+                .zip(omega.par_chunks_mut(CHUNK))
+                .zip(position.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map(|(c, ((v, w), x))| {
+                    let lo = c * CHUNK;
+                    let hi = lo + v.len();
+                    let inputs = Inputs { kind: &kind[lo..hi], inv_mass: &inv_mass[lo..hi], inv_inertia: &inv_inertia[lo..hi], force: &force[lo..hi], torque: &torque[lo..hi] };
+                    kick_drift_rows::<KICKS>(&consts, &inputs, v, w, x, &limits, lo)
+                })
+                .reduce(|| (false, false), |a, b| (a.0 | b.0, a.1 | b.1))
+        }),
+        _ => {
+            let inputs = Inputs { kind, inv_mass, inv_inertia, force, torque };
+            kick_drift_rows::<KICKS>(&consts, &inputs, velocity, omega, position, &limits, 0)
+        }
+    };
+    for w in 0..2 {
+        domain.wall_z[w] += dt * domain.wall_velocity[w][2];
+    }
+    // Lees–Edwards: the image offset Δ grows by γ̇ L_z dt (wrapped only at a rebuild).
+    domain.advance_shear(dt);
+    stale.list |= far_list;
+    stale.near |= far_near;
+    stale
+}
+
+struct KickDrift {
+    half_dt: f64,
+    dt: f64,
+    wv: [[f64; 3]; 2],
+}
+
+struct Inputs<'a> {
+    kind: &'a [Kind],
+    inv_mass: &'a [f64],
+    inv_inertia: &'a [f64],
+    force: &'a [[f64; 3]],
+    torque: &'a [[f64; 3]],
+}
+
+/// Reference positions (whole arrays) and squared limits [m²] of the lists still to check.
+struct Limits<'a> {
+    list: Option<(&'a [[f64; 3]], f64)>,
+    near: Option<(&'a [[f64; 3]], f64)>,
+}
+
+/// The pass of [`kick_drift_check`] over one run of particles, `lo` the index of its first;
+/// returns whether some particle is past the list and the near-list limits.
+#[inline(always)]
+fn kick_drift_rows<const KICKS: usize>(
+    c: &KickDrift,
+    inp: &Inputs,
+    velocity: &mut [[f64; 3]],
+    omega: &mut [[f64; 3]],
+    position: &mut [[f64; 3]],
+    limits: &Limits,
+    lo: usize,
+) -> (bool, bool) {
+    let m = velocity.len();
+    let (kind, inv_mass, inv_inertia, force, torque) = (&inp.kind[..m], &inp.inv_mass[..m], &inp.inv_inertia[..m], &inp.force[..m], &inp.torque[..m]);
+    let (omega, position) = (&mut omega[..m], &mut position[..m]);
+    let list = limits.list.map(|(r, l)| (&r[lo..lo + m], l));
+    let near = limits.near.map(|(r, l)| (&r[lo..lo + m], l));
     let (mut far_list, mut far_near) = (false, false);
-    for i in 0..n {
-        let a = half_dt * inv_mass[i];
-        let b = half_dt * inv_inertia[i];
+    for i in 0..m {
+        let a = c.half_dt * inv_mass[i];
+        let b = c.half_dt * inv_inertia[i];
         let f = force[i];
         let t = torque[i];
         let mut v = velocity[i];
@@ -115,32 +190,79 @@ pub fn kick_drift_check<const KICKS: usize>(
         omega[i] = w;
         match kind[i] {
             Kind::Free => {}
-            Kind::WallBottom => v = wv[0],
-            Kind::WallTop => v = wv[1],
+            Kind::WallBottom => v = c.wv[0],
+            Kind::WallTop => v = c.wv[1],
         }
         velocity[i] = v;
         let x = &mut position[i];
-        x[0] += dt * v[0];
-        x[1] += dt * v[1];
-        x[2] += dt * v[2];
+        x[0] += c.dt * v[0];
+        x[1] += c.dt * v[1];
+        x[2] += c.dt * v[2];
         let x = *x;
-        if check_list {
-            let r = list_ref[i];
+        if let Some((r, l2)) = list {
+            let r = r[i];
             let d = [x[0] - r[0], x[1] - r[1], x[2] - r[2]];
-            far_list |= d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > list_limit2;
+            far_list |= d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > l2;
         }
-        if check_near {
-            let r = near_ref[i];
+        if let Some((r, l2)) = near {
+            let r = r[i];
             let d = [x[0] - r[0], x[1] - r[1], x[2] - r[2]];
-            far_near |= d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > near_limit2;
+            far_near |= d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > l2;
         }
     }
-    for w in 0..2 {
-        domain.wall_z[w] += dt * domain.wall_velocity[w][2];
+    (far_list, far_near)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 5000 particles (three chunks, walls among them): the fused pass gives the bits of two
+    /// kicks then a drift, with and without threads, and the same stale flags.
+    #[test]
+    fn fused_pass_matches_separate_passes_with_and_without_threads() {
+        let n = 5000;
+        let mut s = ParticleState::default();
+        let mut h: u64 = 12345;
+        let mut rnd = || {
+            h ^= h << 13;
+            h ^= h >> 7;
+            h ^= h << 17;
+            (h >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for i in 0..n {
+            let kind = match i % 97 {
+                0 => Kind::WallBottom,
+                1 => Kind::WallTop,
+                _ => Kind::Free,
+            };
+            s.push(i as u32, kind, [rnd(), rnd(), rnd()], [rnd(), rnd(), rnd()], 0.01, 1e-3 * (1.0 + rnd()), 0.4);
+            s.force[i] = [rnd(), rnd(), rnd()];
+            s.torque[i] = [rnd(), rnd(), rnd()];
+        }
+        let mut d = Domain::slab(1.0, 1.0, [-1.0, 1.0]).unwrap();
+        d.wall_velocity = [[0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]];
+        let (half, dt) = (0.5e-3, 1e-3);
+        let mut serial = (s.clone(), d.clone());
+        kick(&mut serial.0, half);
+        kick(&mut serial.0, half);
+        drift(&mut serial.0, &mut serial.1, dt);
+        let reference = s.position.clone();
+        // Limits that the largest displacement crosses (list) and does not (near).
+        let d2 = |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>();
+        let max2 = serial.0.position.iter().zip(&reference).map(|(x, r)| d2(x, r)).fold(0.0, f64::max);
+        let (l_list, l_near) = (0.25 * max2, 1.21 * max2);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        for p in [None, Some(&pool)] {
+            let (mut st, mut dm) = (s.clone(), d.clone());
+            let stale = kick_drift_check::<2>(&mut st, &mut dm, half, dt, &reference, l_list, &reference, l_near, p);
+            assert_eq!(st.position, serial.0.position);
+            assert_eq!(st.velocity, serial.0.velocity);
+            assert_eq!(st.omega, serial.0.omega);
+            assert_eq!(dm.wall_z, serial.1.wall_z);
+            let moved = |l2: f64| st.position.iter().zip(&reference).any(|(x, r)| d2(x, r) > l2);
+            assert_eq!(stale, Stale { list: moved(l_list), near: moved(l_near) });
+            assert!(stale.list && !stale.near, "the limits must split the particles: {stale:?}");
+        }
     }
-    // Lees–Edwards: the image offset Δ grows by γ̇ L_z dt (wrapped only at a rebuild).
-    domain.advance_shear(dt);
-    stale.list |= far_list;
-    stale.near |= far_near;
-    stale
 }

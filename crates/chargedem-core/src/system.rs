@@ -102,7 +102,8 @@ pub struct System {
     history: ContactHistory,
     coulomb: Option<CoulombTerm>,
     touching: Vec<u32>,
-    pair_buffer: Vec<(Option<PairForce>, f64, [f64; 3])>,
+    pair_buffer: Vec<Option<PairForce>>,
+    touching_runs: Vec<Vec<u32>>,
     pool: Option<rayon::ThreadPool>,
     /// Simulated time [s].
     pub time: f64,
@@ -189,6 +190,7 @@ impl System {
             coulomb: None,
             touching: Vec::new(),
             pair_buffer: Vec::new(),
+            touching_runs: Vec::new(),
             pool,
             time: 0.0,
             step_count: 0,
@@ -263,9 +265,9 @@ impl System {
                 }
             };
             let stale = if s == 0 {
-                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2)
+                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, self.pool.as_ref())
             } else {
-                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2)
+                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, self.pool.as_ref())
             };
             let t1 = Instant::now();
             if self.domain.lees_edwards.is_some() && !stale.list {
@@ -415,7 +417,7 @@ impl System {
         let state = &mut self.state;
         let history = &mut self.history;
         // Pass 1 (branch-free): the few listed pairs that touch. Pass 2: their forces.
-        find_touching(list, state, history, &mut self.touching);
+        find_touching(list, state, history, &mut self.touching, self.pool.as_ref(), &mut self.touching_runs);
         let touching = &self.touching;
         match &self.pool {
             None => {
@@ -434,26 +436,27 @@ impl System {
             Some(pool) => {
                 let buffer = &mut self.pair_buffer;
                 buffer.clear();
-                buffer.resize(touching.len(), (None, 0.0, [0.0; 3]));
+                buffer.resize(touching.len(), None);
                 let shared: &ParticleState = state;
-                let hist: &ContactHistory = history;
+                let hist = SharedHistory { delta_max: history.delta_max.as_mut_ptr(), xi: history.xi.as_mut_ptr(), len: history.delta_max.len().min(history.xi.len()) };
                 pool.install(|| {
                     buffer.par_iter_mut().zip(touching.par_iter()).with_min_len(128).for_each(|(out, &k)| {
                         let k = k as usize;
-                        let (mut dm, mut xi) = (hist.delta_max[k], hist.xi[k]);
-                        let f = if SHEARED {
-                            evaluate_pair_sheared(k, list, shared, &normal, &law, dt, u, &mut dm, &mut xi)
+                        // SAFETY: `touching` is strictly increasing (a subsequence of the near
+                        // list), so no two tasks get the same pair.
+                        let (dm, xi) = unsafe { hist.pair(k) };
+                        *out = if SHEARED {
+                            evaluate_pair_sheared(k, list, shared, &normal, &law, dt, u, dm, xi)
                         } else {
-                            evaluate_pair(k, list, shared, &normal, &law, dt, &mut dm, &mut xi)
+                            evaluate_pair(k, list, shared, &normal, &law, dt, dm, xi)
                         };
-                        *out = (f, dm, xi);
                     });
                 });
-                for (&k, (f, dm, xi)) in touching.iter().zip(buffer.iter()) {
-                    let k = k as usize;
-                    history.delta_max[k] = *dm;
-                    history.xi[k] = *xi;
+                // The scatter stays serial and in pair order: the sums per particle then have
+                // one order whatever the thread count.
+                for (&k, f) in touching.iter().zip(buffer.iter()) {
                     if let Some(p) = f {
+                        let k = k as usize;
                         scatter(state, list.first()[k] as usize, list.second()[k] as usize, p);
                     }
                 }
@@ -503,6 +506,31 @@ impl System {
         self.history.delta_max.iter().filter(|d| **d > 0.0).count()
     }
 }
+
+/// Raw views of the pair states, shared by the tasks of the threaded pair loop, each of which
+/// writes only its own pair's state.
+#[derive(Clone, Copy)]
+struct SharedHistory {
+    delta_max: *mut f64,
+    xi: *mut [f64; 3],
+    len: usize,
+}
+
+impl SharedHistory {
+    /// δ_max and ξ of pair `k` (checked against the length).
+    ///
+    /// # Safety
+    /// No other reference to the state of pair `k` may be live.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn pair(&self, k: usize) -> (&mut f64, &mut [f64; 3]) {
+        assert!(k < self.len, "touching pair outside the history");
+        (&mut *self.delta_max.add(k), &mut *self.xi.add(k))
+    }
+}
+// SAFETY: the tasks write disjoint elements (see contact_forces).
+unsafe impl Send for SharedHistory {}
+unsafe impl Sync for SharedHistory {}
 
 #[inline(always)]
 fn scatter(state: &mut ParticleState, i: usize, j: usize, p: &PairForce) {

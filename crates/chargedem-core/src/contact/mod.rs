@@ -142,44 +142,105 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 /// touch while the near list is valid, see [`VerletList::build_near`]). Written without
 /// data-dependent branches in the common case, since only about one near pair in 1.5 touches
 /// and a mispredicted branch costs more than the test.
-pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut ContactHistory, out: &mut Vec<u32>) {
+///
+/// With a `pool`, runs of [`TOUCH_CHUNK`] near pairs go to its threads, each into one of the
+/// reused buffers `runs`, which are then joined in order: the same indices and the same state
+/// as without threads (each pair's test is its own).
+pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut ContactHistory, out: &mut Vec<u32>, pool: Option<&rayon::ThreadPool>, runs: &mut Vec<Vec<u32>>) {
+    use rayon::prelude::*;
     let near = list.near();
     let n = list.len();
-    out.clear();
-    out.reserve(near.len());
-    let dst = out.as_mut_ptr();
-    let mut count = 0usize;
     let pos = &state.position[..];
     let rad = &state.radius[..];
     let (first, second, shift) = (&list.first()[..n], &list.second()[..n], &list.shift()[..n]);
-    let (delta_max, xi) = (&mut history.delta_max[..n], &mut history.xi[..n]);
     assert!(pos.len() == rad.len() && list.max_index() <= pos.len(), "neighbor list does not match the particle arrays");
     assert!(near.last().map_or(true, |&k| (k as usize) < n), "near list does not match the pairs");
-    for &k in near {
+    let pairs = PairArrays { first, second, shift, pos, rad };
+    let (dm, xi) = (&mut history.delta_max[..n], &mut history.xi[..n]);
+    let history = HistoryPtr { dm: dm.as_mut_ptr(), xi: xi.as_mut_ptr() };
+    out.clear();
+    match pool {
+        Some(pool) if near.len() > TOUCH_CHUNK => {
+            let n_runs = near.len().div_ceil(TOUCH_CHUNK);
+            if runs.len() < n_runs {
+                runs.resize_with(n_runs, Vec::new);
+            }
+            pool.install(|| {
+                runs[..n_runs].par_iter_mut().zip(near.par_chunks(TOUCH_CHUNK)).for_each(|(run, ks)| {
+                    // SAFETY: near is strictly increasing, so the runs touch disjoint pair
+                    // states, all below n (asserted above).
+                    unsafe { touching_run(&pairs, ks, history, run) };
+                });
+            });
+            out.reserve(near.len());
+            for run in &runs[..n_runs] {
+                out.extend_from_slice(run);
+            }
+        }
+        // SAFETY: the views come from exclusive borrows of length n > every k (asserted above).
+        _ => unsafe { touching_run(&pairs, near, history, out) },
+    }
+}
+
+/// Near pairs per task of the threaded [`find_touching`] (fixed, so that the split does not
+/// depend on the thread count).
+pub const TOUCH_CHUNK: usize = 1024;
+
+struct PairArrays<'a> {
+    first: &'a [u32],
+    second: &'a [u32],
+    shift: &'a [[f64; 3]],
+    pos: &'a [[f64; 3]],
+    rad: &'a [f64],
+}
+
+/// Raw views of the pair states δ_max and ξ, shared by the tasks of [`find_touching`], each of
+/// which writes only its own pairs.
+#[derive(Clone, Copy)]
+struct HistoryPtr {
+    dm: *mut f64,
+    xi: *mut [f64; 3],
+}
+// SAFETY: the tasks write disjoint elements (see find_touching).
+unsafe impl Send for HistoryPtr {}
+unsafe impl Sync for HistoryPtr {}
+
+/// The test of [`find_touching`] for the near pairs `ks`, appending the touching ones to `out`
+/// (cleared first).
+///
+/// # Safety
+/// Every k in `ks` indexes the pair arrays and the history views, and no other thread
+/// accesses the history of these pairs meanwhile.
+#[inline(always)]
+unsafe fn touching_run(p: &PairArrays, ks: &[u32], h: HistoryPtr, out: &mut Vec<u32>) {
+    out.clear();
+    out.reserve(ks.len());
+    let dst = out.as_mut_ptr();
+    let mut count = 0usize;
+    for &k in ks {
         let k = k as usize;
-        // SAFETY: k < n (near is increasing, its last entry is asserted above); every particle
-        // index in the list is below max_index() <= pos.len() == rad.len() (asserted above).
-        let (i, j, s) = unsafe { (*first.get_unchecked(k) as usize, *second.get_unchecked(k) as usize, *shift.get_unchecked(k)) };
-        let (pi, pj, ri, rj) = unsafe { (*pos.get_unchecked(i), *pos.get_unchecked(j), *rad.get_unchecked(i), *rad.get_unchecked(j)) };
+        // SAFETY: k is a valid pair (caller) and its particle indices are below max_index() <=
+        // pos.len() == rad.len() (asserted by find_touching).
+        let (i, j, s) = (*p.first.get_unchecked(k) as usize, *p.second.get_unchecked(k) as usize, *p.shift.get_unchecked(k));
+        let (pi, pj, ri, rj) = (*p.pos.get_unchecked(i), *p.pos.get_unchecked(j), *p.rad.get_unchecked(i), *p.rad.get_unchecked(j));
         let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
         let reach = ri + rj;
         let touching = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach;
-        // SAFETY: count <= number of near pairs seen so far <= capacity.
-        unsafe { *dst.add(count) = k as u32 };
+        // SAFETY: count <= number of pairs seen so far <= capacity.
+        *dst.add(count) = k as u32;
         count += touching as usize;
-        // SAFETY: k < n as above.
-        let dm = unsafe { delta_max.get_unchecked_mut(k) };
+        let dm = &mut *h.dm.add(k);
         // One branch, taken only when a contact has just ended. Written on the bits, through
         // black_box, because the compiler otherwise splits `!touching && state` into two
         // branches, one of them on whether the pair has state: as unpredictable as the test.
         let apart = std::hint::black_box(0u64.wrapping_sub((!touching) as u64));
         if dm.to_bits() & apart != 0 {
             *dm = 0.0;
-            xi[k] = [0.0; 3];
+            *h.xi.add(k) = [0.0; 3];
         }
     }
     // SAFETY: the first `count` slots were written above.
-    unsafe { out.set_len(count) };
+    out.set_len(count);
 }
 
 /// Evaluate pair `k` of `list`. Returns `None` (and clears the pair's state) when not touching.
