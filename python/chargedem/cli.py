@@ -347,7 +347,7 @@ def analyze(
 
 @app.command()
 def reproduce(
-    scale: str = typer.Option("quick", "--scale", help="quick (the pipeline end to end, about 1 h on 2 cores), standard (the trimmed study of docs/study.md, about 5 h) or paper (the full study, for a cluster)"),
+    scale: str = typer.Option("quick", "--scale", help="quick (the pipeline end to end, about 1 h on 2 cores), standard (the trimmed study of docs/study.md, about 7 h) or paper (the full study, for a cluster)"),
     out: Optional[Path] = typer.Option(None, "--out", help="output directory (default: runs/reproduce-<scale>)"),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="address of a running Dask scheduler (default: a LocalCluster)"),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help="LocalCluster workers (default: one per core)"),

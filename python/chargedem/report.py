@@ -68,7 +68,6 @@ def _pe(v, e, spec=".3g"):
     return f"{_f(v, spec)} ± {_f(e, '.2g')}"
 
 
-
 def _line_quality(f: dict) -> str:
     """R² and the point count of a line fit in φ; a line through two points is exact, so it gets
     neither an R² nor an uncertainty, and the text says so."""
@@ -76,6 +75,7 @@ def _line_quality(f: dict) -> str:
     if n is not None and n <= 2:
         return f"through {n} φ: exact, no R² or uncertainty"
     return f"R² = {_f(f.get('r_squared'))}, {n} φ"
+
 
 def claims_3d(a, dimension: int = 3) -> list[Claim]:
     """The paper's claims, each with the verdict of the analysis ``a``: all of them for the 3D walled

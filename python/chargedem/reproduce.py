@@ -1,7 +1,7 @@
 """The paper's whole study in one call: ``chargedem reproduce [--scale quick|standard|paper] [--out DIR]``.
 
-Scales: ``quick`` checks the whole pipeline in about an hour on 2 cores (its verdicts are mostly
-inconclusive); ``standard`` is the trimmed study of ``docs/study.md`` (about 5 h on 2 cores);
+Scales: ``quick`` checks the whole pipeline in about an hour on 2 cores (its verdicts are noise,
+not findings); ``standard`` is the trimmed study of ``docs/study.md`` (about 7 h on 2 cores);
 ``paper`` is the full study, for a cluster.
 
 For the scale S, the bundled studies ``S-3d`` (reference case, φ × v_s grid, charge magnitudes),

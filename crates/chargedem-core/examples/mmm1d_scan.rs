@@ -1,11 +1,12 @@
 //! One MMM1D evaluation of a 2D strip of disks (the quick-2d and reference 2D beds), timed.
 //!
 //! `cargo run --release --example mmm1d_scan -- [N] [LX_MM] [H_MM] [ACCURACY]`
-//! (default 200 disks, L_x = 10 mm, strip height 21 mm, 1e-3): disks of
-//! radius 0.5 mm on a jittered grid in the x-z plane (y = 0), charges +q/+2q. Prints the tuned parameters, the
-//! share of near pairs and the median time of 200 evaluations [ms].
+//! (default 200 disks, L_x = 10 mm, strip height 21 mm, 1e-3): disks of radius 0.5 mm on a
+//! jittered grid in the x-z plane (y = 0, so ρ = |Δz|), charges +q/+2q. Prints the tuned
+//! parameters, the share of near pairs and the median time of 200 evaluations [ms].
 
 use chargedem_core::electrostatics::line::mmm1d::Mmm1d;
+use rand::{Rng, SeedableRng};
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
@@ -14,13 +15,8 @@ fn main() {
     let h: f64 = a.get(3).and_then(|s| s.parse::<f64>().ok()).unwrap_or(21.0) * 1e-3;
     let acc: f64 = a.get(4).and_then(|s| s.parse().ok()).unwrap_or(1e-3);
     let r = 0.5e-3;
-    let mut s: u64 = 0x9e3779b97f4a7c15;
-    let mut rnd = || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut rnd = || rng.gen::<f64>();
     // A jittered grid (random insertion cannot reach the bed's area fraction).
     let cols = ((n as f64 * lx / h).sqrt().ceil() as usize).max(1);
     let rows = n.div_ceil(cols);

@@ -223,13 +223,9 @@ mod tests {
     fn fused_pass_matches_separate_passes_with_and_without_threads() {
         let n = 5000;
         let mut s = ParticleState::default();
-        let mut h: u64 = 12345;
-        let mut rnd = || {
-            h ^= h << 13;
-            h ^= h >> 7;
-            h ^= h << 17;
-            (h >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12345);
+        let mut rnd = || rng.gen::<f64>() - 0.5;
         for i in 0..n {
             let kind = match i % 97 {
                 0 => Kind::WallBottom,

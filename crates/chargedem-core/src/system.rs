@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use crate::contact::{evaluate_pair, evaluate_pair_sheared, find_touching, ContactHistory, ContactModel, Friction, PairForce, TangentialLaw};
+use crate::contact::{evaluate_pair, evaluate_pair_sheared, find_touching, ContactHistory, ContactModel, Friction, PairForce, SharedHistory, TangentialLaw};
 use crate::domain::Domain;
 use crate::electrostatics::term::{CoulombState, CoulombTerm, Method, UpdatePolicy};
 use crate::electrostatics::tune::Accuracy;
@@ -438,7 +438,7 @@ impl System {
                 buffer.clear();
                 buffer.resize(touching.len(), None);
                 let shared: &ParticleState = state;
-                let hist = SharedHistory { delta_max: history.delta_max.as_mut_ptr(), xi: history.xi.as_mut_ptr(), len: history.delta_max.len().min(history.xi.len()) };
+                let hist = SharedHistory::new(history, list.len());
                 pool.install(|| {
                     buffer.par_iter_mut().zip(touching.par_iter()).with_min_len(128).for_each(|(out, &k)| {
                         let k = k as usize;
@@ -506,31 +506,6 @@ impl System {
         self.history.delta_max.iter().filter(|d| **d > 0.0).count()
     }
 }
-
-/// Raw views of the pair states, shared by the tasks of the threaded pair loop, each of which
-/// writes only its own pair's state.
-#[derive(Clone, Copy)]
-struct SharedHistory {
-    delta_max: *mut f64,
-    xi: *mut [f64; 3],
-    len: usize,
-}
-
-impl SharedHistory {
-    /// δ_max and ξ of pair `k` (checked against the length).
-    ///
-    /// # Safety
-    /// No other reference to the state of pair `k` may be live.
-    #[inline(always)]
-    #[allow(clippy::mut_from_ref)]
-    unsafe fn pair(&self, k: usize) -> (&mut f64, &mut [f64; 3]) {
-        assert!(k < self.len, "touching pair outside the history");
-        (&mut *self.delta_max.add(k), &mut *self.xi.add(k))
-    }
-}
-// SAFETY: the tasks write disjoint elements (see contact_forces).
-unsafe impl Send for SharedHistory {}
-unsafe impl Sync for SharedHistory {}
 
 #[inline(always)]
 fn scatter(state: &mut ParticleState, i: usize, j: usize, p: &PairForce) {

@@ -156,8 +156,7 @@ pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut Con
     assert!(pos.len() == rad.len() && list.max_index() <= pos.len(), "neighbor list does not match the particle arrays");
     assert!(near.last().map_or(true, |&k| (k as usize) < n), "near list does not match the pairs");
     let pairs = PairArrays { first, second, shift, pos, rad };
-    let (dm, xi) = (&mut history.delta_max[..n], &mut history.xi[..n]);
-    let history = HistoryPtr { dm: dm.as_mut_ptr(), xi: xi.as_mut_ptr() };
+    let history = SharedHistory::new(history, n);
     out.clear();
     match pool {
         Some(pool) if near.len() > TOUCH_CHUNK => {
@@ -194,16 +193,38 @@ struct PairArrays<'a> {
     rad: &'a [f64],
 }
 
-/// Raw views of the pair states δ_max and ξ, shared by the tasks of [`find_touching`], each of
-/// which writes only its own pairs.
+/// Raw views of the pair states δ_max and ξ of the first `len` pairs, shared by the tasks of
+/// the threaded passes ([`find_touching`], the pair loop of `System`), each of which writes
+/// only its own pairs.
 #[derive(Clone, Copy)]
-struct HistoryPtr {
-    dm: *mut f64,
+pub(crate) struct SharedHistory {
+    delta_max: *mut f64,
     xi: *mut [f64; 3],
+    len: usize,
 }
-// SAFETY: the tasks write disjoint elements (see find_touching).
-unsafe impl Send for HistoryPtr {}
-unsafe impl Sync for HistoryPtr {}
+
+impl SharedHistory {
+    /// Views of the first `len` pair states of `history` (panics if it holds fewer).
+    pub(crate) fn new(history: &mut ContactHistory, len: usize) -> SharedHistory {
+        let (dm, xi) = (&mut history.delta_max[..len], &mut history.xi[..len]);
+        SharedHistory { delta_max: dm.as_mut_ptr(), xi: xi.as_mut_ptr(), len }
+    }
+
+    /// δ_max and ξ of pair `k` (checked against the length).
+    ///
+    /// # Safety
+    /// No other reference to the state of pair `k` may be live, and the `ContactHistory` the
+    /// views come from must outlive them unmoved.
+    #[inline(always)]
+    #[allow(clippy::mut_from_ref)]
+    pub(crate) unsafe fn pair(&self, k: usize) -> (&mut f64, &mut [f64; 3]) {
+        assert!(k < self.len, "pair {k} outside the contact history ({})", self.len);
+        (&mut *self.delta_max.add(k), &mut *self.xi.add(k))
+    }
+}
+// SAFETY: the tasks write disjoint elements (see the users of SharedHistory::pair).
+unsafe impl Send for SharedHistory {}
+unsafe impl Sync for SharedHistory {}
 
 /// The test of [`find_touching`] for the near pairs `ks`, appending the touching ones to `out`
 /// (cleared first).
@@ -212,7 +233,7 @@ unsafe impl Sync for HistoryPtr {}
 /// Every k in `ks` indexes the pair arrays and the history views, and no other thread
 /// accesses the history of these pairs meanwhile.
 #[inline(always)]
-unsafe fn touching_run(p: &PairArrays, ks: &[u32], h: HistoryPtr, out: &mut Vec<u32>) {
+unsafe fn touching_run(p: &PairArrays, ks: &[u32], h: SharedHistory, out: &mut Vec<u32>) {
     out.clear();
     out.reserve(ks.len());
     let dst = out.as_mut_ptr();
@@ -229,14 +250,14 @@ unsafe fn touching_run(p: &PairArrays, ks: &[u32], h: HistoryPtr, out: &mut Vec<
         // SAFETY: count <= number of pairs seen so far <= capacity.
         *dst.add(count) = k as u32;
         count += touching as usize;
-        let dm = &mut *h.dm.add(k);
+        let (dm, xi) = h.pair(k);
         // One branch, taken only when a contact has just ended. Written on the bits, through
         // black_box, because the compiler otherwise splits `!touching && state` into two
         // branches, one of them on whether the pair has state: as unpredictable as the test.
         let apart = std::hint::black_box(0u64.wrapping_sub((!touching) as u64));
         if dm.to_bits() & apart != 0 {
             *dm = 0.0;
-            *h.xi.add(k) = [0.0; 3];
+            *xi = [0.0; 3];
         }
     }
     // SAFETY: the first `count` slots were written above.
