@@ -10,8 +10,11 @@
 //! along x at those two frequencies).
 //!
 //! Plans are made once; line buffers and FFT scratch are owned and reused, so a transform
-//! never allocates. Strided axes are gathered in blocks of columns into a line buffer,
-//! transformed as one batch and scattered back. The forward transform can skip z-planes
+//! never allocates. Strided axes are gathered in blocks of columns into a line buffer
+//! (a blocked transpose, two complex values per load and store), transformed as one batch
+//! and scattered back. (A Stockham FFT batched over whole rows, which needs no transposes,
+//! measured 0.72 against 0.62 ms for the four transforms of a 24×24×54 mesh: RustFFT's
+//! register-resident butterflies outweigh the transposes.) The forward transform can skip z-planes
 //! that are known to be zero (the vacuum gap of a slab) in its x and y passes, and the
 //! inverse can skip the y and x passes of planes whose values are not needed.
 //! Conventions: forward X_k = Σ_n x_n e^{−2πi k·n/M}, inverse unnormalised (no 1/M).
@@ -147,24 +150,51 @@ impl Fft3d {
 
 /// Transforms every column of the row-major `rows × cols` matrix `data` (length-`rows` FFT).
 fn columns(data: &mut [Complex64], rows: usize, cols: usize, fft: &dyn Fft<f64>, line: &mut [Complex64], scratch: &mut [Complex64]) {
+    assert_eq!(data.len(), rows * cols);
     let mut c0 = 0;
     while c0 < cols {
         let bw = BLOCK.min(cols - c0);
         let buf = &mut line[..bw * rows];
-        for r in 0..rows {
-            let row = &data[r * cols + c0..r * cols + c0 + bw];
-            for (c, v) in row.iter().enumerate() {
-                buf[c * rows + r] = *v;
-            }
-        }
+        transpose(&data[c0..], cols, buf, rows, rows, bw);
         fft.process_with_scratch(buf, scratch);
-        for r in 0..rows {
-            let row = &mut data[r * cols + c0..r * cols + c0 + bw];
-            for (c, v) in row.iter_mut().enumerate() {
-                *v = buf[c * rows + r];
+        transpose(buf, rows, &mut data[c0..], cols, bw, rows);
+        c0 += bw;
+    }
+}
+
+/// dst[c·ds + r] = src[r·ss + c] for r < nr, c < nc: the nr × nc block at the start of
+/// `src` (row stride `ss`) into `dst` transposed (row stride `ds`). Pairs of rows and
+/// columns at a time, so that each load and store moves two complex values (one 256-bit
+/// register) instead of one.
+#[inline]
+fn transpose(src: &[Complex64], ss: usize, dst: &mut [Complex64], ds: usize, nr: usize, nc: usize) {
+    if nr == 0 || nc == 0 {
+        return;
+    }
+    assert!(src.len() >= (nr - 1) * ss + nc && dst.len() >= (nc - 1) * ds + nr);
+    let (r2, c2) = (nr & !1, nc & !1);
+    // SAFETY: every index read is (r, c) with r < nr, c < nc, i.e. ≤ (nr−1) ss + nc − 1 <
+    // src.len(); every index written ≤ (nc−1) ds + nr − 1 < dst.len() (asserted above).
+    unsafe {
+        for r in (0..r2).step_by(2) {
+            for c in (0..c2).step_by(2) {
+                let (a0, a1) = (*src.get_unchecked(r * ss + c), *src.get_unchecked(r * ss + c + 1));
+                let (b0, b1) = (*src.get_unchecked((r + 1) * ss + c), *src.get_unchecked((r + 1) * ss + c + 1));
+                *dst.get_unchecked_mut(c * ds + r) = a0;
+                *dst.get_unchecked_mut(c * ds + r + 1) = b0;
+                *dst.get_unchecked_mut((c + 1) * ds + r) = a1;
+                *dst.get_unchecked_mut((c + 1) * ds + r + 1) = b1;
+            }
+            for c in c2..nc {
+                *dst.get_unchecked_mut(c * ds + r) = *src.get_unchecked(r * ss + c);
+                *dst.get_unchecked_mut(c * ds + r + 1) = *src.get_unchecked((r + 1) * ss + c);
             }
         }
-        c0 += bw;
+        for r in r2..nr {
+            for c in 0..nc {
+                *dst.get_unchecked_mut(c * ds + r) = *src.get_unchecked(r * ss + c);
+            }
+        }
     }
 }
 
@@ -177,7 +207,8 @@ mod tests {
     /// on the way out; even and odd M_x.
     #[test]
     fn matches_naive_dft() {
-        for m in [[4usize, 6, 10], [5, 6, 10], [6, 3, 5]] {
+        // Odd and even row and column counts, so that the transposes' pair and tail paths run.
+        for m in [[4usize, 6, 10], [5, 6, 10], [6, 3, 5], [4, 7, 9]] {
             let n = m[0] * m[1] * m[2];
             let plane = m[0] * m[1];
             let mut data: Vec<f64> = (0..n).map(|i| ((i * 7919) % 13) as f64 - 6.0 + 0.25 * ((i * 104729) % 7) as f64).collect();
