@@ -79,6 +79,43 @@ pub fn cubic_weights(u: f64) -> ([f64; 4], i64) {
     ([t3 * SIXTH, (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) * SIXTH, (3.0 * t3 - 6.0 * t2 + 4.0) * SIXTH, s * s * s * SIXTH], j0 as i64)
 }
 
+/// Scratch of [`assign`]: per charge (in visiting order) t and j0 along one axis, and the
+/// weights by level, [k][charge].
+#[derive(Clone, Debug, Default)]
+pub struct WeightScratch {
+    t: Vec<f64>,
+    j0: Vec<i64>,
+    w: Vec<f64>,
+}
+
+/// The order-`P` weights of many charges at once: [`bspline_weights_n`] with the loop over
+/// charges innermost, so that each level of the recursion vectorises across charges. Per
+/// charge the operations and their order are those of [`bspline_weights_n`] (same bits).
+/// `t` are the offsets t = j0 − u + P/2 ∈ [0, 1); `w` ([k][charge], length P·n) receives
+/// the weights.
+pub fn bspline_weights_many<const P: usize>(t: &[f64], w: &mut [f64]) {
+    let n = t.len();
+    assert_eq!(w.len(), P * n);
+    let (w0, rest) = w.split_at_mut(n);
+    w0.fill(1.0);
+    rest.fill(0.0);
+    for level in 2..=P {
+        let inv = RECIPROCALS[level - 1];
+        let nf = level as f64;
+        for k in (1..level).rev() {
+            let (lo, hi) = w.split_at_mut(k * n);
+            let (below, cur) = (&lo[(k - 1) * n..], &mut hi[..n]);
+            for ((wk, &wl), &tc) in cur.iter_mut().zip(below).zip(t) {
+                let x = tc + k as f64;
+                *wk = (x * *wk + (nf - x) * wl) * inv;
+            }
+        }
+        for (w0, &tc) in w[..n].iter_mut().zip(t) {
+            *w0 = tc * *w0 * inv;
+        }
+    }
+}
+
 /// Offset of index j = 0 in a [`wrap_table`]: every first index j0 ≥ −⌈MAX_ORDER/2⌉.
 pub const WRAP_OFFSET: usize = MAX_ORDER;
 
@@ -132,15 +169,31 @@ pub fn mesh_order(u: &[[f64; 3]], m: [usize; 3], counts: &mut Vec<u32>, keys: &m
 /// coordinate × mesh size) and assigns q W_p onto the real mesh `rho` ([z][y][x], added to);
 /// marks the z-planes touched in `planes`. `wrap` are the tables of [`wrap_table`] for
 /// x, y, z with strides 1, M_x, M_x M_y. Charges are taken in `order` (a permutation of
-/// 0…n−1, see [`mesh_order`]); `st[k]` is the stencil of charge `order[k]`.
+/// 0…n−1, see [`mesh_order`]); `st[k]` is the stencil of charge `order[k]`. `ws` is
+/// scratch (grows to the number of charges, then is reused).
 #[allow(clippy::too_many_arguments)]
-pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[Vec<usize>; 3], st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], plane_len: usize) {
-    for (&i, s) in order.iter().zip(st.iter_mut()) {
-        let (ui, qi) = (&u[i as usize], q[i as usize]);
-        for d in 0..3 {
-            let j0 = bspline_weights_n::<P>(ui[d], &mut s.w[d]);
+pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[Vec<usize>; 3], ws: &mut WeightScratch, st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], plane_len: usize) {
+    // The weights of all charges first, axis by axis (vectorised across charges).
+    let n = order.len();
+    let half = 0.5 * P as f64;
+    ws.t.resize(n, 0.0);
+    ws.j0.resize(n, 0);
+    ws.w.resize(P * n, 0.0);
+    for d in 0..3 {
+        for ((t, j0), &i) in ws.t.iter_mut().zip(ws.j0.iter_mut()).zip(order) {
+            let ud = u[i as usize][d];
+            let j = (ud - half).ceil();
+            *t = j - ud + half;
+            *j0 = j as i64;
+        }
+        bspline_weights_many::<P>(&ws.t, &mut ws.w);
+        let tab = &wrap[d];
+        for (c, s) in st[..n].iter_mut().enumerate() {
+            for k in 0..P {
+                s.w[d][k] = ws.w[k * n + c];
+            }
+            let j0 = ws.j0[c];
             let t = j0 + WRAP_OFFSET as i64;
-            let tab = &wrap[d];
             // Positions are wrapped (x, y) or inside the box (z), so t is always in the
             // table; the slow path only guards against misuse.
             if t >= 0 && (t as usize) + P <= tab.len() {
@@ -153,6 +206,9 @@ pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[
                 }
             }
         }
+    }
+    for (&i, s) in order.iter().zip(st.iter_mut()) {
+        let qi = q[i as usize];
         // Local copies: the stores into rho would otherwise force reloads of the stencil.
         let (w, idx) = (s.w, s.idx);
         let wx: [f64; P] = std::array::from_fn(|a| w[0][a]);
@@ -267,6 +323,32 @@ mod tests {
     }
 
     /// The closed-form cubic weights equal the recursion's to rounding, with the same j0.
+    /// The batched weights carry the bits of the per-charge recursion, for every order.
+    #[test]
+    fn batched_weights_match_the_recursion_bit_for_bit() {
+        fn check<const P: usize>() {
+            let us: Vec<f64> = (0..37).map(|k| 3.0 + 0.618_033_988_749_894_9 * k as f64 + 1e-3 * (k * k) as f64).collect();
+            let half = 0.5 * P as f64;
+            let t: Vec<f64> = us.iter().map(|&u| (u - half).ceil() - u + half).collect();
+            let mut w = vec![f64::NAN; P * us.len()];
+            bspline_weights_many::<P>(&t, &mut w);
+            for (c, &u) in us.iter().enumerate() {
+                let mut one = [0.0; MAX_ORDER];
+                bspline_weights_n::<P>(u, &mut one);
+                for k in 0..P {
+                    assert_eq!(w[k * us.len() + c].to_bits(), one[k].to_bits(), "order {P}, u {u}, k {k}");
+                }
+            }
+        }
+        check::<1>();
+        check::<2>();
+        check::<3>();
+        check::<4>();
+        check::<5>();
+        check::<6>();
+        check::<7>();
+    }
+
     #[test]
     fn cubic_closed_form_matches_recursion() {
         let mut w = [0.0; MAX_ORDER];

@@ -189,6 +189,7 @@ pub struct P3m {
     order: Vec<u32>,
     order_counts: Vec<u32>,
     order_keys: Vec<u32>,
+    weights: assignment::WeightScratch,
     parts: EnergyParts,
     timings: Timings,
 }
@@ -275,6 +276,7 @@ impl P3m {
             order: Vec::new(),
             order_counts: Vec::new(),
             order_keys: Vec::new(),
+            weights: assignment::WeightScratch::default(),
             parts: EnergyParts::default(),
             timings: Timings::default(),
         };
@@ -521,7 +523,7 @@ impl P3m {
         }
         let plane_len = m[0] * m[1];
         assignment::mesh_order(&self.umesh, m, &mut self.order_counts, &mut self.order_keys, &mut self.order);
-        with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &self.order, &st.wrap, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len));
+        with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &self.order, &st.wrap, &mut self.weights, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len));
 
         let t2 = std::time::Instant::now();
         // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w), ik-differentiated
