@@ -322,7 +322,6 @@ mod tests {
         }
     }
 
-    /// The closed-form cubic weights equal the recursion's to rounding, with the same j0.
     /// The batched weights carry the bits of the per-charge recursion, for every order.
     #[test]
     fn batched_weights_match_the_recursion_bit_for_bit() {
@@ -349,6 +348,7 @@ mod tests {
         check::<7>();
     }
 
+    /// The closed-form cubic weights equal the recursion's to rounding, with the same j0.
     #[test]
     fn cubic_closed_form_matches_recursion() {
         let mut w = [0.0; MAX_ORDER];

@@ -11,7 +11,7 @@
 //!
 //! Plans are made once; line buffers and FFT scratch are owned and reused, so a transform
 //! never allocates. Strided axes are gathered in blocks of columns into a line buffer
-//! (a blocked transpose, two complex values per load and store), transformed as one batch
+//! (a blocked transpose in 2×2 tiles with unchecked indices), transformed as one batch
 //! and scattered back. (A Stockham FFT batched over whole rows, which needs no transposes,
 //! measured 0.72 against 0.62 ms for the four transforms of a 24×24×54 mesh: RustFFT's
 //! register-resident butterflies outweigh the transposes.) The forward transform can skip z-planes
@@ -163,9 +163,10 @@ fn columns(data: &mut [Complex64], rows: usize, cols: usize, fft: &dyn Fft<f64>,
 }
 
 /// dst[c·ds + r] = src[r·ss + c] for r < nr, c < nc: the nr × nc block at the start of
-/// `src` (row stride `ss`) into `dst` transposed (row stride `ds`). Pairs of rows and
-/// columns at a time, so that each load and store moves two complex values (one 256-bit
-/// register) instead of one.
+/// `src` (row stride `ss`) into `dst` transposed (row stride `ds`), in 2×2 tiles with the
+/// bounds checked once. In `perf` the checked element loop it replaced took 16 % of an
+/// evaluation, this one 9–11 %; it waits on memory, and 256-bit loads with lane permutes
+/// measured no faster.
 #[inline]
 fn transpose(src: &[Complex64], ss: usize, dst: &mut [Complex64], ds: usize, nr: usize, nc: usize) {
     if nr == 0 || nc == 0 {
