@@ -79,12 +79,11 @@ pub fn cubic_weights(u: f64) -> ([f64; 4], i64) {
     ([t3 * SIXTH, (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) * SIXTH, (3.0 * t3 - 6.0 * t2 + 4.0) * SIXTH, s * s * s * SIXTH], j0 as i64)
 }
 
-/// Scratch of [`assign`]: per charge (in visiting order) t and j0 along one axis, and the
-/// weights by level, [k][charge].
+/// Scratch of [`assign`]: per charge (in visiting order) the offset t along one axis, and
+/// the weights by level, [k][charge].
 #[derive(Clone, Debug, Default)]
 pub struct WeightScratch {
     t: Vec<f64>,
-    j0: Vec<i64>,
     w: Vec<f64>,
 }
 
@@ -177,33 +176,31 @@ pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[
     let n = order.len();
     let half = 0.5 * P as f64;
     ws.t.resize(n, 0.0);
-    ws.j0.resize(n, 0);
     ws.w.resize(P * n, 0.0);
     for d in 0..3 {
-        for ((t, j0), &i) in ws.t.iter_mut().zip(ws.j0.iter_mut()).zip(order) {
+        let tab = &wrap[d];
+        for ((t, s), &i) in ws.t.iter_mut().zip(st[..n].iter_mut()).zip(order) {
             let ud = u[i as usize][d];
             let j = (ud - half).ceil();
             *t = j - ud + half;
-            *j0 = j as i64;
-        }
-        bspline_weights_many::<P>(&ws.t, &mut ws.w);
-        let tab = &wrap[d];
-        for (c, s) in st[..n].iter_mut().enumerate() {
-            for k in 0..P {
-                s.w[d][k] = ws.w[k * n + c];
-            }
-            let j0 = ws.j0[c];
-            let t = j0 + WRAP_OFFSET as i64;
-            // Positions are wrapped (x, y) or inside the box (z), so t is always in the
+            let j0 = j as i64;
+            let at = j0 + WRAP_OFFSET as i64;
+            // Positions are wrapped (x, y) or inside the box (z), so `at` is always in the
             // table; the slow path only guards against misuse.
-            if t >= 0 && (t as usize) + P <= tab.len() {
-                s.idx[d][..P].copy_from_slice(&tab[t as usize..t as usize + P]);
+            if at >= 0 && (at as usize) + P <= tab.len() {
+                s.idx[d][..P].copy_from_slice(&tab[at as usize..at as usize + P]);
             } else {
                 let m = (tab.len() - 3 * MAX_ORDER) as i64;
                 let stride = if m > 1 { tab[WRAP_OFFSET + 1] } else { 1 };
                 for k in 0..P {
                     s.idx[d][k] = (j0 + k as i64).rem_euclid(m) as usize * stride;
                 }
+            }
+        }
+        bspline_weights_many::<P>(&ws.t, &mut ws.w);
+        for (c, s) in st[..n].iter_mut().enumerate() {
+            for k in 0..P {
+                s.w[d][k] = ws.w[k * n + c];
             }
         }
     }
