@@ -172,7 +172,7 @@ def run_bench(
     if model == "full":
         info = sim.electrostatics_info()
         result["update"] = update
-        result["electrostatics"] = {k: info[k] for k in ("method", "alpha", "r_cut", "mesh", "order", "lz", "predicted_relative") if k in info}
+        result["electrostatics"] = {k: info[k] for k in ("method", "alpha", "r_cut", "mesh", "order", "differentiation", "lz", "predicted_relative") if k in info}
         result["electrostatics_evaluations"] = evaluations
         result["electrostatics_ms_per_evaluation"] = 1e3 * stages["electrostatics"] / max(evaluations, 1)
         result["electrostatics_real_ms_per_evaluation"] = 1e3 * stages.get("electrostatics_real", 0.0) / max(evaluations, 1)

@@ -17,7 +17,7 @@
 mod common;
 
 use chargedem_core::electrostatics::ewald2d::Ewald2d;
-use chargedem_core::electrostatics::p3m::{Geometry, P3m, P3mParams, Timings};
+use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams, Timings};
 use chargedem_core::electrostatics::tune::{predicted_error, tune, Accuracy};
 use chargedem_core::state::Kind;
 
@@ -84,7 +84,7 @@ fn main() {
         let v: Vec<f64> = args.get(k + 1).expect("ab needs ORDER,RC_MM,MX,MY,MZ").split(',').map(|x| x.parse().expect("a number")).collect();
         assert_eq!(v.len(), 5, "ab needs ORDER,RC_MM,MX,MY,MZ");
         let rc = v[1] * 1e-3;
-        let other = P3mParams { alpha: rep.params.alpha * rep.params.r_cut / rc, r_cut: rc, mesh: [v[2] as usize, v[3] as usize, v[4] as usize], order: v[0] as usize };
+        let other = P3mParams { alpha: rep.params.alpha * rep.params.r_cut / rc, r_cut: rc, mesh: [v[2] as usize, v[3] as usize, v[4] as usize], order: v[0] as usize, differentiation: rep.params.differentiation };
         let mut solvers = [P3m::new(rep.params, rep.geometry).expect("p3m"), P3m::new(other, rep.geometry).expect("p3m")];
         let mut f = vec![[0.0; 3]; pos.len()];
         let mut blocks = [Vec::new(), Vec::new()];
@@ -140,11 +140,24 @@ fn main() {
     let mut fref = vec![[0.0; 3]; pos.len()];
     ew.compute(&pos, &q, &mut fref);
     let f_rms = rms(&fref);
-    let run = |params: P3mParams, label: &str| {
+    let run_ad = |mut params: P3mParams, label: &str, ad: bool| {
+        params.differentiation = if ad { Differentiation::Analytical } else { Differentiation::Ik };
         let mut p = P3m::new(params, rep.geometry).expect("p3m");
         let (f, t, total) = time(&mut p, &pos, &q, 40);
         let diff: Vec<[f64; 3]> = f.iter().zip(&fref).map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]]).collect();
         let pred = predicted_error(&params, &pos, &q, &rep.geometry).unwrap() / f_rms;
+        let lz = match rep.geometry {
+            Geometry::Slab { lz: Some(lz), .. } => lz,
+            _ => unreachable!(),
+        };
+        let q2: f64 = q.iter().map(|x| x * x).sum();
+        let tq = std::time::Instant::now();
+        let num = chargedem_core::electrostatics::p3m::error::kspace_error_numeric(q2, q.iter().map(|x| x.powi(4)).sum(), q.len(), params.alpha, params.order, params.mesh, [lx, ly, lz], ad);
+        let tq = tq.elapsed().as_secs_f64();
+        let dh = chargedem_core::electrostatics::p3m::error::kspace_error(q2, q.len(), params.alpha, params.order, params.mesh, [lx, ly, lz]);
+        let net = (0..3).map(|d| f.iter().map(|v| v[d]).sum::<f64>()).collect::<Vec<_>>();
+        println!("   net force / (N F_rms): {:.2e} {:.2e} {:.2e}", net[0] / (f.len() as f64 * f_rms), net[1] / (f.len() as f64 * f_rms), net[2] / (f.len() as f64 * f_rms));
+        println!("   k-space estimate: DH(ik) {:.2e}, numeric({}) {:.2e} ({:.1} ms)", dh / f_rms, if ad { "ad" } else { "ik" }, num / f_rms, tq * 1e3);
         println!(
             "{label:6} p {} rc {:.3} mm α {:.0} mesh {:?}: pred {:.2e} meas {:.2e} | total {:.3} ms = real {:.3} assign {:.3} fft {:.3} interp {:.3}",
             params.order,
@@ -160,7 +173,21 @@ fn main() {
             t.interpolation * 1e3
         );
     };
+    let run = |params: P3mParams, label: &str| run_ad(params, label, params.differentiation == Differentiation::Analytical);
     run(rep.params, "tuned");
+    if args.iter().any(|a| a == "ad") {
+        run_ad(rep.params, "ik", false);
+        for (d, mesh) in [(0, [20, 20, 48]), (0, [24, 24, 48]), (0, [18, 18, 48]), (0, [24, 24, 54])] {
+            let _ = d;
+            for order in [4, 5, 6, 7] {
+                let mut pa = rep.params;
+                pa.mesh = mesh;
+                pa.order = order;
+                run_ad(pa, "ik", false);
+                run_ad(pa, "ad", true);
+            }
+        }
+    }
     if scan {
         for order in 3..=7 {
             for &scale in &[0.7, 0.85, 1.0, 1.2] {

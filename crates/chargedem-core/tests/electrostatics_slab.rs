@@ -5,8 +5,8 @@
 //! +2q with q = 0.05 pC, random positions at least 1.2R̄ apart (fixed seeds).
 
 use chargedem_core::electrostatics::ewald2d::Ewald2d;
-use chargedem_core::electrostatics::p3m::{Geometry, P3m, P3mParams};
-use chargedem_core::electrostatics::tune::{tune, Accuracy};
+use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams};
+use chargedem_core::electrostatics::tune::{predicted_error, tune, Accuracy};
 use chargedem_core::units::EPSILON_0;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -90,6 +90,23 @@ fn check_tuned_accuracy(r: &Reference) {
         assert!(err <= rel * f_rms, "measured {err:e} above the requested {:e}", rel * f_rms);
         let ratio = rep.predicted_rms_error_newton / err;
         assert!(ratio > 0.5 && ratio < 2.0, "a-priori estimate off by {ratio}");
+        // The other differentiation on the same setting: within the target too, and its own
+        // estimate (Deserno–Holm for ik, the aliasing sums for ad) within 2×.
+        let mut other = rep.params;
+        other.differentiation = match rep.params.differentiation {
+            Differentiation::Ik => Differentiation::Analytical,
+            Differentiation::Analytical => Differentiation::Ik,
+        };
+        let mut p3m = P3m::new(other, rep.geometry).unwrap();
+        p3m.compute(&r.pos, &r.q, &mut f);
+        let err_other = rms_diff(&f, &r.forces);
+        let pred_other = (predicted_error(&other, &r.pos, &r.q, &rep.geometry).unwrap().powi(2) + rep.predicted_gap_newton.powi(2)).sqrt();
+        println!("  {}: measured {:.3e} rel, predicted {:.3e} rel", other.differentiation.name(), err_other / f_rms, pred_other / f_rms);
+        let ratio = pred_other / err_other;
+        assert!(ratio > 0.5 && ratio < 2.0, "{}: a-priori estimate off by {ratio}", other.differentiation.name());
+        if other.differentiation == Differentiation::Ik {
+            assert!(err_other <= rel * f_rms, "ik on the tuned setting: {err_other:e} above {:e}", rel * f_rms);
+        }
     }
 }
 
@@ -106,7 +123,7 @@ fn p3m_tuned_matches_ewald2d_n1000() {
 #[test]
 fn production_setting_accuracy_n1000() {
     let r = REF1000.get_or_init(|| reference(1000));
-    let params = P3mParams { alpha: 0.5 / RBAR, r_cut: 5.0 * RBAR, mesh: [20, 20, 48], order: 5 };
+    let params = P3mParams { alpha: 0.5 / RBAR, r_cut: 5.0 * RBAR, mesh: [20, 20, 48], order: 5, differentiation: Differentiation::Ik };
     let mut p3m = P3m::new(params, Geometry::slab(L, L)).unwrap();
     let mut f = vec![[0.0; 3]; r.pos.len()];
     let e = p3m.compute(&r.pos, &r.q, &mut f);
@@ -130,9 +147,10 @@ fn p3m_invariances_and_momentum() {
     let mut energies = Vec::new();
     let hw = 19.0 * RBAR * 0.4;
     // Thin slab: the vacuum gap must be ≥ 2 L for 1e-6 (the image error decays as e^{−2πg/L}).
-    for (alpha, gap, shift) in [(0.6, 2.2, 0.0), (0.75, 2.2, 0.0), (0.6, 3.0, 0.0), (0.6, 2.2, 3.7e-3), (0.6, 2.2, -11.0e-3)] {
+    let settings = [(0.6, 2.2, 0.0), (0.75, 2.2, 0.0), (0.6, 3.0, 0.0), (0.6, 2.2, 3.7e-3), (0.6, 2.2, -11.0e-3)];
+    for (diff, (alpha, gap, shift)) in [Differentiation::Ik, Differentiation::Analytical].into_iter().flat_map(|d| settings.map(|s| (d, s))) {
         let lz = hw + gap * L;
-        let params = P3mParams { alpha: alpha / RBAR, r_cut: 7.0 * RBAR, mesh: [40, 40, (40.0 * lz / L) as usize / 2 * 2 + 2], order: 7 };
+        let params = P3mParams { alpha: alpha / RBAR, r_cut: 7.0 * RBAR, mesh: [40, 40, (40.0 * lz / L) as usize / 2 * 2 + 2], order: 7, differentiation: diff };
         let geom = Geometry::Slab { lx: L, ly: L, gap_factor: 2.3, lz: Some(lz) };
         let mut p3m = P3m::new(params, geom).unwrap();
         let shifted: Vec<[f64; 3]> = pos.iter().map(|p| [p[0], p[1], p[2] + shift]).collect();
@@ -141,7 +159,7 @@ fn p3m_invariances_and_momentum() {
         let err = rms_diff(&f, &f_ref) / f_rms;
         let sum: [f64; 3] = f.iter().fold([0.0; 3], |a, f| [a[0] + f[0], a[1] + f[1], a[2] + f[2]]);
         let sum_n = (sum[0].powi(2) + sum[1].powi(2) + sum[2].powi(2)).sqrt() / f_rms;
-        println!("alpha {alpha} gap {gap} L shift {shift}: E - E_2d = {:.3e} (rel {:.2e}), force err {err:.2e}, |ΣF|/F_rms {sum_n:.2e}", e - e_ref, (e - e_ref) / e_ref.abs());
+        println!("{} alpha {alpha} gap {gap} L shift {shift}: E - E_2d = {:.3e} (rel {:.2e}), force err {err:.2e}, |ΣF|/F_rms {sum_n:.2e}", diff.name(), e - e_ref, (e - e_ref) / e_ref.abs());
         assert!(err < 1e-5, "force error {err:e}");
         assert!(sum_n < 1e-4, "|ΣF| = {sum_n:e} F_rms");
         energies.push(e);
@@ -159,7 +177,7 @@ fn forces_are_minus_energy_gradient() {
     let n = 150;
     let (pos, q) = random_slab(n, 19.0 * RBAR * 0.15, 1.2 * RBAR, 5);
     let ew = Ewald2d::with_tolerance(L, L, 1e-14).unwrap();
-    let params = P3mParams { alpha: 0.6 / RBAR, r_cut: 7.0 * RBAR, mesh: [40, 40, 80], order: 7 };
+    let params = P3mParams { alpha: 0.6 / RBAR, r_cut: 7.0 * RBAR, mesh: [40, 40, 80], order: 7, differentiation: Differentiation::Ik };
     let mut p3m = P3m::new(params, Geometry::Slab { lx: L, ly: L, gap_factor: 2.3, lz: Some(2.0 * L) }).unwrap();
     let mut fe = vec![[0.0; 3]; n];
     let mut fp = vec![[0.0; 3]; n];
@@ -306,7 +324,7 @@ fn random_slab_binned_mean_field() {
 fn wrapping_determinism_and_refit() {
     let n = 200;
     let (pos, q) = random_slab(n, 19.0 * RBAR, 1.2 * RBAR, 9);
-    let params = P3mParams { alpha: 0.5 / RBAR, r_cut: 5.0 * RBAR, mesh: [20, 20, 32], order: 5 };
+    let params = P3mParams { alpha: 0.5 / RBAR, r_cut: 5.0 * RBAR, mesh: [20, 20, 32], order: 5, differentiation: Differentiation::Ik };
     let mut p3m = P3m::new(params, Geometry::slab(L, L)).unwrap();
     let mut f1 = vec![[0.0; 3]; n];
     let mut f2 = vec![[0.0; 3]; n];

@@ -5,7 +5,7 @@ use chargedem_core::contact::WaltonBraun;
 use chargedem_core::observe;
 use chargedem_core::state::ParticleState;
 use chargedem_core::electrostatics::line::Mmm1dParams;
-use chargedem_core::electrostatics::p3m::P3mParams;
+use chargedem_core::electrostatics::p3m::{Differentiation, P3mParams};
 use chargedem_core::electrostatics::term::{CoulombState, Extrapolation, Method, UpdatePolicy};
 use chargedem_core::electrostatics::tune::Accuracy;
 use chargedem_core::system::{Snapshot, System};
@@ -153,7 +153,13 @@ impl PySystem {
                 let relative = (finite(get_opt_f64(&c, "threshold_z")?), finite(get_opt_f64(&c, "mean_field_width")?));
                 Some(CoulombState {
                     method,
-                    params: P3mParams { alpha: get_f64(&c, "alpha")?, r_cut: get_f64(&c, "r_cut")?, mesh: [mesh[0] as usize, mesh[1] as usize, mesh[2] as usize], order: c.get_item("order")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'order'"))?.extract()? },
+                    params: P3mParams { alpha: get_f64(&c, "alpha")?, r_cut: get_f64(&c, "r_cut")?, mesh: [mesh[0] as usize, mesh[1] as usize, mesh[2] as usize], order: c.get_item("order")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'order'"))?.extract()?,
+                        // Snapshots written before analytical differentiation existed used ik.
+                        differentiation: match c.get_item("differentiation")? {
+                            Some(v) => Differentiation::from_name(&v.extract::<String>()?).map_err(|e| PyValueError::new_err(format!("snapshot coulomb: {e}")))?,
+                            None => Differentiation::Ik,
+                        },
+                    },
                     lz: get_f64(&c, "lz")?,
                     policy: match (get_opt_f64(&c, "extrapolation_budget")?, threshold, relative) {
                         (Some(budget), _, (_, width)) => UpdatePolicy::Extrapolated {
@@ -232,6 +238,7 @@ impl PySystem {
             cd.set_item("r_cut", c.params.r_cut)?;
             cd.set_item("mesh", vec_to_py(py, c.params.mesh.iter().map(|&m| m as i64).collect::<Vec<i64>>()))?;
             cd.set_item("order", c.params.order)?;
+            cd.set_item("differentiation", c.params.differentiation.name())?;
             cd.set_item("lz", c.lz)?;
             let (threshold, threshold_z, width) = match c.policy {
                 UpdatePolicy::Displacement(t) => (Some(t), None, None),
@@ -316,6 +323,7 @@ impl PySystem {
         d.set_item("r_cut", st.params.r_cut)?;
         d.set_item("mesh", st.params.mesh.to_vec())?;
         d.set_item("order", st.params.order)?;
+        d.set_item("differentiation", st.params.differentiation.name())?;
         d.set_item("lz", st.lz)?;
         d.set_item("evaluations", st.evaluations)?;
         d.set_item("steps", st.steps)?;

@@ -18,8 +18,8 @@
 //! Estimates: see [`super::p3m::error`]. Units: forces [N], lengths [m].
 
 use super::cell::Cell;
-use super::p3m::error::{kspace_error, real_space_error};
-use super::p3m::{fft_friendly, slab_box_height, Geometry, P3m, P3mParams};
+use super::p3m::error::{kspace_error, kspace_error_numeric, real_space_error};
+use super::p3m::{fft_friendly, slab_box_height, Differentiation, Geometry, P3m, P3mParams};
 use crate::units::{EPSILON_0, K_E};
 
 /// The accuracy asked for.
@@ -61,6 +61,7 @@ pub struct TuneReport {
 struct Problem {
     n: usize,
     sum_q2: f64,
+    sum_q4: f64,
     /// Box lengths used by the k-space estimate [m].
     l: [f64; 3],
     v_occ: f64,
@@ -93,7 +94,11 @@ const C_FFT: f64 = 0.42e-9;
 /// prints the count), over which the candidate search of a build is spread.
 const LIST_REUSE: f64 = 14.0;
 
-fn cost(pr: &Problem, r_c: f64, p: usize, m: [usize; 3]) -> f64 {
+/// FFT work of analytical differentiation relative to ik: one inverse transform instead of
+/// three (measured 0.45–0.5× on the reference slab's meshes, `p3m_scan -- 1e-4 ad`).
+const AD_FFT_SHARE: f64 = 0.5;
+
+fn cost(pr: &Problem, r_c: f64, p: usize, m: [usize; 3], diff: Differentiation) -> f64 {
     let n = pr.n as f64;
     let rho = n / pr.v_occ;
     let pairs = 0.5 * n * rho * 4.0 / 3.0 * std::f64::consts::PI * r_c.powi(3);
@@ -104,7 +109,8 @@ fn cost(pr: &Problem, r_c: f64, p: usize, m: [usize; 3]) -> f64 {
     let list = pr.slab && r_c * (1.0 + super::p3m::real_space::SKIN) < pr.r_max;
     let search = if list { cand / LIST_REUSE } else { cand };
     let mt = (m[0] * m[1] * m[2]) as f64;
-    let fft = 3.0 * mt * mt.log2() * 0.8;
+    let share = if diff == Differentiation::Analytical { AD_FFT_SHARE } else { 1.0 };
+    let fft = 3.0 * mt * mt.log2() * 0.8 * share;
     C_CANDIDATE * search + C_PAIR * pairs.min(cand) + C_WEIGHT * 4.0 * n * (p * p * p) as f64 + C_FFT * fft
 }
 
@@ -114,6 +120,7 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
         return Err(format!("tune: need as many charges as positions (> 0), got {} and {}", n, q.len()));
     }
     let sum_q2: f64 = q.iter().map(|x| x * x).sum();
+    let sum_q4: f64 = q.iter().map(|x| x.powi(4)).sum();
     if !(sum_q2 > 0.0 && sum_q2.is_finite()) {
         return Err("tune: all charges are zero or not finite".to_string());
     }
@@ -128,6 +135,7 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
             Ok(Problem {
                 n,
                 sum_q2,
+                sum_q4,
                 l: [lx, ly, lz],
                 v_occ: lx * ly * h_occ,
                 h_occ,
@@ -144,6 +152,7 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
             Ok(Problem {
                 n,
                 sum_q2,
+                sum_q4,
                 l: c.lengths(),
                 v_occ: c.volume,
                 h_occ: w[2],
@@ -193,14 +202,44 @@ fn current_gap_error(pr: &Problem, f_near: f64) -> f64 {
     }
 }
 
+/// Near-uniform mesh with M_x = `m0` (made FFT-friendly and even) for order `p`.
+fn mesh_for(pr: &Problem, m0: usize, p: usize) -> [usize; 3] {
+    // Even M_x: the real-to-complex transform along x (realfft) halves an even length; an
+    // odd one runs as a full complex transform.
+    let m0 = fft_friendly(m0, true);
+    let h = pr.l[0] / m0 as f64;
+    [m0, fft_friendly(((pr.l[1] / h).ceil() as usize).max(p), false), fft_friendly(((pr.l[2] / h).ceil() as usize).max(p), pr.slab)]
+}
+
+/// Lowest order at which the tuner tries analytical differentiation. At order 4 the
+/// estimate (self-force included) was right on a 300-charge slab but 2× high on the
+/// reference bed, and ad at order 4 needs a finer mesh than ik (its error is ~2× ik's on
+/// the same mesh); from order 5 the estimate matched the measured error within 1.35×.
+const AD_MIN_ORDER: usize = 5;
+
+/// Most mesh refinements tried for analytical differentiation above the ik mesh.
+const AD_MESH_STEPS: usize = 8;
+
 /// Best setting for an absolute target [N]: (params, ΔF_r, ΔF_k, cost, candidates).
-fn search(pr: &Problem, target: f64) -> Option<(P3mParams, f64, f64, f64, usize)> {
+/// With `with_ad`, a slab also tries analytical differentiation (orders ≥ [`AD_MIN_ORDER`]): its k-space
+/// error has no closed form, so its mesh is searched upwards from the ik mesh with the
+/// aliasing-sum estimate [`kspace_error_numeric`], and only where it could beat the best
+/// cost so far (ad's cost on the ik mesh is a lower bound).
+fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f64, f64, usize)> {
     let d = (pr.v_occ / pr.n as f64).cbrt();
     let r_lo = (1.5 * d).min(pr.r_max);
     let steps = 24;
     let mut best: Option<(P3mParams, f64, f64, f64)> = None;
     let mut count = 0;
     let goal = SAFETY * target / std::f64::consts::SQRT_2;
+    // ik first, for every (order, r_c): its best cost then prunes the ad candidates.
+    let mut ik = Vec::new();
+    let consider = |diff: Differentiation, (p, r_c, alpha, dfr): (usize, f64, f64, f64), m: [usize; 3], dfk: f64, best: &mut Option<(P3mParams, f64, f64, f64)>| {
+        let c = cost(pr, r_c, p, m, diff);
+        if best.as_ref().map_or(true, |b| c < b.3) {
+            *best = Some((P3mParams { alpha, r_cut: r_c, mesh: m, order: p, differentiation: diff }, dfr, dfk, c));
+        }
+    };
     for p in 3..=7 {
         for s in 0..=steps {
             let r_c = r_lo + (pr.r_max - r_lo) * s as f64 / steps as f64;
@@ -210,30 +249,38 @@ fn search(pr: &Problem, target: f64) -> Option<(P3mParams, f64, f64, f64, usize)
             let dfr = real_space_error(pr.sum_q2, pr.n, r_c, alpha, pr.v_occ);
             // Smallest near-uniform mesh meeting the k-space goal.
             let mut m0 = p.max(2);
-            let mut found = None;
+            count += 1;
             while m0 <= 1024 {
-                // Even M_x: the real-to-complex transform along x (realfft) halves an even
-                // length; an odd one runs as a full complex transform.
-                m0 = fft_friendly(m0, true);
-                let h = pr.l[0] / m0 as f64;
-                let m = [
-                    m0,
-                    fft_friendly(((pr.l[1] / h).ceil() as usize).max(p), false),
-                    fft_friendly(((pr.l[2] / h).ceil() as usize).max(p), pr.slab),
-                ];
+                let m = mesh_for(pr, m0, p);
+                m0 = m[0];
                 let dfk = kspace_error(pr.sum_q2, pr.n, alpha, p, m, pr.l);
                 if dfk <= goal {
-                    found = Some((m, dfk));
+                    consider(Differentiation::Ik, (p, r_c, alpha, dfr), m, dfk, &mut best);
+                    ik.push(((p, r_c, alpha, dfr), m));
                     break;
                 }
                 m0 += 1;
             }
-            count += 1;
-            if let Some((m, dfk)) = found {
-                let c = cost(pr, r_c, p, m);
-                if best.as_ref().map_or(true, |b| c < b.3) {
-                    best = Some((P3mParams { alpha, r_cut: r_c, mesh: m, order: p }, dfr, dfk, c));
+        }
+    }
+    if with_ad && pr.slab {
+        for (cand, m_ik) in ik {
+            let (p, r_c, alpha, _) = cand;
+            if p < AD_MIN_ORDER || best.as_ref().is_some_and(|b| cost(pr, r_c, p, m_ik, Differentiation::Analytical) >= b.3) {
+                continue;
+            }
+            let mut m0 = m_ik[0];
+            for _ in 0..AD_MESH_STEPS {
+                let m = mesh_for(pr, m0, p);
+                if best.as_ref().is_some_and(|b| cost(pr, r_c, p, m, Differentiation::Analytical) >= b.3) {
+                    break;
                 }
+                let dfk = kspace_error_numeric(pr.sum_q2, pr.sum_q4, pr.n, alpha, p, m, pr.l, true);
+                if dfk <= goal {
+                    consider(Differentiation::Analytical, cand, m, dfk, &mut best);
+                    break;
+                }
+                m0 = m[0] + 1;
             }
         }
     }
@@ -274,7 +321,7 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
     if pr.slab {
         scale += q2m.sqrt() * qt.abs() / (2.0 * EPSILON_0 * pr.l[0] * pr.l[1]) / 3f64.sqrt();
     }
-    let (coarse, ..) = search(&pr, 1e-2 * scale).ok_or("tune: no coarse setting found")?;
+    let (coarse, ..) = search(&pr, 1e-2 * scale, false).ok_or("tune: no coarse setting found")?;
     let mut solver = P3m::new(coarse, pr.geometry)?;
     let mut f = vec![[0.0; 3]; pos.len()];
     solver.try_compute(pos, q, &mut f)?;
@@ -289,7 +336,7 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
     fit_box_height(&mut pr, f_near, target_newton, extra);
     let dfg = current_gap_error(&pr, f_near);
     let (params, dfr, dfk, c, count) =
-        search(&pr, target_newton).ok_or_else(|| format!("tune: no mesh up to 1024 reaches {target_newton:e} N"))?;
+        search(&pr, target_newton, true).ok_or_else(|| format!("tune: no mesh up to 1024 reaches {target_newton:e} N"))?;
     let pred = (dfr * dfr + dfk * dfk + dfg * dfg).sqrt();
     Ok(TuneReport {
         params,
@@ -307,13 +354,16 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
 }
 
 /// Predicted rms force error [N] of `params` on this configuration (Kolafa–Perram plus
-/// Deserno–Holm), with the slab box height rule for a slab without a fixed L_z.
+/// Deserno–Holm for ik, the aliasing-sum estimate for analytical differentiation), with the slab box height rule for a slab without a fixed L_z.
 ///
 /// # Errors
 /// As [`tune`] for invalid input.
 pub fn predicted_error(params: &P3mParams, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<f64, String> {
     let pr = problem(pos, q, geometry)?;
     let dfr = real_space_error(pr.sum_q2, pr.n, params.r_cut, params.alpha, pr.v_occ);
-    let dfk = kspace_error(pr.sum_q2, pr.n, params.alpha, params.order, params.mesh, pr.l);
+    let dfk = match params.differentiation {
+        Differentiation::Ik => kspace_error(pr.sum_q2, pr.n, params.alpha, params.order, params.mesh, pr.l),
+        Differentiation::Analytical => kspace_error_numeric(pr.sum_q2, pr.sum_q4, pr.n, params.alpha, params.order, params.mesh, pr.l, true),
+    };
     Ok((dfr * dfr + dfk * dfk).sqrt())
 }

@@ -85,6 +85,7 @@ pub fn cubic_weights(u: f64) -> ([f64; 4], i64) {
 pub struct WeightScratch {
     t: Vec<f64>,
     w: Vec<f64>,
+    dw: Vec<f64>,
 }
 
 /// The order-`P` weights of many charges at once: [`bspline_weights_n`] with the loop over
@@ -93,12 +94,38 @@ pub struct WeightScratch {
 /// `t` are the offsets t = j0 − u + P/2 ∈ [0, 1); `w` ([k][charge], length P·n) receives
 /// the weights.
 pub fn bspline_weights_many<const P: usize>(t: &[f64], w: &mut [f64]) {
+    bspline_weights_and_derivatives::<P>(t, w, None);
+}
+
+/// [`bspline_weights_many`], and if `dw` is given (length P·n, [k][charge]) the derivatives
+/// ∂W_p(j − u)/∂u of the weights with respect to the mesh coordinate u:
+/// dW_k = M_{p−1}(t + k − 1) − M_{p−1}(t + k) (from M_p′(x) = M_{p−1}(x) − M_{p−1}(x − 1)
+/// and ∂t/∂u = −1), taken from the order-(p − 1) level of the recursion. They sum to zero.
+pub fn bspline_weights_and_derivatives<const P: usize>(t: &[f64], w: &mut [f64], mut dw: Option<&mut [f64]>) {
     let n = t.len();
     assert_eq!(w.len(), P * n);
     let (w0, rest) = w.split_at_mut(n);
     w0.fill(1.0);
     rest.fill(0.0);
+    if let Some(d) = dw.as_deref_mut() {
+        assert_eq!(d.len(), P * n);
+        if P == 1 {
+            d.fill(0.0);
+        }
+    }
     for level in 2..=P {
+        if level == P {
+            if let Some(d) = dw.as_deref_mut() {
+                // w holds the order-(P − 1) weights v_0 … v_{P−2}; v_{−1} = v_{P−1} = 0.
+                for k in 0..P {
+                    for c in 0..n {
+                        let hi = if k + 1 < P { w[k * n + c] } else { 0.0 };
+                        let lo = if k > 0 { w[(k - 1) * n + c] } else { 0.0 };
+                        d[k * n + c] = lo - hi;
+                    }
+                }
+            }
+        }
         let inv = RECIPROCALS[level - 1];
         let nf = level as f64;
         for k in (1..level).rev() {
@@ -134,6 +161,9 @@ pub struct Stencil {
     pub w: [[f64; MAX_ORDER]; 3],
     /// Flat offsets along x, y, z; entries ≥ p unused.
     pub idx: [[usize; MAX_ORDER]; 3],
+    /// Derivatives ∂W_p/∂u of the weights along x, y, z (analytical differentiation only;
+    /// left as they were otherwise).
+    pub dw: [[f64; MAX_ORDER]; 3],
 }
 
 /// Fills `order` with the charge indices sorted by the mesh row (z, then y) of their mesh
@@ -171,12 +201,15 @@ pub fn mesh_order(u: &[[f64; 3]], m: [usize; 3], counts: &mut Vec<u32>, keys: &m
 /// 0…n−1, see [`mesh_order`]); `st[k]` is the stencil of charge `order[k]`. `ws` is
 /// scratch (grows to the number of charges, then is reused).
 #[allow(clippy::too_many_arguments)]
-pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[Vec<usize>; 3], ws: &mut WeightScratch, st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], plane_len: usize) {
+pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[Vec<usize>; 3], ws: &mut WeightScratch, st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], plane_len: usize, derivatives: bool) {
     // The weights of all charges first, axis by axis (vectorised across charges).
     let n = order.len();
     let half = 0.5 * P as f64;
     ws.t.resize(n, 0.0);
     ws.w.resize(P * n, 0.0);
+    if derivatives {
+        ws.dw.resize(P * n, 0.0);
+    }
     for d in 0..3 {
         let tab = &wrap[d];
         for ((t, s), &i) in ws.t.iter_mut().zip(st[..n].iter_mut()).zip(order) {
@@ -197,10 +230,20 @@ pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[
                 }
             }
         }
-        bspline_weights_many::<P>(&ws.t, &mut ws.w);
-        for (c, s) in st[..n].iter_mut().enumerate() {
-            for k in 0..P {
-                s.w[d][k] = ws.w[k * n + c];
+        if derivatives {
+            bspline_weights_and_derivatives::<P>(&ws.t, &mut ws.w, Some(&mut ws.dw[..P * n]));
+            for (c, s) in st[..n].iter_mut().enumerate() {
+                for k in 0..P {
+                    s.w[d][k] = ws.w[k * n + c];
+                    s.dw[d][k] = ws.dw[k * n + c];
+                }
+            }
+        } else {
+            bspline_weights_many::<P>(&ws.t, &mut ws.w);
+            for (c, s) in st[..n].iter_mut().enumerate() {
+                for k in 0..P {
+                    s.w[d][k] = ws.w[k * n + c];
+                }
             }
         }
     }
@@ -264,6 +307,49 @@ pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], sca
         f[0] += k * fx;
         f[1] += k * fy;
         f[2] += k * fz;
+    }
+}
+
+/// Analytical differentiation: adds −s_i Σ_d M_d b_d ∂φ/∂u_d to `forces`, the gradient of
+/// the interpolated mesh potential φ(r_i) = Σ_mesh W_p(r_i − r_j) φ_j (`pot`, one value per
+/// mesh point) in mesh coordinates u_d = M_d b_d · r, s_i = q_i × `scale`; `grad_map[d]` =
+/// M_d b_d [1/m]. Uses the stencils' weights and derivative weights ([`assign`] with
+/// `derivatives`).
+pub fn interpolate_gradient<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], forces: &mut [[f64; 3]]) {
+    for (s, &i) in st.iter().zip(order) {
+        let (mut gx, mut gy, mut gz) = (0.0, 0.0, 0.0);
+        let x0 = s.idx[0][0];
+        let contiguous = s.idx[0][P - 1] == x0 + P - 1;
+        for c in 0..P {
+            let oz = s.idx[2][c];
+            let (wz, dz) = (s.w[2][c], s.dw[2][c]);
+            for b in 0..P {
+                let base = oz + s.idx[1][b];
+                let (mut s0, mut s1) = (0.0, 0.0);
+                if contiguous {
+                    let row = &pot[base + x0..base + x0 + P];
+                    for a in 0..P {
+                        s0 += s.w[0][a] * row[a];
+                        s1 += s.dw[0][a] * row[a];
+                    }
+                } else {
+                    for a in 0..P {
+                        let v = pot[base + s.idx[0][a]];
+                        s0 += s.w[0][a] * v;
+                        s1 += s.dw[0][a] * v;
+                    }
+                }
+                let (wy, dy) = (s.w[1][b], s.dw[1][b]);
+                gx += wz * wy * s1;
+                gy += wz * dy * s0;
+                gz += dz * wy * s0;
+            }
+        }
+        let k = -q[i as usize] * scale;
+        let f = &mut forces[i as usize];
+        for e in 0..3 {
+            f[e] += k * (grad_map[0][e] * gx + grad_map[1][e] * gy + grad_map[2][e] * gz);
+        }
     }
 }
 
@@ -337,6 +423,41 @@ mod tests {
             }
         }
         check::<1>();
+        check::<2>();
+        check::<3>();
+        check::<4>();
+        check::<5>();
+        check::<6>();
+        check::<7>();
+    }
+
+    /// The derivative weights are ∂W/∂u (central finite difference of the weights, away
+    /// from the knots), sum to zero, and the weights come out with the same bits as without.
+    #[test]
+    fn derivative_weights_are_the_gradient_of_the_weights() {
+        fn check<const P: usize>() {
+            let us: Vec<f64> = (0..29).map(|k| 4.0 + 0.137 * k as f64 + 0.01).collect();
+            let half = 0.5 * P as f64;
+            let t: Vec<f64> = us.iter().map(|&u| (u - half).ceil() - u + half).collect();
+            let (mut w, mut dw, mut plain) = (vec![0.0; P * us.len()], vec![0.0; P * us.len()], vec![0.0; P * us.len()]);
+            bspline_weights_and_derivatives::<P>(&t, &mut w, Some(&mut dw));
+            bspline_weights_many::<P>(&t, &mut plain);
+            assert!(w.iter().zip(&plain).all(|(a, b)| a.to_bits() == b.to_bits()));
+            let h = 1e-6;
+            for (c, &u) in us.iter().enumerate() {
+                let (mut wp, mut wm) = ([0.0; MAX_ORDER], [0.0; MAX_ORDER]);
+                let (jp, jm) = (bspline_weights_n::<P>(u + h, &mut wp), bspline_weights_n::<P>(u - h, &mut wm));
+                if jp != jm {
+                    continue; // a knot between u ± h
+                }
+                let sum: f64 = (0..P).map(|k| dw[k * us.len() + c]).sum();
+                assert!(sum.abs() < 1e-14, "order {P}: Σ dW = {sum}");
+                for k in 0..P {
+                    let fd = (wp[k] - wm[k]) / (2.0 * h);
+                    assert!((dw[k * us.len() + c] - fd).abs() < 1e-8, "order {P}, u {u}, k {k}: {} vs {fd}", dw[k * us.len() + c]);
+                }
+            }
+        }
         check::<2>();
         check::<3>();
         check::<4>();

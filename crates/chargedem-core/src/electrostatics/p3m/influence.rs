@@ -6,6 +6,8 @@
 //!
 //! G_F(k) = Σ_m (D(k)·k_m) Û²(k_m) φ̂(k_m) / ( |D(k)|² [Σ_m Û²(k_m)]² )   (forces),
 //! G_E(k) = Σ_m Û²(k_m) φ̂(k_m) / [Σ_m Û²(k_m)]²                          (energy),
+//! G_ad(k) = Σ_m |k_m|² Û²(k_m) φ̂(k_m) / ( [Σ_m Û²(k_m)] [Σ_m |k_m|² Û²(k_m)] )
+//!                                           (forces, analytical differentiation),
 //!
 //! with D(k) = k the ik-differentiation operator (the Nyquist component of each n_d set to
 //! zero so that the differentiated fields stay real), m ∈ {−2..2}³ and G(0) = 0.
@@ -13,7 +15,8 @@
 //! are kept on the half spectrum k_x ≥ 0 of the real-to-complex FFT ([`Influence`]).
 //!
 //! Reference: Hockney & Eastwood (1988) §8-22; Deserno & Holm, J. Chem. Phys. 109, 7678
-//! (1998), eq. (31); the energy form as in Ballenegger, Cerdà, Holm, JCTC 8, 936 (2012).
+//! (1998), eq. (31); the energy and ad forms as in Ballenegger, Cerdà, Holm, JCTC 8, 936
+//! (2012). G_ad is not computed for the sheared Lees–Edwards cell (which uses ik).
 //! Units: G [m³ F⁻¹ … ] as φ̂, i.e. [m² /(F/m)]; D [1/m].
 
 use super::super::cell::Cell;
@@ -41,6 +44,9 @@ pub struct Influence {
     /// M_x, at k_x = M_x/2; 2 otherwise), so that Σ over the half spectrum of
     /// w G_E |ρ̂|² is the full-mesh sum Σ_k G_E |ρ̂|².
     pub g_energy_w: Vec<f64>,
+    /// G_ad, the optimal influence function of analytical differentiation (empty for the
+    /// sheared Lees–Edwards cell, which keeps ik): φ̂ = G_ad ρ̂.
+    pub g_ad: Vec<f64>,
 }
 
 /// Number of k_x values of the half spectrum for M_x: M_x/2 + 1.
@@ -164,7 +170,7 @@ fn sheared_xz(
 
 /// Computes the influence functions for mesh `m`, assignment order `p`, splitting `alpha`.
 pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64) -> Influence {
-    let mut infl = Influence { coef: Vec::new(), g_energy_w: Vec::new() };
+    let mut infl = Influence { coef: Vec::new(), g_energy_w: Vec::new(), g_ad: Vec::new() };
     compute_into(&mut infl, cell, m, p, alpha);
     infl
 }
@@ -214,16 +220,18 @@ fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alph
         .collect();
     let hx = half_x(m[0]);
     let total = hx * m[1] * m[2];
-    let Influence { coef, g_energy_w } = infl;
+    let Influence { coef, g_energy_w, g_ad } = infl;
     coef.clear();
     coef.resize(total, [0.0; 3]);
     g_energy_w.clear();
     g_energy_w.resize(total, 0.0);
+    g_ad.clear();
     let inv4a2 = 1.0 / (4.0 * alpha * alpha);
     if fast && is_sheared_xz(cell) {
         sheared_xz(coef, g_energy_w, cell, m, &u2, inv4a2, MR);
         return;
     }
+    g_ad.resize(total, 0.0);
     for jz in 0..m[2] {
         for jy in 0..m[1] {
             for jx in 0..hx {
@@ -237,6 +245,7 @@ fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alph
                 let dk = cell.kvec(nd);
                 let d2 = dk[0] * dk[0] + dk[1] * dk[1] + dk[2] * dk[2];
                 let (mut num_f, mut num_e, mut den) = (0.0, 0.0, 0.0);
+                let (mut num_ad, mut den_ad) = (0.0, 0.0);
                 for (az, mz) in (-MR..=MR).enumerate() {
                     let uz = u2[2][jz * nm + az];
                     for (ay, my) in (-MR..=MR).enumerate() {
@@ -253,11 +262,14 @@ fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alph
                             let phi = (-k2 * inv4a2).exp() / (EPSILON_0 * k2);
                             num_e += uu * phi;
                             num_f += (dk[0] * km[0] + dk[1] * km[1] + dk[2] * km[2]) * uu * phi;
+                            num_ad += uu * k2 * phi;
+                            den_ad += uu * k2;
                         }
                     }
                 }
                 let den2 = den * den;
                 g_energy_w[idx] = hermitian_weight(jx, m[0]) * num_e / den2;
+                g_ad[idx] = num_ad / (den * den_ad);
                 if d2 > 0.0 {
                     let g = num_f / (d2 * den2);
                     coef[idx] = dk.map(|d| g * d);

@@ -4,10 +4,12 @@
 //! Splitting 1/r = erfc(αr)/r + erf(αr)/r, with V the volume of the (extended) mesh box:
 //! - real space: E_r = k_e Σ_{i<j,n} q_i q_j erfc(α r)/r over pairs within r_c ([`real_space`]);
 //! - mesh: charges assigned with order-p cardinal B-splines ([`assignment`]), one forward
-//!   real-to-complex and three complex-to-real inverse 3D FFTs on the half spectrum
-//!   ([`fft3d`]; together the work of two complex transforms), ik-differentiation,
-//!   Hockney–Eastwood optimal influence functions ([`influence`]):
-//!   E_k = (1/2V) Σ_k G_E(k) |ρ̂(k)|², F_i = q_i Σ_mesh W_p E;
+//!   real-to-complex 3D FFT on the half spectrum ([`fft3d`]), Hockney–Eastwood optimal
+//!   influence functions ([`influence`]), E_k = (1/2V) Σ_k G_E(k) |ρ̂(k)|², and the forces by
+//!   one of two differentiations ([`Differentiation`]):
+//!   ik, three inverse FFTs of Ê = −i k G_F ρ̂ and F_i = q_i Σ_mesh W_p E; or analytical
+//!   (slab only), one inverse FFT of φ̂ = G_ad ρ̂ and F_i = −q_i Σ_mesh ∇W_p φ, less the
+//!   net mesh force shared ∝ q_i²;
 //! - self term: −k_e (α/√π) Σ q_i²; neutralising background: −Q²/(8ε0 V α²);
 //! - slab only, the Ballenegger–Arnold–Cerdà correction for a non-neutral slab:
 //!   E_sl = (1/2ε0V)[M_z² − Q Σ q_i z_i² − Q² L_z²/12], F_{i,z} = −(q_i/ε0V)(M_z − Q z_i),
@@ -65,6 +67,46 @@ pub struct P3mParams {
     pub mesh: [usize; 3],
     /// Charge-assignment order p (number of mesh points per axis a charge covers), 1…7.
     pub order: usize,
+    /// How the mesh forces are differentiated.
+    pub differentiation: Differentiation,
+}
+
+/// Differentiation of the mesh part of P3M.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Differentiation {
+    /// ik: the field E = −∇φ in Fourier space (three inverse FFTs), interpolated with the
+    /// assignment weights. Conserves momentum exactly.
+    #[default]
+    Ik,
+    /// Analytical: the potential φ (one inverse FFT), differentiated through the gradients of
+    /// the assignment weights, F_i = −q_i Σ_j ∇W_p(r_i − r_j) φ_j, with its own optimal
+    /// influence function ([`influence`]). About half the FFT work of ik; its error is
+    /// 1.0–1.4× that of ik at orders 5–7 on the same mesh (2× at order 4), and
+    /// momentum is conserved only to the mesh error, so the net mesh force is removed
+    /// (shared ∝ q_i², the scaling of the self-force it comes from). Slab geometry only.
+    Analytical,
+}
+
+impl Differentiation {
+    /// "ik" or "ad".
+    pub fn name(self) -> &'static str {
+        match self {
+            Differentiation::Ik => "ik",
+            Differentiation::Analytical => "ad",
+        }
+    }
+
+    /// From "ik" or "ad".
+    ///
+    /// # Errors
+    /// Any other name.
+    pub fn from_name(name: &str) -> Result<Differentiation, String> {
+        match name {
+            "ik" => Ok(Differentiation::Ik),
+            "ad" => Ok(Differentiation::Analytical),
+            other => Err(format!("P3M differentiation must be \"ik\" or \"ad\", got {other:?}")),
+        }
+    }
 }
 
 /// Boundary conditions of the Coulomb problem.
@@ -169,6 +211,8 @@ struct MeshSetup {
     rho_r: Vec<f64>,
     /// (E_x, E_y, E_z) per mesh point (unnormalised, as the inverse FFT leaves them).
     field: Vec<[f64; 3]>,
+    /// Mesh potential (analytical differentiation; unnormalised).
+    pot: Vec<f64>,
 }
 
 /// The P3M solver. Owns its FFT plans, influence functions and all scratch, so that a
@@ -190,6 +234,8 @@ pub struct P3m {
     order_counts: Vec<u32>,
     order_keys: Vec<u32>,
     weights: assignment::WeightScratch,
+    /// Analytical differentiation: the mesh forces before the net-force removal [N].
+    mesh_forces: Vec<[f64; 3]>,
     parts: EnergyParts,
     timings: Timings,
 }
@@ -229,7 +275,7 @@ impl P3m {
     /// If a parameter is out of range (α, r_c not finite and positive; order not in 1…7;
     /// a mesh size below the order) or the geometry is degenerate.
     pub fn new(params: P3mParams, geometry: Geometry) -> Result<P3m, String> {
-        let P3mParams { alpha, r_cut, mesh, order } = params;
+        let P3mParams { alpha, r_cut, mesh, order, differentiation } = params;
         if !(alpha.is_finite() && alpha > 0.0) {
             return Err(format!("P3M: alpha must be finite and positive, got {alpha}"));
         }
@@ -241,6 +287,12 @@ impl P3m {
         }
         if mesh.iter().any(|&m| m < order.max(2)) {
             return Err(format!("P3M: every mesh size must be at least max(order, 2) = {}, got {mesh:?}", order.max(2)));
+        }
+        if differentiation == Differentiation::Analytical && !matches!(geometry, Geometry::Slab { .. }) {
+            return Err("P3M: analytical differentiation (\"ad\") is implemented for the slab geometry only; use \"ik\" for a periodic cell".into());
+        }
+        if differentiation == Differentiation::Analytical && order < 2 {
+            return Err(format!("P3M: analytical differentiation needs order >= 2 (the weights' gradient), got {order}"));
         }
         match geometry {
             Geometry::Slab { lx, ly, gap_factor, lz } => {
@@ -277,6 +329,7 @@ impl P3m {
             order_counts: Vec::new(),
             order_keys: Vec::new(),
             weights: assignment::WeightScratch::default(),
+            mesh_forces: Vec::new(),
             parts: EnergyParts::default(),
             timings: Timings::default(),
         };
@@ -313,6 +366,7 @@ impl P3m {
             wrap: [wrap_table(mesh[0], 1), wrap_table(mesh[1], mesh[0]), wrap_table(mesh[2], mesh[0] * mesh[1])],
             rho_r: vec![0.0; total],
             field: vec![[0.0; 3]; total],
+            pot: vec![0.0; total],
         });
     }
 
@@ -462,6 +516,7 @@ impl P3m {
         let params = self.params;
         let p = params.order;
         let alpha = params.alpha;
+        let ad = params.differentiation == Differentiation::Analytical;
         let st = self.setup.as_mut().expect("mesh set up");
         let m = st.mesh;
         let v = st.cell.volume;
@@ -523,7 +578,7 @@ impl P3m {
         }
         let plane_len = m[0] * m[1];
         assignment::mesh_order(&self.umesh, m, &mut self.order_counts, &mut self.order_keys, &mut self.order);
-        with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &self.order, &st.wrap, &mut self.weights, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len));
+        with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &self.order, &st.wrap, &mut self.weights, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len, ad));
 
         let t2 = std::time::Instant::now();
         // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w), ik-differentiated
@@ -534,21 +589,47 @@ impl P3m {
         let ek: f64 = rho.iter().zip(gw).map(|(r, &g)| g * r.norm_sqr()).sum();
         let e_kspace = ek / (2.0 * v);
         let mx = m[0];
-        for d in 0..3 {
-            let spec = &mut st.spec_e[..len];
-            for ((s, r), c) in spec.iter_mut().zip(rho).zip(&st.infl.coef[..len]) {
-                *s = Complex64::new(c[d] * r.im, -c[d] * r.re);
-            }
-            let field = &mut st.field;
-            st.fft.inverse_rows(spec, &st.planes, |r, row| {
-                for (f, &e) in field[r * mx..(r + 1) * mx].iter_mut().zip(row) {
-                    f[d] = e;
-                }
-            });
-        }
-        let t3 = std::time::Instant::now();
         let inv_v = 1.0 / v;
-        with_order!(p, P => assignment::interpolate::<P>(&self.stencil, &self.order, q, inv_v, &st.field, forces));
+        let t3;
+        if ad {
+            let spec = &mut st.spec_e[..len];
+            for ((s, r), &g) in spec.iter_mut().zip(rho).zip(&st.infl.g_ad[..len]) {
+                *s = r * g;
+            }
+            let pot = &mut st.pot;
+            st.fft.inverse_rows(spec, &st.planes, |r, row| pot[r * mx..(r + 1) * mx].copy_from_slice(row));
+            let b = st.cell.b;
+            let grad_map: [[f64; 3]; 3] = std::array::from_fn(|d| b[d].map(|x| x * m[d] as f64));
+            t3 = std::time::Instant::now();
+            // The mesh forces apart, so that their net part can be removed.
+            self.mesh_forces.clear();
+            self.mesh_forces.resize(n, [0.0; 3]);
+            with_order!(p, P => assignment::interpolate_gradient::<P>(&self.stencil, &self.order, q, inv_v, grad_map, &st.pot, &mut self.mesh_forces));
+            let q2: f64 = q.iter().map(|x| x * x).sum();
+            let net: [f64; 3] = std::array::from_fn(|d| self.mesh_forces.iter().map(|f| f[d]).sum::<f64>());
+            let share = if q2 > 0.0 { net.map(|x| x / q2) } else { [0.0; 3] };
+            for ((f, m), &qi) in forces.iter_mut().zip(&self.mesh_forces).zip(q) {
+                let w = qi * qi;
+                for d in 0..3 {
+                    f[d] += m[d] - w * share[d];
+                }
+            }
+        } else {
+            for d in 0..3 {
+                let spec = &mut st.spec_e[..len];
+                for ((s, r), c) in spec.iter_mut().zip(rho).zip(&st.infl.coef[..len]) {
+                    *s = Complex64::new(c[d] * r.im, -c[d] * r.re);
+                }
+                let field = &mut st.field;
+                st.fft.inverse_rows(spec, &st.planes, |r, row| {
+                    for (f, &e) in field[r * mx..(r + 1) * mx].iter_mut().zip(row) {
+                        f[d] = e;
+                    }
+                });
+            }
+            t3 = std::time::Instant::now();
+            with_order!(p, P => assignment::interpolate::<P>(&self.stencil, &self.order, q, inv_v, &st.field, forces));
+        }
 
         // Self, background and slab terms.
         let q2: f64 = q.iter().map(|x| x * x).sum();
