@@ -217,6 +217,10 @@ fn mesh_for(pr: &Problem, m0: usize, p: usize) -> [usize; 3] {
 /// the same mesh); from order 5 the estimate matched the measured error within 1.35×.
 const AD_MIN_ORDER: usize = 5;
 
+/// Shares of the error budget s·ΔF given to real space (the rest, √(1 − share²), to the
+/// mesh): the budget can be split unevenly where one part is cheap. 1/√2 is the even split.
+const REAL_SPACE_SHARES: [f64; 5] = [0.35, 0.55, std::f64::consts::FRAC_1_SQRT_2, 0.85, 0.95];
+
 /// Most mesh refinements tried for analytical differentiation above the ik mesh.
 const AD_MESH_STEPS: usize = 8;
 
@@ -231,10 +235,10 @@ fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f
     let steps = 24;
     let mut best: Option<(P3mParams, f64, f64, f64)> = None;
     let mut count = 0;
-    let goal = SAFETY * target / std::f64::consts::SQRT_2;
-    // ik first, for every (order, r_c): its best cost then prunes the ad candidates.
+    let budget = SAFETY * target;
+    // ik first, for every (order, r_c, split): its best cost then prunes the ad candidates.
     let mut ik = Vec::new();
-    let consider = |diff: Differentiation, (p, r_c, alpha, dfr): (usize, f64, f64, f64), m: [usize; 3], dfk: f64, best: &mut Option<(P3mParams, f64, f64, f64)>| {
+    let consider = |diff: Differentiation, (p, r_c, alpha, dfr, _): (usize, f64, f64, f64, f64), m: [usize; 3], dfk: f64, best: &mut Option<(P3mParams, f64, f64, f64)>| {
         let c = cost(pr, r_c, p, m, diff);
         if best.as_ref().map_or(true, |b| c < b.3) {
             *best = Some((P3mParams { alpha, r_cut: r_c, mesh: m, order: p, differentiation: diff }, dfr, dfk, c));
@@ -243,29 +247,32 @@ fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f
     for p in 3..=7 {
         for s in 0..=steps {
             let r_c = r_lo + (pr.r_max - r_lo) * s as f64 / steps as f64;
-            // Kolafa–Perram solved for α.
-            let arg = 2.0 * K_E * pr.sum_q2 / (goal * (pr.n as f64 * r_c * pr.v_occ).sqrt());
-            let alpha = if arg > std::f64::consts::E { arg.ln().sqrt() / r_c } else { 1.0 / r_c };
-            let dfr = real_space_error(pr.sum_q2, pr.n, r_c, alpha, pr.v_occ);
-            // Smallest near-uniform mesh meeting the k-space goal.
-            let mut m0 = p.max(2);
-            count += 1;
-            while m0 <= 1024 {
-                let m = mesh_for(pr, m0, p);
-                m0 = m[0];
-                let dfk = kspace_error(pr.sum_q2, pr.n, alpha, p, m, pr.l);
-                if dfk <= goal {
-                    consider(Differentiation::Ik, (p, r_c, alpha, dfr), m, dfk, &mut best);
-                    ik.push(((p, r_c, alpha, dfr), m));
-                    break;
+            for share in REAL_SPACE_SHARES {
+                let (real_goal, goal) = (share * budget, (1.0 - share * share).sqrt() * budget);
+                // Kolafa–Perram solved for α.
+                let arg = 2.0 * K_E * pr.sum_q2 / (real_goal * (pr.n as f64 * r_c * pr.v_occ).sqrt());
+                let alpha = if arg > std::f64::consts::E { arg.ln().sqrt() / r_c } else { 1.0 / r_c };
+                let dfr = real_space_error(pr.sum_q2, pr.n, r_c, alpha, pr.v_occ);
+                // Smallest near-uniform mesh meeting the k-space goal.
+                let mut m0 = p.max(2);
+                count += 1;
+                while m0 <= 1024 {
+                    let m = mesh_for(pr, m0, p);
+                    m0 = m[0];
+                    let dfk = kspace_error(pr.sum_q2, pr.n, alpha, p, m, pr.l);
+                    if dfk <= goal {
+                        consider(Differentiation::Ik, (p, r_c, alpha, dfr, goal), m, dfk, &mut best);
+                        ik.push(((p, r_c, alpha, dfr, goal), m));
+                        break;
+                    }
+                    m0 += 1;
                 }
-                m0 += 1;
             }
         }
     }
     if with_ad && pr.slab {
         for (cand, m_ik) in ik {
-            let (p, r_c, alpha, _) = cand;
+            let (p, r_c, alpha, _, goal) = cand;
             if p < AD_MIN_ORDER || best.as_ref().is_some_and(|b| cost(pr, r_c, p, m_ik, Differentiation::Analytical) >= b.3) {
                 continue;
             }
