@@ -72,6 +72,30 @@ def test_checkpoint_gives_bit_identical_continuation_with_any_thread_count(prepa
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
+def test_checkpoint_keeps_the_coulomb_solver_and_continues_bit_identically(tmp_path):
+    """With Coulomb forces on (the small bed tunes to analytical differentiation at 1e-4), the
+    checkpoint carries the solver's setting, and the continuation has the same bits."""
+    cfg = small_config().with_updates(**{"electrostatics.enabled": True, "electrostatics.accuracy": 1e-4})
+    a = Simulation(cfg)
+    a.prepare(phi=0.55)
+    a.start_shear()
+    q = np.where(a.free, 1e-13, 0.0)
+    q[np.flatnonzero(a.free)[::2]] = 2e-13
+    chosen = a.assign_charges(q)
+    assert chosen["differentiation"] == "ad"
+    a.step(200)
+    mid = tmp_path / "mid.h5"
+    a.save_checkpoint(mid)
+    a.step(300)
+    b = Simulation.load_checkpoint(mid)
+    info = b.electrostatics_info()
+    for key in ("alpha", "r_cut", "mesh", "order", "differentiation"):
+        assert info[key] == chosen[key], key
+    b.step(300)
+    for name in ("positions", "velocities", "forces"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
 def test_same_seed_same_state_different_seed_different_state():
     a = Simulation(small_config(seed=3))
     b = Simulation(small_config(seed=3))

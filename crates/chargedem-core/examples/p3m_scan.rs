@@ -10,6 +10,9 @@
 //! `-- [ACCURACY] profile`: 3000 evaluations of the tuned setting (a profiler target); with
 //! `P3M_FLUSH_KB=K` in the environment, K KiB of other memory are streamed through before each
 //! evaluation (cold caches, as after the mechanics steps of a run).
+//! `-- [ACCURACY] ad`: the tuned setting with the other differentiation, then ik against
+//! analytical differentiation on four meshes and orders 4–7 at the tuned α and r_c, each with
+//! the net force, the closed-form (ik) and aliasing-sum k-space estimates and the measured error.
 //! `-- [ACCURACY] ab ORDER,RC_MM,MX,MY,MZ`: the tuned setting against the given one
 //! (α scaled as 1/r_c from the tuned α), in alternating blocks of 200 evaluations, so that
 //! both see the same machine; prints the medians over blocks and their ratio.
@@ -176,9 +179,9 @@ fn main() {
     let run = |params: P3mParams, label: &str| run_ad(params, label, params.differentiation == Differentiation::Analytical);
     run(rep.params, "tuned");
     if args.iter().any(|a| a == "ad") {
-        run_ad(rep.params, "ik", false);
-        for (d, mesh) in [(0, [20, 20, 48]), (0, [24, 24, 48]), (0, [18, 18, 48]), (0, [24, 24, 54])] {
-            let _ = d;
+        let tuned_ad = rep.params.differentiation == Differentiation::Analytical;
+        run_ad(rep.params, if tuned_ad { "ik" } else { "ad" }, !tuned_ad);
+        for mesh in [[20, 20, 48], [24, 24, 48], [18, 18, 48], [24, 24, 54]] {
             for order in [4, 5, 6, 7] {
                 let mut pa = rep.params;
                 pa.mesh = mesh;

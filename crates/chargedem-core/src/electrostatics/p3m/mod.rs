@@ -209,9 +209,10 @@ struct MeshSetup {
     wrap: [Vec<usize>; 3],
     /// Real charge mesh (the forward FFT leaves garbage in it).
     rho_r: Vec<f64>,
-    /// (E_x, E_y, E_z) per mesh point (unnormalised, as the inverse FFT leaves them).
+    /// ik: (E_x, E_y, E_z) per mesh point (unnormalised, as the inverse FFT leaves them);
+    /// empty for analytical differentiation.
     field: Vec<[f64; 3]>,
-    /// Mesh potential (analytical differentiation; unnormalised).
+    /// Analytical differentiation: the mesh potential (unnormalised); empty for ik.
     pot: Vec<f64>,
 }
 
@@ -345,7 +346,14 @@ impl P3m {
     }
 
     fn build(&mut self, cell: Cell, mesh: [usize; 3], lz: f64, h_cover: f64) {
-        let infl = influence::compute(&cell, mesh, self.params.order, self.params.alpha);
+        let ad = self.params.differentiation == Differentiation::Analytical;
+        let mut infl = influence::compute(&cell, mesh, self.params.order, self.params.alpha);
+        // Keep the force coefficients of the differentiation in use only.
+        if ad {
+            infl.coef = Vec::new();
+        } else {
+            infl.g_ad = Vec::new();
+        }
         let total = mesh[0] * mesh[1] * mesh[2];
         let fft = Fft3d::new(mesh);
         let half = fft.spectrum_len();
@@ -365,8 +373,9 @@ impl P3m {
             planes: vec![false; mesh[2]],
             wrap: [wrap_table(mesh[0], 1), wrap_table(mesh[1], mesh[0]), wrap_table(mesh[2], mesh[0] * mesh[1])],
             rho_r: vec![0.0; total],
-            field: vec![[0.0; 3]; total],
-            pot: vec![0.0; total],
+            // Only the mesh that the differentiation in use fills.
+            field: if ad { Vec::new() } else { vec![[0.0; 3]; total] },
+            pot: if ad { vec![0.0; total] } else { Vec::new() },
         });
     }
 
@@ -581,7 +590,8 @@ impl P3m {
         with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &self.order, &st.wrap, &mut self.weights, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len, ad));
 
         let t2 = std::time::Instant::now();
-        // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w), ik-differentiated
+        // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w); for ad the potential
+        // φ̂ = G_ad ρ̂ and one c2r inverse FFT; for ik the
         // fields Ê_d = −i G_F D_d ρ̂ on the half spectrum, three c2r inverse FFTs.
         st.fft.forward(&mut st.rho_r, &mut st.rho, &st.planes);
         let len = st.rho.len();
