@@ -230,19 +230,14 @@ pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[
                 }
             }
         }
-        if derivatives {
-            bspline_weights_and_derivatives::<P>(&ws.t, &mut ws.w, Some(&mut ws.dw[..P * n]));
-            for (c, s) in st[..n].iter_mut().enumerate() {
-                for k in 0..P {
-                    s.w[d][k] = ws.w[k * n + c];
-                    s.dw[d][k] = ws.dw[k * n + c];
-                }
+        bspline_weights_and_derivatives::<P>(&ws.t, &mut ws.w, if derivatives { Some(&mut ws.dw[..P * n]) } else { None });
+        for (c, s) in st[..n].iter_mut().enumerate() {
+            for k in 0..P {
+                s.w[d][k] = ws.w[k * n + c];
             }
-        } else {
-            bspline_weights_many::<P>(&ws.t, &mut ws.w);
-            for (c, s) in st[..n].iter_mut().enumerate() {
+            if derivatives {
                 for k in 0..P {
-                    s.w[d][k] = ws.w[k * n + c];
+                    s.dw[d][k] = ws.dw[k * n + c];
                 }
             }
         }
