@@ -1,12 +1,17 @@
-//! Automatic choice of P3M parameters (α, r_c, mesh, order) for a target rms force error.
+//! Automatic choice of P3M parameters (α, r_c, mesh, order, differentiation) for a target
+//! rms force error.
 //!
-//! For each order p ∈ {3…7} and each cutoff r_c on a grid between 1.5 and (L_min/2)/d
-//! mean spacings d = (V_occ/N)^{1/3}: α is fixed by the Kolafa–Perram estimate
-//! ΔF_r(α, r_c) = s ΔF/√2, then the smallest mesh (near-uniform spacing, FFT-friendly sizes,
-//! even M_z for a slab) with the Deserno–Holm estimate ΔF_k ≤ s ΔF/√2 is taken (physics.md §4,
-//! "To choose"); s = [`SAFETY`] = 0.6 keeps the measured error below the target. Among these candidates the cheapest by a simple cost model (pair
-//! candidates and pairs of the cell list, B-spline weights, FFT operations; constants
-//! measured on the reference 1000-charge slab) wins.
+//! For each order p ∈ {3…7}, each cutoff r_c on a grid between 1.5 and (L_min/2)/d mean
+//! spacings d = (V_occ/N)^{1/3}, and each split of the budget s ΔF into a real-space share
+//! σ ∈ `REAL_SPACE_SHARES` and a mesh share √(1 − σ²): α is fixed by the Kolafa–Perram
+//! estimate ΔF_r(α, r_c) = σ s ΔF, then the smallest mesh (near-uniform spacing, FFT-friendly
+//! sizes, even M_z for a slab) with the Deserno–Holm estimate ΔF_k ≤ √(1 − σ²) s ΔF is taken
+//! for ik (physics.md §4, "To choose"); s = [`SAFETY`] = 0.6 keeps the measured error below
+//! the target. For a slab, analytical differentiation is tried as well from order
+//! `AD_MIN_ORDER`, its mesh searched upwards from the ik mesh with the aliasing-sum
+//! estimate (self-force included). Among these candidates the cheapest by a simple cost
+//! model (pair candidates and pairs of the cell list, B-spline weights, FFT operations, half
+//! of them for ad; constants measured on the reference 1000-charge slab) wins.
 //!
 //! A relative target ΔF = ε F_rms needs the rms force: it is measured with one P3M
 //! evaluation at a coarse setting (1 % of a force scale estimated from the data), and
