@@ -44,8 +44,8 @@ pub struct Influence {
     /// M_x, at k_x = M_x/2; 2 otherwise), so that Σ over the half spectrum of
     /// w G_E |ρ̂|² is the full-mesh sum Σ_k G_E |ρ̂|².
     pub g_energy_w: Vec<f64>,
-    /// G_ad, the optimal influence function of analytical differentiation (empty for the
-    /// sheared Lees–Edwards cell, which keeps ik): φ̂ = G_ad ρ̂.
+    /// G_ad, the optimal influence function of analytical differentiation, φ̂ = G_ad ρ̂;
+    /// empty unless asked for (slabs with ad; never for the sheared Lees–Edwards cell).
     pub g_ad: Vec<f64>,
 }
 
@@ -168,10 +168,11 @@ fn sheared_xz(
     }
 }
 
-/// Computes the influence functions for mesh `m`, assignment order `p`, splitting `alpha`.
-pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64) -> Influence {
+/// Computes the influence functions for mesh `m`, assignment order `p`, splitting `alpha`;
+/// G_ad only `with_ad` (and never for the sheared cell).
+pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64, with_ad: bool) -> Influence {
     let mut infl = Influence { coef: Vec::new(), g_energy_w: Vec::new(), g_ad: Vec::new() };
-    compute_into(&mut infl, cell, m, p, alpha);
+    compute_into(&mut infl, cell, m, p, alpha, with_ad);
     infl
 }
 
@@ -179,9 +180,9 @@ pub fn compute(cell: &Cell, m: [usize; 3], p: usize, alpha: f64) -> Influence {
 /// mesh size; small per-axis tables are rebuilt):
 /// for a cell whose shape changes during a run (the Lees–Edwards tilt), where the aliasing
 /// sums must be redone in the new reciprocal lattice at every change.
-pub fn compute_into(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alpha: f64) {
+pub fn compute_into(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alpha: f64, with_ad: bool) {
     let mr = if is_sheared_xz(cell) { sheared_alias_range(p) } else { ALIAS_RANGE };
-    compute_impl(infl, cell, m, p, alpha, true, mr);
+    compute_impl(infl, cell, m, p, alpha, true, mr, with_ad);
 }
 
 /// Aliases m ∈ {−2..2}³ (the orthorhombic and slab cells: unchanged since they were tested).
@@ -200,7 +201,8 @@ pub fn sheared_alias_range(p: usize) -> i64 {
     }
 }
 
-fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alpha: f64, fast: bool, mr: i64) {
+#[allow(clippy::too_many_arguments)]
+fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alpha: f64, fast: bool, mr: i64, with_ad: bool) {
     #[allow(non_snake_case)]
     let MR = mr;
     let nm = (2 * MR + 1) as usize;
@@ -231,7 +233,9 @@ fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alph
         sheared_xz(coef, g_energy_w, cell, m, &u2, inv4a2, MR);
         return;
     }
-    g_ad.resize(total, 0.0);
+    if with_ad {
+        g_ad.resize(total, 0.0);
+    }
     for jz in 0..m[2] {
         for jy in 0..m[1] {
             for jx in 0..hx {
@@ -269,7 +273,9 @@ fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alph
                 }
                 let den2 = den * den;
                 g_energy_w[idx] = hermitian_weight(jx, m[0]) * num_e / den2;
-                g_ad[idx] = num_ad / (den * den_ad);
+                if with_ad {
+                    g_ad[idx] = num_ad / (den * den_ad);
+                }
                 if d2 > 0.0 {
                     let g = num_f / (d2 * den2);
                     coef[idx] = dk.map(|d| g * d);
@@ -293,10 +299,10 @@ mod tests {
         let cell = Cell::new([[3e-3, 0.0, 0.0], [0.0, 2.5e-3, 0.0], [1.1e-3, 0.0, 4e-3]]).unwrap();
         assert!(is_sheared_xz(&cell));
         let (m, p, alpha) = ([8, 6, 10], 5, 2500.0);
-        let mut fast = compute(&cell, [2, 2, 2], p, alpha);
-        compute_impl(&mut fast, &cell, m, p, alpha, true, 2);
-        let mut slow = compute(&cell, [2, 2, 2], p, alpha);
-        compute_impl(&mut slow, &cell, m, p, alpha, false, 2);
+        let mut fast = compute(&cell, [2, 2, 2], p, alpha, false);
+        compute_impl(&mut fast, &cell, m, p, alpha, true, 2, false);
+        let mut slow = compute(&cell, [2, 2, 2], p, alpha, false);
+        compute_impl(&mut slow, &cell, m, p, alpha, false, 2, false);
         let scale = fast.g_energy_w.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
         let cscale = fast.coef.iter().fold(0.0f64, |a, b| a.max(b[2].abs()));
         assert!(scale > 0.0 && cscale > 0.0);
@@ -314,10 +320,10 @@ mod tests {
         let cell = Cell::new([[3e-3, 0.0, 0.0], [0.0, 2.5e-3, 0.0], [1.4e-3, 0.0, 4e-3]]).unwrap();
         for p in 4..=7 {
             let (m, alpha) = ([12, 10, 16], 2500.0);
-            let mut one = compute(&cell, [2, 2, 2], p, alpha);
-            compute_impl(&mut one, &cell, m, p, alpha, true, 1);
-            let mut two = compute(&cell, [2, 2, 2], p, alpha);
-            compute_impl(&mut two, &cell, m, p, alpha, true, 2);
+            let mut one = compute(&cell, [2, 2, 2], p, alpha, false);
+            compute_impl(&mut one, &cell, m, p, alpha, true, 1, false);
+            let mut two = compute(&cell, [2, 2, 2], p, alpha, false);
+            compute_impl(&mut two, &cell, m, p, alpha, true, 2, false);
             let scale = two.coef.iter().fold(0.0f64, |a, b| a.max(b[2].abs()));
             let worst = (0..one.coef.len()).map(|i| (one.coef[i][2] - two.coef[i][2]).abs().max(xy_diff(&one.coef[i], &two.coef[i]))).fold(0.0, f64::max);
             assert!(worst < 1e-5 * scale, "order {p}: max |ΔG| / max |G| = {:e}", worst / scale);

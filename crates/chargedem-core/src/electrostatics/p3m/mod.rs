@@ -347,12 +347,10 @@ impl P3m {
 
     fn build(&mut self, cell: Cell, mesh: [usize; 3], lz: f64, h_cover: f64) {
         let ad = self.params.differentiation == Differentiation::Analytical;
-        let mut infl = influence::compute(&cell, mesh, self.params.order, self.params.alpha);
+        let mut infl = influence::compute(&cell, mesh, self.params.order, self.params.alpha, ad);
         // Keep the force coefficients of the differentiation in use only.
         if ad {
             infl.coef = Vec::new();
-        } else {
-            infl.g_ad = Vec::new();
         }
         let total = mesh[0] * mesh[1] * mesh[2];
         let fft = Fft3d::new(mesh);
@@ -423,7 +421,7 @@ impl P3m {
         let st = self.setup.as_mut().expect("periodic mesh is set up at construction");
         if st.cell.a != c.a {
             st.cell = c;
-            influence::compute_into(&mut st.infl, &c, st.mesh, order, alpha);
+            influence::compute_into(&mut st.infl, &c, st.mesh, order, alpha, false);
             self.geometry = Geometry::Periodic { cell };
         }
         Ok(())
