@@ -400,13 +400,18 @@ mod tests {
         }
     }
 
+    /// The offsets t = j0 − u + P/2 ∈ [0, 1) of mesh coordinates `us` for order `P`.
+    fn offsets<const P: usize>(us: &[f64]) -> Vec<f64> {
+        let half = 0.5 * P as f64;
+        us.iter().map(|&u| (u - half).ceil() - u + half).collect()
+    }
+
     /// The batched weights carry the bits of the per-charge recursion, for every order.
     #[test]
     fn batched_weights_match_the_recursion_bit_for_bit() {
         fn check<const P: usize>() {
             let us: Vec<f64> = (0..37).map(|k| 3.0 + 0.618_033_988_749_894_9 * k as f64 + 1e-3 * (k * k) as f64).collect();
-            let half = 0.5 * P as f64;
-            let t: Vec<f64> = us.iter().map(|&u| (u - half).ceil() - u + half).collect();
+            let t = offsets::<P>(&us);
             let mut w = vec![f64::NAN; P * us.len()];
             bspline_weights_many::<P>(&t, &mut w);
             for (c, &u) in us.iter().enumerate() {
@@ -432,8 +437,7 @@ mod tests {
     fn derivative_weights_are_the_gradient_of_the_weights() {
         fn check<const P: usize>() {
             let us: Vec<f64> = (0..29).map(|k| 4.0 + 0.137 * k as f64 + 0.01).collect();
-            let half = 0.5 * P as f64;
-            let t: Vec<f64> = us.iter().map(|&u| (u - half).ceil() - u + half).collect();
+            let t = offsets::<P>(&us);
             let (mut w, mut dw, mut plain) = (vec![0.0; P * us.len()], vec![0.0; P * us.len()], vec![0.0; P * us.len()]);
             bspline_weights_and_derivatives::<P>(&t, &mut w, Some(&mut dw));
             bspline_weights_many::<P>(&t, &mut plain);

@@ -598,6 +598,7 @@ impl P3m {
         let e_kspace = ek / (2.0 * v);
         let mx = m[0];
         let inv_v = 1.0 / v;
+        let q2: f64 = q.iter().map(|x| x * x).sum();
         let t3;
         if ad {
             let spec = &mut st.spec_e[..len];
@@ -613,7 +614,6 @@ impl P3m {
             self.mesh_forces.clear();
             self.mesh_forces.resize(n, [0.0; 3]);
             with_order!(p, P => assignment::interpolate_gradient::<P>(&self.stencil, &self.order, q, inv_v, grad_map, &st.pot, &mut self.mesh_forces));
-            let q2: f64 = q.iter().map(|x| x * x).sum();
             let net: [f64; 3] = std::array::from_fn(|d| self.mesh_forces.iter().map(|f| f[d]).sum::<f64>());
             let share = if q2 > 0.0 { net.map(|x| x / q2) } else { [0.0; 3] };
             for ((f, m), &qi) in forces.iter_mut().zip(&self.mesh_forces).zip(q) {
@@ -640,7 +640,6 @@ impl P3m {
         }
 
         // Self, background and slab terms.
-        let q2: f64 = q.iter().map(|x| x * x).sum();
         let qt: f64 = q.iter().sum();
         let e_self = -K_E * alpha * FRAC_1_SQRT_PI * q2;
         let e_bg = -qt * qt / (8.0 * EPSILON_0 * v * alpha * alpha);
