@@ -7,7 +7,8 @@
 //! error, and the median of 40 evaluations split into real space / assignment / FFT /
 //! interpolation [ms]. Used to calibrate the tuner's cost model (`tune.rs`).
 //!
-//! `-- [ACCURACY] profile`: 3000 evaluations of the tuned setting (a profiler target); with
+//! `-- [ACCURACY] profile`: 3000 evaluations of the tuned setting (a profiler target), with
+//! the time of each stage; with
 //! `P3M_FLUSH_KB=K` in the environment, K KiB of other memory are streamed through before each
 //! evaluation (cold caches, as after the mechanics steps of a run).
 //! `-- [ACCURACY] ad`: the tuned setting with the other differentiation, then ik against
@@ -122,6 +123,7 @@ fn main() {
         let flush_kb: usize = std::env::var("P3M_FLUSH_KB").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
         let mut junk = vec![0.0f64; flush_kb * 128];
         let mut flush_time = 0.0;
+        let mut stages = [0.0; 4];
         let (t, c) = (std::time::Instant::now(), cpu_seconds());
         for _ in 0..3000 {
             if flush_kb > 0 {
@@ -133,10 +135,16 @@ fn main() {
                 flush_time += t0.elapsed().as_secs_f64();
             }
             p.compute(&pos, &q, &mut f);
+            let tm = p.timings();
+            for (s, x) in stages.iter_mut().zip([tm.real_space, tm.assignment, tm.fft, tm.interpolation]) {
+                *s += x;
+            }
         }
         let wall = t.elapsed().as_secs_f64() - flush_time;
         let c = c + flush_time;
         println!("profile: {:.3} ms per evaluation (wall), {:.3} ms (CPU, less the flushes' wall time)", wall / 3.0, (cpu_seconds() - c) / 3.0);
+        let [r, a, ff, i] = stages.map(|x| x / 3.0);
+        println!("  stages [ms]: real space {r:.3}, assignment {a:.3}, fft {ff:.3}, interpolation {i:.3}");
         return;
     }
     let ew = Ewald2d::with_tolerance(lx, ly, 1e-12).expect("ewald");

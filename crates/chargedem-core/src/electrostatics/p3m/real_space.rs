@@ -40,6 +40,8 @@ pub const SKIN: f64 = 0.1;
 pub struct ScreenTable {
     coef: Vec<[f64; 2 * NCOEF]>,
     t_max: f64,
+    /// Index of the last interval, as a float (the clamp of [`ScreenTable::eval`]).
+    last: f64,
 }
 
 /// E1(t), E2(t) evaluated accurately (series below t = 2, closed form above).
@@ -128,7 +130,7 @@ impl ScreenTable {
             }
             coef.push(out);
         }
-        ScreenTable { coef, t_max: nint as f64 * DT }
+        ScreenTable { last: (coef.len() - 1) as f64, coef, t_max: nint as f64 * DT }
     }
 
     /// Upper end of the table.
@@ -140,9 +142,11 @@ impl ScreenTable {
     #[inline(always)]
     pub fn eval(&self, t: f64) -> (f64, f64) {
         let x = t * (1.0 / DT);
-        let i = (x as usize).min(self.coef.len() - 1);
+        // SAFETY: the clamped x is in [0, len − 1] for t ≥ 0 (a NaN t clamps to len − 1 as
+        // well), so the truncation is in range and i ≤ len − 1. Unchecked, the conversion
+        // and the table read vectorise (a saturating `as usize` ran lane by lane).
+        let i = unsafe { x.min(self.last).to_int_unchecked::<i64>() } as usize;
         let u = 2.0 * (x - i as f64) - 1.0;
-        // SAFETY: i ≤ len − 1 (clamped above); unchecked so that loops over `eval` vectorise.
         let c = unsafe { self.coef.get_unchecked(i) };
         let a = c[0] + u * (c[1] + u * (c[2] + u * (c[3] + u * (c[4] + u * c[5]))));
         let b = c[6] + u * (c[7] + u * (c[8] + u * (c[9] + u * (c[10] + u * c[11]))));
@@ -150,11 +154,11 @@ impl ScreenTable {
     }
 }
 
-/// Scratch of [`pair_sum`]: per pair r², q_j, force factor and energy.
+/// Scratch of [`pair_sum`]: per pair r², q_i q_j, force factor and energy.
 #[derive(Clone, Debug, Default)]
 struct KernelScratch {
     r2: Vec<f64>,
-    q: Vec<f64>,
+    qq: Vec<f64>,
     fr: Vec<f64>,
     e: Vec<f64>,
 }
@@ -171,16 +175,16 @@ struct KernelScratch {
 fn pair_sum(table: &ScreenTable, a: [f64; 3], qi: f64, q_of: impl Fn(usize) -> f64, cj: &[usize], cd: &[[f64; 4]], k: &mut KernelScratch, fs: &mut [[f64; 3]]) -> ([f64; 3], f64) {
     let m = cj.len();
     if k.r2.len() < m {
-        for v in [&mut k.r2, &mut k.q, &mut k.fr, &mut k.e] {
+        for v in [&mut k.r2, &mut k.qq, &mut k.fr, &mut k.e] {
             v.resize(m, 0.0);
         }
     }
-    let (r2, qj, fr, e) = (&mut k.r2[..m], &mut k.q[..m], &mut k.fr[..m], &mut k.e[..m]);
+    let (r2, qq, fr, e) = (&mut k.r2[..m], &mut k.qq[..m], &mut k.fr[..m], &mut k.e[..m]);
     for p in 0..m {
         r2[p] = cd[p][3];
-        qj[p] = q_of(cj[p]);
+        qq[p] = qi * q_of(cj[p]);
     }
-    screened_kernel(table, a, qi, r2, qj, fr, e);
+    screened_kernel(table, a, r2, qq, fr, e);
     let mut fi = [0.0; 3];
     let mut energy = 0.0;
     for p in 0..m {
@@ -199,19 +203,18 @@ fn pair_sum(table: &ScreenTable, a: [f64; 3], qi: f64, q_of: impl Fn(usize) -> f
     (fi, energy)
 }
 
-/// The kernel pass of [`pair_sum`]: force factors `fr` = q_i q_j (1/r³ + α³ E2) and energies
-/// `e` = q_i q_j (1/r − α E1) from `r2` and `qj`. Not inlined: as a function of its own slices
-/// it vectorises (inlined into the caller it did not).
+/// The kernel pass: force factors `fr` = q_i q_j (1/r³ + α³ E2) and energies
+/// `e` = q_i q_j (1/r − α E1) from `r2` and `qq` = q_i q_j. Not inlined: as a function of its
+/// own slices it vectorises (inlined into the caller it did not).
 #[inline(never)]
-fn screened_kernel(table: &ScreenTable, a: [f64; 3], qi: f64, r2: &[f64], qj: &[f64], fr: &mut [f64], e: &mut [f64]) {
+fn screened_kernel(table: &ScreenTable, a: [f64; 3], r2: &[f64], qq: &[f64], fr: &mut [f64], e: &mut [f64]) {
     let m = r2.len();
-    let (qj, fr, e) = (&qj[..m], &mut fr[..m], &mut e[..m]);
+    let (qq, fr, e) = (&qq[..m], &mut fr[..m], &mut e[..m]);
     for p in 0..m {
         let (e1, e2) = table.eval(a[1] * r2[p]);
         let rinv = 1.0 / r2[p].sqrt();
-        let qq = qi * qj[p];
-        e[p] = qq * (rinv - a[0] * e1);
-        fr[p] = qq * (rinv * rinv * rinv + a[2] * e2);
+        e[p] = qq[p] * (rinv - a[0] * e1);
+        fr[p] = qq[p] * (rinv * rinv * rinv + a[2] * e2);
     }
 }
 
@@ -254,6 +257,7 @@ pub struct RealSpace {
     segs: Vec<(usize, usize, [f64; 3])>,
     list: PairList,
     kernel: KernelScratch,
+    batch: PairBatch,
 }
 
 /// The slab pair list: partners j > i within r_c (1 + SKIN) of each i at the last build
@@ -279,7 +283,7 @@ impl RealSpace {
     /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` [m].
     pub fn new(alpha: f64, r_cut: f64) -> RealSpace {
         let table = ScreenTable::new(alpha * alpha * r_cut * r_cut);
-        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default(), kernel: KernelScratch::default() }
+        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default(), kernel: KernelScratch::default(), batch: PairBatch::default() }
     }
 
     /// Cells per axis and stencil reach for extent `w` (perpendicular width for periodic
@@ -497,32 +501,106 @@ impl RealSpace {
         let rc2 = self.r_cut * self.r_cut;
         let a = [self.alpha, self.alpha * self.alpha, self.alpha.powi(3)];
         let list = &self.list;
-        let (cj, cd) = (&mut self.cand_j, &mut self.cand_d);
-        if cj.len() < list.max_partners {
-            cj.resize(list.max_partners, 0);
-            cd.resize(list.max_partners, [0.0; 4]);
-        }
+        let batch = &mut self.batch;
+        batch.reserve(BATCH + list.max_partners);
         let mut energy = 0.0;
+        let mut m = 0;
         for i in 0..n {
             let xi = cart[i];
-            let mut m = 0;
+            let qi = q[i];
             for &j in &list.partner[list.start[i]..list.start[i + 1]] {
-                // SAFETY: j < n (built from these positions); m ≤ number seen ≤ max_partners ≤ cj.len() = cd.len().
-                let d = min_image(&xi, unsafe { cart.get_unchecked(j as usize) }, l, inv);
+                let j = j as usize;
+                // SAFETY: j < n (built from these positions); m ≤ BATCH − 1 + max_partners ≤
+                // the batch's length (reserved above).
+                let d = min_image(&xi, unsafe { cart.get_unchecked(j) }, l, inv);
                 let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                unsafe {
-                    *cj.get_unchecked_mut(m) = j as usize;
-                    *cd.get_unchecked_mut(m) = [d[0], d[1], d[2], r2];
-                }
+                unsafe { batch.put(m, j, d, r2, qi * q.get_unchecked(j)) };
                 m += (r2 < rc2) as usize;
             }
-            let (fi, e) = pair_sum(&self.table, a, q[i], |j| q[j], &cj[..m], &cd[..m], &mut self.kernel, forces);
+            batch.ends.push((i, m));
+            if m >= BATCH || i + 1 == n {
+                energy += batch.flush(&self.table, a, m, forces);
+                m = 0;
+            }
+        }
+        energy
+    }
+}
+
+/// Pairs of the slab path within r_c for a run of consecutive charges i, held as separate
+/// arrays so that the kernel runs over a few hundred pairs in one vector loop, not over one
+/// charge's ~30.
+const BATCH: usize = 256;
+
+/// The batch: partner j, separation, r², q_i q_j per pair; `ends` = (i, end of i's pairs).
+#[derive(Clone, Debug, Default)]
+struct PairBatch {
+    j: Vec<usize>,
+    d: [Vec<f64>; 3],
+    r2: Vec<f64>,
+    qq: Vec<f64>,
+    fr: Vec<f64>,
+    e: Vec<f64>,
+    ends: Vec<(usize, usize)>,
+}
+
+impl PairBatch {
+    fn reserve(&mut self, len: usize) {
+        if self.j.len() < len {
+            self.j.resize(len, 0);
+            let [dx, dy, dz] = &mut self.d;
+            for v in [dx, dy, dz, &mut self.r2, &mut self.qq, &mut self.fr, &mut self.e] {
+                v.resize(len, 0.0);
+            }
+        }
+    }
+
+    /// Writes pair slot `m` (kept if the caller then advances m).
+    ///
+    /// # Safety
+    /// `m` < the reserved length.
+    #[inline(always)]
+    unsafe fn put(&mut self, m: usize, j: usize, d: [f64; 3], r2: f64, qq: f64) {
+        *self.j.get_unchecked_mut(m) = j;
+        *self.d[0].get_unchecked_mut(m) = d[0];
+        *self.d[1].get_unchecked_mut(m) = d[1];
+        *self.d[2].get_unchecked_mut(m) = d[2];
+        *self.r2.get_unchecked_mut(m) = r2;
+        *self.qq.get_unchecked_mut(m) = qq;
+    }
+
+    /// Runs the kernel on the first `m` pairs, adds F_ij to i and −F_ij to j (in pair order,
+    /// each i's sum first formed on its own as in [`pair_sum`]) and returns Σ U_ij; empties
+    /// the batch.
+    fn flush(&mut self, table: &ScreenTable, a: [f64; 3], m: usize, forces: &mut [[f64; 3]]) -> f64 {
+        screened_kernel(table, a, &self.r2[..m], &self.qq[..m], &mut self.fr[..m], &mut self.e[..m]);
+        let (j, [dx, dy, dz], fr, e) = (&self.j[..m], &self.d, &self.fr[..m], &self.e[..m]);
+        let (dx, dy, dz) = (&dx[..m], &dy[..m], &dz[..m]);
+        let mut energy = 0.0;
+        let mut p = 0;
+        for &(i, end) in &self.ends {
+            let mut fi = [0.0; 3];
+            let mut ei = 0.0;
+            while p < end {
+                let (fx, fy, fz) = (fr[p] * dx[p], fr[p] * dy[p], fr[p] * dz[p]);
+                fi[0] += fx;
+                fi[1] += fy;
+                fi[2] += fz;
+                ei += e[p];
+                // SAFETY: partners are < forces.len() (built from these positions).
+                let fj = unsafe { forces.get_unchecked_mut(j[p]) };
+                fj[0] -= fx;
+                fj[1] -= fy;
+                fj[2] -= fz;
+                p += 1;
+            }
             let f = &mut forces[i];
             f[0] += fi[0];
             f[1] += fi[1];
             f[2] += fi[2];
-            energy += e;
+            energy += ei;
         }
+        self.ends.clear();
         energy
     }
 }
