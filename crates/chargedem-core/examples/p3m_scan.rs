@@ -10,7 +10,8 @@
 //! `-- [ACCURACY] profile`: 3000 evaluations of the tuned setting (a profiler target), with
 //! the time of each stage; with
 //! `P3M_FLUSH_KB=K` in the environment, K KiB of other memory are streamed through before each
-//! evaluation (cold caches, as after the mechanics steps of a run).
+//! evaluation (cold caches, as after the mechanics steps of a run); with `P3M_REBUILD=1` each
+//! evaluation rebuilds the real-space pair list (a rigid x shift beyond half its skin).
 //! `-- [ACCURACY] ad`: the tuned setting with the other differentiation, then ik against
 //! analytical differentiation on four meshes and orders 4–7 at the tuned α and r_c, each with
 //! the net force, the closed-form (ik) and aliasing-sum k-space estimates and the measured error.
@@ -122,10 +123,21 @@ fn main() {
         // the mechanics steps between evaluations of a run do (cold caches).
         let flush_kb: usize = std::env::var("P3M_FLUSH_KB").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
         let mut junk = vec![0.0f64; flush_kb * 128];
+        // P3M_REBUILD=1: shift the slab rigidly in x by ±0.06 r_c before each evaluation,
+        // beyond half the pair list's skin, so that every evaluation rebuilds the list.
+        let rebuild = std::env::var("P3M_REBUILD").is_ok_and(|v| v == "1");
+        let mut pos = pos.clone();
+        let shift = 0.06 * rep.params.r_cut;
         let mut flush_time = 0.0;
         let mut stages = [0.0; 4];
         let (t, c) = (std::time::Instant::now(), cpu_seconds());
-        for _ in 0..3000 {
+        for k in 0..3000 {
+            if rebuild {
+                let dz = if k % 2 == 0 { shift } else { -shift };
+                for p in pos.iter_mut() {
+                    p[0] = (p[0] + dz).rem_euclid(lx);
+                }
+            }
             if flush_kb > 0 {
                 let t0 = std::time::Instant::now();
                 for x in junk.iter_mut() {

@@ -272,11 +272,16 @@ struct PairList {
     /// Largest number of partners of one i.
     max_partners: usize,
     builds: usize,
-    /// Build scratch: cell of each charge, charges by cell, one i's candidates.
+    /// Build scratch: cell of each charge, charges by cell, one i's candidates, the lists
+    /// in cell order and each i's (offset, count) in them.
     cell_of: Vec<usize>,
     cell_start: Vec<usize>,
     by_cell: Vec<u32>,
     scratch: Vec<u32>,
+    found: Vec<u32>,
+    span: Vec<(usize, usize)>,
+    /// Coordinates x, y, z in the order of `by_cell`.
+    sorted: [Vec<f64>; 3],
 }
 
 impl RealSpace {
@@ -502,21 +507,14 @@ impl RealSpace {
         let a = [self.alpha, self.alpha * self.alpha, self.alpha.powi(3)];
         let list = &self.list;
         let batch = &mut self.batch;
-        batch.reserve(BATCH + list.max_partners);
+        batch.reserve(BATCH + list.max_partners + LANES);
         let mut energy = 0.0;
         let mut m = 0;
         for i in 0..n {
-            let xi = cart[i];
-            let qi = q[i];
-            for &j in &list.partner[list.start[i]..list.start[i + 1]] {
-                let j = j as usize;
-                // SAFETY: j < n (built from these positions); m ≤ BATCH − 1 + max_partners ≤
-                // the batch's length (reserved above).
-                let d = min_image(&xi, unsafe { cart.get_unchecked(j) }, l, inv);
-                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                unsafe { batch.put(m, j, d, r2, qi * q.get_unchecked(j)) };
-                m += (r2 < rc2) as usize;
-            }
+            let partners = &list.partner[list.start[i]..list.start[i + 1]];
+            // SAFETY: the partners are < n (built from these positions); m ≤ BATCH − 1 and
+            // the batch holds BATCH + max_partners + LANES pairs (reserved above).
+            m = unsafe { compact(batch, m, cart[i], q[i], partners, cart, q, l, inv, rc2) };
             batch.ends.push((i, m));
             if m >= BATCH || i + 1 == n {
                 energy += batch.flush(&self.table, a, m, forces);
@@ -527,6 +525,172 @@ impl RealSpace {
     }
 }
 
+/// Appends to `batch`, from slot `m` on, the partners j of one charge (position `xi`, charge
+/// `qi`) within r_c (r² < `rc2`; minimum image in x, y with periods `l`, reciprocals `inv`)
+/// and returns the new fill. Branch-free: every candidate is written, and the fill advances
+/// only for those kept. Eight candidates at a time where the build targets AVX-512
+/// ([`simd::compact`]), otherwise [`compact_scalar`]; both give the same bits.
+///
+/// # Safety
+/// Every partner < `cart.len()` = `q.len()`; the batch holds at least m + partners.len() +
+/// [`LANES`] pairs.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn compact(batch: &mut PairBatch, m: usize, xi: [f64; 3], qi: f64, partners: &[u32], cart: &[[f64; 3]], q: &[f64], l: [f64; 2], inv: [f64; 2], rc2: f64) -> usize {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))]
+    return simd::compact(batch, m, xi, qi, partners, cart, q, l, inv, rc2);
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl")))]
+    return compact_scalar(batch, m, xi, qi, partners, cart, q, l, inv, rc2);
+}
+
+/// The scalar form of [`compact`].
+///
+/// # Safety
+/// As for [`compact`].
+#[allow(clippy::too_many_arguments)]
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"), allow(dead_code))]
+#[inline(always)]
+unsafe fn compact_scalar(batch: &mut PairBatch, mut m: usize, xi: [f64; 3], qi: f64, partners: &[u32], cart: &[[f64; 3]], q: &[f64], l: [f64; 2], inv: [f64; 2], rc2: f64) -> usize {
+    for &j in partners {
+        let d = min_image(&xi, cart.get_unchecked(j as usize), l, inv);
+        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        batch.put(m, j, d, r2, qi * q.get_unchecked(j as usize));
+        m += (r2 < rc2) as usize;
+    }
+    m
+}
+
+/// Writes to `out` from slot `k` on the candidates j of `js` with j > `i` within `reach2`
+/// (r² of the minimum image from `xi`; the candidates' coordinates in `x`, `y`, `z`, in the
+/// order of `js`) and returns the new fill (the pair-list build). Eight at a time where the
+/// build targets AVX-512 ([`simd::near_partners`]), else [`near_partners_scalar`].
+///
+/// # Safety
+/// `x`, `y`, `z` as long as `js`; `out` holds at least k + js.len() + [`LANES`] slots.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn near_partners(out: &mut [u32], k: usize, i: u32, xi: [f64; 3], js: &[u32], x: &[f64], y: &[f64], z: &[f64], l: [f64; 2], inv: [f64; 2], reach2: f64) -> usize {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))]
+    return simd::near_partners(out, k, i, xi, js, x, y, z, l, inv, reach2);
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl")))]
+    return near_partners_scalar(out, k, i, xi, js, x, y, z, l, inv, reach2);
+}
+
+/// The scalar form of [`near_partners`].
+///
+/// # Safety
+/// As for [`near_partners`].
+#[allow(clippy::too_many_arguments)]
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"), allow(dead_code))]
+#[inline(always)]
+unsafe fn near_partners_scalar(out: &mut [u32], mut k: usize, i: u32, xi: [f64; 3], js: &[u32], x: &[f64], y: &[f64], z: &[f64], l: [f64; 2], inv: [f64; 2], reach2: f64) -> usize {
+    for (c, &j) in js.iter().enumerate() {
+        let d = min_image(&xi, &[*x.get_unchecked(c), *y.get_unchecked(c), *z.get_unchecked(c)], l, inv);
+        // `&`, not `&&`: j > i is a coin toss, and a branch on it mispredicted.
+        let keep = (j > i) & (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach2);
+        *out.get_unchecked_mut(k) = j;
+        k += keep as usize;
+    }
+    k
+}
+
+/// The AVX-512 forms of [`compact`] and [`near_partners`]: eight candidates at a time, positions
+/// gathered, the operations of [`min_image`] and r² in the same order (round to nearest
+/// even, as `round_ties_even`), so that they give the bits of the scalar forms; the kept
+/// lanes are packed with a compress and stored whole (the [`LANES`] spare slots take the
+/// overhang).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))]
+mod simd {
+    use super::{PairBatch, LANES};
+    use std::arch::x86_64::*;
+
+    /// Broadcast constants of one charge i's minimum-image separations.
+    struct From {
+        base: *const f64,
+        x: [__m512d; 3],
+        l: [__m512d; 2],
+        inv: [__m512d; 2],
+    }
+
+    impl From {
+        #[inline(always)]
+        unsafe fn new(cart: &[[f64; 3]], xi: [f64; 3], l: [f64; 2], inv: [f64; 2]) -> From {
+            From { base: cart.as_ptr() as *const f64, x: xi.map(|v| _mm512_set1_pd(v)), l: l.map(|v| _mm512_set1_pd(v)), inv: inv.map(|v| _mm512_set1_pd(v)) }
+        }
+
+        /// Lanes of `js[k..]` (at most eight; `lanes` marks the valid ones, the others read
+        /// index 0), their indices, separations and r².
+        #[inline(always)]
+        unsafe fn load(&self, js: &[u32], k: usize) -> (__mmask8, __m256i, [__m512d; 3], __m512d) {
+            const NEAREST: i32 = _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC;
+            let rest = js.len() - k;
+            let lanes: __mmask8 = if rest >= LANES { 0xff } else { (1u8 << rest) - 1 };
+            let idx = _mm256_maskz_loadu_epi32(lanes, js.as_ptr().add(k) as *const i32);
+            let off = _mm256_mullo_epi32(idx, _mm256_set1_epi32(3));
+            let dx = _mm512_sub_pd(self.x[0], _mm512_i32gather_pd::<8>(off, self.base));
+            let dx = _mm512_sub_pd(dx, _mm512_mul_pd(self.l[0], _mm512_roundscale_pd::<NEAREST>(_mm512_mul_pd(dx, self.inv[0]))));
+            let dy = _mm512_sub_pd(self.x[1], _mm512_i32gather_pd::<8>(off, self.base.add(1)));
+            let dy = _mm512_sub_pd(dy, _mm512_mul_pd(self.l[1], _mm512_roundscale_pd::<NEAREST>(_mm512_mul_pd(dy, self.inv[1]))));
+            let dz = _mm512_sub_pd(self.x[2], _mm512_i32gather_pd::<8>(off, self.base.add(2)));
+            let r2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
+            (lanes, idx, [dx, dy, dz], r2)
+        }
+    }
+
+    /// See [`super::compact`].
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub(super) unsafe fn compact(batch: &mut PairBatch, mut m: usize, xi: [f64; 3], qi: f64, partners: &[u32], cart: &[[f64; 3]], q: &[f64], l: [f64; 2], inv: [f64; 2], rc2: f64) -> usize {
+        let from = From::new(cart, xi, l, inv);
+        let (vq, vrc2) = (_mm512_set1_pd(qi), _mm512_set1_pd(rc2));
+        let mut k = 0;
+        while k < partners.len() {
+            let (lanes, idx, [dx, dy, dz], r2) = from.load(partners, k);
+            let keep = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(lanes, r2, vrc2);
+            let qq = _mm512_mul_pd(vq, _mm512_i32gather_pd::<8>(idx, q.as_ptr()));
+            _mm256_storeu_si256(batch.j.as_mut_ptr().add(m) as *mut __m256i, _mm256_maskz_compress_epi32(keep, idx));
+            _mm512_storeu_pd(batch.d[0].as_mut_ptr().add(m), _mm512_maskz_compress_pd(keep, dx));
+            _mm512_storeu_pd(batch.d[1].as_mut_ptr().add(m), _mm512_maskz_compress_pd(keep, dy));
+            _mm512_storeu_pd(batch.d[2].as_mut_ptr().add(m), _mm512_maskz_compress_pd(keep, dz));
+            _mm512_storeu_pd(batch.r2.as_mut_ptr().add(m), _mm512_maskz_compress_pd(keep, r2));
+            _mm512_storeu_pd(batch.qq.as_mut_ptr().add(m), _mm512_maskz_compress_pd(keep, qq));
+            m += keep.count_ones() as usize;
+            k += LANES;
+        }
+        m
+    }
+
+    /// See [`super::near_partners`]: contiguous coordinates, so plain (masked) loads.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub(super) unsafe fn near_partners(out: &mut [u32], mut k: usize, i: u32, xi: [f64; 3], js: &[u32], x: &[f64], y: &[f64], z: &[f64], l: [f64; 2], inv: [f64; 2], reach2: f64) -> usize {
+        const NEAREST: i32 = _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC;
+        let (x0, y0, z0) = (_mm512_set1_pd(xi[0]), _mm512_set1_pd(xi[1]), _mm512_set1_pd(xi[2]));
+        let (lx, ly, ix, iy) = (_mm512_set1_pd(l[0]), _mm512_set1_pd(l[1]), _mm512_set1_pd(inv[0]), _mm512_set1_pd(inv[1]));
+        let (vi, vr2) = (_mm256_set1_epi32(i as i32), _mm512_set1_pd(reach2));
+        let mut c = 0;
+        while c < js.len() {
+            let rest = js.len() - c;
+            let lanes: __mmask8 = if rest >= LANES { 0xff } else { (1u8 << rest) - 1 };
+            let idx = _mm256_maskz_loadu_epi32(lanes, js.as_ptr().add(c) as *const i32);
+            let dx = _mm512_sub_pd(x0, _mm512_maskz_loadu_pd(lanes, x.as_ptr().add(c)));
+            let dx = _mm512_sub_pd(dx, _mm512_mul_pd(lx, _mm512_roundscale_pd::<NEAREST>(_mm512_mul_pd(dx, ix))));
+            let dy = _mm512_sub_pd(y0, _mm512_maskz_loadu_pd(lanes, y.as_ptr().add(c)));
+            let dy = _mm512_sub_pd(dy, _mm512_mul_pd(ly, _mm512_roundscale_pd::<NEAREST>(_mm512_mul_pd(dy, iy))));
+            let dz = _mm512_sub_pd(z0, _mm512_maskz_loadu_pd(lanes, z.as_ptr().add(c)));
+            let r2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
+            let keep = _mm256_mask_cmpgt_epu32_mask(lanes, idx, vi) & _mm512_cmp_pd_mask::<_CMP_LT_OQ>(r2, vr2);
+            _mm256_storeu_si256(out.as_mut_ptr().add(k) as *mut __m256i, _mm256_maskz_compress_epi32(keep, idx));
+            k += keep.count_ones() as usize;
+            c += LANES;
+        }
+        k
+    }
+}
+
+/// Candidates per step of the vector [`compact`], and the batch's spare slots.
+const LANES: usize = 8;
+
 /// Pairs of the slab path within r_c for a run of consecutive charges i, held as separate
 /// arrays so that the kernel runs over a few hundred pairs in one vector loop, not over one
 /// charge's ~30.
@@ -535,7 +699,7 @@ const BATCH: usize = 256;
 /// The batch: partner j, separation, r², q_i q_j per pair; `ends` = (i, end of i's pairs).
 #[derive(Clone, Debug, Default)]
 struct PairBatch {
-    j: Vec<usize>,
+    j: Vec<u32>,
     d: [Vec<f64>; 3],
     r2: Vec<f64>,
     qq: Vec<f64>,
@@ -560,7 +724,7 @@ impl PairBatch {
     /// # Safety
     /// `m` < the reserved length.
     #[inline(always)]
-    unsafe fn put(&mut self, m: usize, j: usize, d: [f64; 3], r2: f64, qq: f64) {
+    unsafe fn put(&mut self, m: usize, j: u32, d: [f64; 3], r2: f64, qq: f64) {
         *self.j.get_unchecked_mut(m) = j;
         *self.d[0].get_unchecked_mut(m) = d[0];
         *self.d[1].get_unchecked_mut(m) = d[1];
@@ -588,7 +752,7 @@ impl PairBatch {
                 fi[2] += fz;
                 ei += e[p];
                 // SAFETY: partners are < forces.len() (built from these positions).
-                let fj = unsafe { forces.get_unchecked_mut(j[p]) };
+                let fj = unsafe { forces.get_unchecked_mut(j[p] as usize) };
                 fj[0] -= fx;
                 fj[1] -= fy;
                 fj[2] -= fz;
@@ -607,20 +771,22 @@ impl PairBatch {
 
 impl PairList {
     /// Partners j > i within `reach` [m] (minimum image in x, y; `reach` < min(L)/2), each
-    /// i's ascending, from a cell list with cells at least `reach` wide.
+    /// i's ascending, from a cell list with cells at least `reach`/2 wide (a 5 × 5 × 5
+    /// stencil: ~2.6× fewer candidates than 3 × 3 × 3 cells `reach` wide). Charges are taken
+    /// cell by cell (their candidates stay in cache), and the lists are then put in i order.
     fn build(&mut self, cart: &[[f64; 3]], l: [f64; 2], reach: f64) {
         let n = cart.len();
         let zmin = cart.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
         let zmax = cart.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
         let h = (zmax - zmin).max(0.0);
-        let nc = [((l[0] / reach).floor() as usize).clamp(1, 256), ((l[1] / reach).floor() as usize).clamp(1, 256), ((h / reach).floor() as usize).clamp(1, 256)];
+        let w = 0.5 * reach;
+        let nc = [((l[0] / w).floor() as usize).clamp(1, 256), ((l[1] / w).floor() as usize).clamp(1, 256), ((h / w).floor() as usize).clamp(1, 256)];
         let ncells = nc[0] * nc[1] * nc[2];
         let cell = |p: &[f64; 3]| {
             let sx = (p[0] / l[0]).rem_euclid(1.0);
             let sy = (p[1] / l[1]).rem_euclid(1.0);
             let sz = if h > 0.0 { (p[2] - zmin) / h } else { 0.0 };
-            let c = [((sx * nc[0] as f64) as usize).min(nc[0] - 1), ((sy * nc[1] as f64) as usize).min(nc[1] - 1), ((sz * nc[2] as f64) as usize).min(nc[2] - 1)];
-            c
+            [((sx * nc[0] as f64) as usize).min(nc[0] - 1), ((sy * nc[1] as f64) as usize).min(nc[1] - 1), ((sz * nc[2] as f64) as usize).min(nc[2] - 1)]
         };
         self.cell_of.clear();
         self.cell_start.clear();
@@ -641,51 +807,83 @@ impl PairList {
             self.by_cell[fill[c]] = i as u32;
             fill[c] += 1;
         }
+        for (d, v) in self.sorted.iter_mut().enumerate() {
+            v.clear();
+            v.extend(self.by_cell.iter().map(|&i| cart[i as usize][d]));
+        }
         let r2max = reach * reach;
         let inv = [1.0 / l[0], 1.0 / l[1]];
-        self.start.clear();
-        self.start.push(0);
-        self.partner.clear();
-        self.max_partners = 0;
-        let mut near: Vec<usize> = Vec::with_capacity(27);
-        for i in 0..n {
-            let c = self.cell_of[i];
-            let (cx, cy, cz) = (c % nc[0], (c / nc[0]) % nc[1], c / (nc[0] * nc[1]));
-            // The distinct cells of the 3×3×3 stencil (fewer than three cells on an axis
-            // would visit a cell twice).
-            near.clear();
-            for oz in -1i64..=1 {
+        // Each i's partners, in cell order: (offset, count) into `found`.
+        self.found.clear();
+        self.span.clear();
+        self.span.resize(n, (0, 0));
+        // The stencil as runs of charges: the cells of a row (fixed y, z) are contiguous in x
+        // in `by_cell`, so the five x cells of each of the ≤ 25 rows are one or two ranges.
+        let mut rows: Vec<usize> = Vec::with_capacity(25);
+        let mut runs: Vec<(usize, usize)> = Vec::with_capacity(50);
+        let nx = nc[0] as i64;
+        for c in 0..ncells {
+            let (c0, c1) = (self.cell_start[c], self.cell_start[c + 1]);
+            if c0 == c1 {
+                continue;
+            }
+            let (cx, cy, cz) = ((c % nc[0]) as i64, (c / nc[0]) % nc[1], c / (nc[0] * nc[1]));
+            // Distinct rows (fewer than five cells on an axis would visit one twice).
+            rows.clear();
+            for oz in -2i64..=2 {
                 let z = cz as i64 + oz;
                 if z < 0 || z >= nc[2] as i64 {
                     continue;
                 }
-                for oy in -1i64..=1 {
+                for oy in -2i64..=2 {
                     let y = (cy as i64 + oy).rem_euclid(nc[1] as i64) as usize;
-                    for ox in -1i64..=1 {
-                        let x = (cx as i64 + ox).rem_euclid(nc[0] as i64) as usize;
-                        near.push((z as usize * nc[1] + y) * nc[0] + x);
+                    rows.push(z as usize * nc[1] + y);
+                }
+            }
+            rows.sort_unstable();
+            rows.dedup();
+            // The x cells [cx − 2, cx + 2], wrapped: the whole row, or one or two ranges.
+            let xs: [(i64, i64); 2] = if nx <= 5 {
+                [(0, nx - 1), (0, -1)]
+            } else if cx < 2 {
+                [(0, cx + 2), (nx + cx - 2, nx - 1)]
+            } else if cx + 2 >= nx {
+                [(cx - 2, nx - 1), (0, cx + 2 - nx)]
+            } else {
+                [(cx - 2, cx + 2), (0, -1)]
+            };
+            runs.clear();
+            for &r in &rows {
+                for &(lo, hi) in &xs {
+                    if lo <= hi {
+                        runs.push((self.cell_start[r * nc[0] + lo as usize], self.cell_start[r * nc[0] + hi as usize + 1]));
                     }
                 }
             }
-            near.sort_unstable();
-            near.dedup();
-            self.scratch.clear();
-            let xi = cart[i];
-            for &cc in &near {
-                for &j in &self.by_cell[self.cell_start[cc]..self.cell_start[cc + 1]] {
-                    if (j as usize) <= i {
-                        continue;
-                    }
-                    let d = min_image(&xi, &cart[j as usize], l, inv);
-                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2max {
-                        self.scratch.push(j);
-                    }
-                }
+            let room: usize = runs.iter().map(|r| r.1 - r.0).sum::<usize>() + LANES;
+            if self.scratch.len() < room {
+                self.scratch.resize(room, 0);
             }
-            self.scratch.sort_unstable();
-            self.max_partners = self.max_partners.max(self.scratch.len());
-            self.partner.extend_from_slice(&self.scratch);
+            for &i in &self.by_cell[c0..c1] {
+                let mut k = 0;
+                for &(j0, j1) in &runs {
+                    // SAFETY: the charges by cell are < n; k + this run's candidates + LANES ≤ room ≤ scratch.len().
+                    k = unsafe { near_partners(&mut self.scratch, k, i, cart[i as usize], &self.by_cell[j0..j1], &self.sorted[0][j0..j1], &self.sorted[1][j0..j1], &self.sorted[2][j0..j1], l, inv, r2max) };
+                }
+                let list = &mut self.scratch[..k];
+                list.sort_unstable();
+                self.span[i as usize] = (self.found.len(), k);
+                self.found.extend_from_slice(list);
+            }
+        }
+        self.start.clear();
+        self.start.push(0);
+        self.partner.clear();
+        self.max_partners = 0;
+        for &(o, k) in &self.span {
+            self.partner.extend_from_slice(&self.found[o..o + k]);
             self.start.push(self.partner.len());
+            self.max_partners = self.max_partners.max(k);
         }
         self.reference.clear();
         self.reference.extend_from_slice(cart);
@@ -760,6 +958,78 @@ mod tests {
         let mut f = vec![[0.0; 3]; cart.len()];
         listed.compute(&cart, &binning(&cart, l, h), &q, &g, &mut f);
         assert_eq!(listed.list_builds(), 2);
+    }
+
+    #[test]
+    fn slab_pair_list_equals_brute_force() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        // (L_x, L_y, h, reach): a box of fewer than five stencil cells per side (cells seen
+        // twice), a wider one, a flat one (one z cell) and an oblong one.
+        for (lx, ly, h, reach) in [(10.0, 10.0, 9.0, 2.75), (24.0, 18.0, 6.0, 2.2), (12.0, 12.0, 0.5, 3.0), (30.0, 8.0, 20.0, 1.9)] {
+            let n = 500;
+            let cart: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen::<f64>() * lx, rng.gen::<f64>() * ly, (rng.gen::<f64>() - 0.5) * h]).collect();
+            let mut list = PairList::default();
+            list.build(&cart, [lx, ly], reach);
+            let (l, inv) = ([lx, ly], [1.0 / lx, 1.0 / ly]);
+            let mut pairs = 0;
+            for i in 0..n {
+                let want: Vec<u32> = ((i + 1)..n)
+                    .filter(|&j| {
+                        let d = min_image(&cart[i], &cart[j], l, inv);
+                        d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach
+                    })
+                    .map(|j| j as u32)
+                    .collect();
+                assert_eq!(&list.partner[list.start[i]..list.start[i + 1]], &want[..], "box {lx}×{ly}×{h}, charge {i}");
+                pairs += want.len();
+            }
+            assert!(pairs > n, "box {lx}×{ly}×{h}: only {pairs} pairs");
+            assert_eq!(list.max_partners, (0..n).map(|i| list.start[i + 1] - list.start[i]).max().unwrap());
+        }
+    }
+
+    /// The AVX-512 compaction and build filter keep the same pairs with the same bits as the
+    /// scalar forms, on candidate runs of every length mod 8 and on separations of exactly
+    /// half a period (ties of the minimum-image rounding).
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))]
+    #[test]
+    fn simd_compaction_and_build_filter_give_the_bits_of_the_scalar_forms() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (l, h, n) = ([8.0, 6.0], 5.0, 300);
+        let inv = [1.0 / l[0], 1.0 / l[1]];
+        let mut cart: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen::<f64>() * l[0], rng.gen::<f64>() * l[1], (rng.gen::<f64>() - 0.5) * h]).collect();
+        for k in 0..6 {
+            cart[10 + k] = [cart[0][0] - 0.5 * l[0], cart[0][1] + if k % 2 == 0 { 0.5 * l[1] } else { 0.0 }, cart[0][2]];
+        }
+        let q: Vec<f64> = (0..n).map(|_| if rng.gen::<bool>() { 2e-14 } else { 1e-14 }).collect();
+        let (rc2, reach2) = (2.6f64.powi(2), 2.9f64.powi(2));
+        for i in [0usize, 3, 150, 299] {
+            for len in [0usize, 1, 7, 8, 9, 63, 299] {
+                let js: Vec<u32> = (0..n as u32).filter(|&j| j as usize != i).take(len).collect();
+                let (mut a, mut b) = (PairBatch::default(), PairBatch::default());
+                a.reserve(len + LANES);
+                b.reserve(len + LANES);
+                let ma = unsafe { simd::compact(&mut a, 0, cart[i], q[i], &js, &cart, &q, l, inv, rc2) };
+                let mb = unsafe { compact_scalar(&mut b, 0, cart[i], q[i], &js, &cart, &q, l, inv, rc2) };
+                assert_eq!(ma, mb);
+                assert_eq!(a.j[..ma], b.j[..mb]);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                for (va, vb) in [(&a.d[0], &b.d[0]), (&a.d[1], &b.d[1]), (&a.d[2], &b.d[2]), (&a.r2, &b.r2), (&a.qq, &b.qq)] {
+                    assert_eq!(bits(&va[..ma]), bits(&vb[..mb]), "charge {i}, {len} candidates");
+                }
+                let coord = |d: usize| js.iter().map(|&j| cart[j as usize][d]).collect::<Vec<_>>();
+                let (x, y, z) = (coord(0), coord(1), coord(2));
+                let (mut oa, mut ob) = (vec![0u32; len + LANES], vec![0u32; len + LANES]);
+                let ka = unsafe { simd::near_partners(&mut oa, 0, i as u32, cart[i], &js, &x, &y, &z, l, inv, reach2) };
+                let kb = unsafe { near_partners_scalar(&mut ob, 0, i as u32, cart[i], &js, &x, &y, &z, l, inv, reach2) };
+                assert_eq!(oa[..ka], ob[..kb], "charge {i}, {len} candidates");
+                if len == 299 && i < 200 {
+                    assert!(ma > 10 && ka > 10, "too few kept to compare: {ma}, {ka}");
+                }
+            }
+        }
     }
 
     #[test]
