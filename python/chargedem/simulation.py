@@ -324,7 +324,9 @@ class Simulation:
 
     def electrostatics_info(self) -> dict:
         """The Coulomb term in use: method, α [1/m], r_cut [m], mesh, order, L_z [m],
-        evaluations, and the tuner's predicted error (``enabled`` False when off)."""
+        evaluations, and the tuner's predicted error (``enabled`` False when off). ``energy``
+        [J] is that of the last evaluation, NaN where it computed forces only (P3M in a run);
+        :meth:`electrostatic_energies` gives fresh energies."""
         return dict(self._system.coulomb_info())
 
     def electrostatic_energies(self) -> dict[str, float]:

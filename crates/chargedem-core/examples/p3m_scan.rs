@@ -7,7 +7,8 @@
 //! error, and the median of 40 evaluations split into real space / assignment / FFT /
 //! interpolation [ms]. Used to calibrate the tuner's cost model (`tune.rs`).
 //!
-//! `-- [ACCURACY] profile`: 3000 evaluations of the tuned setting (a profiler target), with
+//! `-- [ACCURACY] profile`: 3000 evaluations (forces only, as in a run) of the tuned setting
+//! (a profiler target), with
 //! the time of each stage; with
 //! `P3M_FLUSH_KB=K` in the environment, K KiB of other memory are streamed through before each
 //! evaluation (cold caches, as after the mechanics steps of a run); with `P3M_REBUILD=1` each
@@ -146,7 +147,8 @@ fn main() {
                 std::hint::black_box(&junk);
                 flush_time += t0.elapsed().as_secs_f64();
             }
-            p.compute(&pos, &q, &mut f);
+            // Forces only, as in a run.
+            p.try_compute_forces(&pos, &q, &mut f).expect("p3m");
             let tm = p.timings();
             for (s, x) in stages.iter_mut().zip([tm.real_space, tm.assignment, tm.fft, tm.interpolation]) {
                 *s += x;

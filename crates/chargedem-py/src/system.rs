@@ -173,7 +173,8 @@ impl PySystem {
                     },
                     forces: get_rows(&c, "forces", forces)?,
                     reference: get_rows(&c, "reference", forces)?,
-                    energy: get_f64(&c, "energy")?,
+                    // NaN: the last evaluation computed forces only.
+                    energy: Some(get_f64(&c, "energy")?).filter(|e| !e.is_nan()),
                     evaluations: c.get_item("evaluations")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'evaluations'"))?.extract()?,
                     steps: c.get_item("steps")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'steps'"))?.extract()?,
                     line: match get_opt_f64(&c, "line_switch_radius")? {
@@ -260,7 +261,7 @@ impl PySystem {
             cd.set_item("mean_field_width", width)?;
             cd.set_item("forces", rows_to_py(py, &c.forces)?)?;
             cd.set_item("reference", rows_to_py(py, &c.reference)?)?;
-            cd.set_item("energy", c.energy)?;
+            cd.set_item("energy", c.energy.unwrap_or(f64::NAN))?;
             cd.set_item("evaluations", c.evaluations)?;
             cd.set_item("steps", c.steps)?;
             if let Some(l) = &c.line {
@@ -327,7 +328,7 @@ impl PySystem {
         d.set_item("lz", st.lz)?;
         d.set_item("evaluations", st.evaluations)?;
         d.set_item("steps", st.steps)?;
-        d.set_item("energy", st.energy)?;
+        d.set_item("energy", st.energy.unwrap_or(f64::NAN))?;
         d.set_item("n_charged", c.charged().len())?;
         d.set_item("update", match st.policy { UpdatePolicy::EveryStep => "every-step", UpdatePolicy::Extrapolated { .. } => "extrapolated", _ => "adaptive" })?;
         if let (UpdatePolicy::Extrapolated { budget, width, max_interval }, Some(ex)) = (st.policy, &st.extrapolation) {

@@ -182,8 +182,9 @@ pub struct CoulombState {
     pub forces: Vec<[f64; 3]>,
     /// Positions of the charged particles at the last evaluation [m].
     pub reference: Vec<[f64; 3]>,
-    /// Energy E_2D of the last evaluation [J].
-    pub energy: f64,
+    /// Energy E_2D of the last evaluation [J]; `None` where that evaluation computed forces
+    /// only (P3M in a run: [`CoulombTerm::energies`] gives fresh energies).
+    pub energy: Option<f64>,
     /// Evaluations so far.
     pub evaluations: u64,
     /// Steps since the term was created.
@@ -215,14 +216,19 @@ impl PeriodicBox {
 
 impl Solver {
     /// Overwrite `forces` [N] and return the energy [J]; the P3M box never re-fits. In a
-    /// periodic box the cell first follows the image offset `offset` [m].
-    fn compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]], periodic: Option<PeriodicBox>, offset: f64) -> Result<f64> {
+    /// periodic box the cell first follows the image offset `offset` [m]. Without `energy`,
+    /// P3M computes the forces only (the same bits, ~8 % faster) and returns NaN.
+    fn compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]], periodic: Option<PeriodicBox>, offset: f64, energy: bool) -> Result<f64> {
         match self {
             Solver::P3m(p) => {
                 if let Some(b) = periodic {
                     p.set_cell(b.cell(offset)?.a).map_err(Error::Setup)?;
                 }
-                p.try_compute(pos, q, forces).map_err(Error::Unstable)
+                if energy {
+                    p.try_compute(pos, q, forces).map_err(Error::Unstable)
+                } else {
+                    p.try_compute_forces(pos, q, forces).map_err(Error::Unstable).map(|()| f64::NAN)
+                }
             }
             Solver::Ewald2d(e) => Ok(e.compute(pos, q, forces)),
             Solver::Mmm1d(m) => Ok(m.compute(pos, q, forces)),
@@ -360,7 +366,7 @@ impl CoulombTerm {
             Accuracy::Absolute(a) => a,
             Accuracy::Relative(r) => r * f_rms,
         };
-        let state = CoulombState { method, params, lz, policy, forces: vec![[0.0; 3]; n], reference: pos.clone(), energy: 0.0, evaluations: 0, steps: 0, line, extrapolation: None };
+        let state = CoulombState { method, params, lz, policy, forces: vec![[0.0; 3]; n], reference: pos.clone(), energy: None, evaluations: 0, steps: 0, line, extrapolation: None };
         let mut term = CoulombTerm::assemble(solver, state, charged, q, pos, report, domain, periodic);
         if let UpdatePolicy::Extrapolated { .. } = policy {
             term.state.extrapolation = Some(Extrapolation { interval: 1, ..Default::default() });
@@ -488,7 +494,9 @@ impl CoulombTerm {
             std::mem::swap(&mut self.rest, &mut ex.previous);
         }
         self.gather(particles);
-        self.state.energy = self.solver.compute(&self.pos, &self.q, &mut self.state.forces, self.periodic, domain.shear_offset())?;
+        // Runs need the forces only; observables ask for fresh energies (`energies`).
+        let e = self.solver.compute(&self.pos, &self.q, &mut self.state.forces, self.periodic, domain.shear_offset(), false)?;
+        self.state.energy = Some(e).filter(|e| !e.is_nan());
         if let Solver::P3m(p) = &self.solver {
             let t = p.timings();
             self.solver_seconds.0 += t.real_space;
@@ -761,7 +769,7 @@ impl CoulombTerm {
             None => direct::energy_minimum_image(&self.pos, &self.q, domain.lx, domain.ly),
         };
         let e_dir = direct::energy_no_images(&self.pos, &self.q);
-        let e_2d = self.solver.compute(&self.pos, &self.q, &mut self.scratch, self.periodic, domain.shear_offset())?;
+        let e_2d = self.solver.compute(&self.pos, &self.q, &mut self.scratch, self.periodic, domain.shear_offset(), true)?;
         Ok((e_mi, e_dir, e_2d))
     }
 
@@ -771,7 +779,7 @@ impl CoulombTerm {
     /// The solver failed.
     pub fn fresh_forces(&mut self, particles: &ParticleState, domain: &Domain) -> Result<Vec<[f64; 3]>> {
         self.gather(particles);
-        self.solver.compute(&self.pos, &self.q, &mut self.scratch, self.periodic, domain.shear_offset())?;
+        self.solver.compute(&self.pos, &self.q, &mut self.scratch, self.periodic, domain.shear_offset(), false)?;
         Ok(self.scratch.clone())
     }
 

@@ -472,7 +472,7 @@ impl P3m {
     /// # Panics
     /// If the slice lengths differ or a position or charge is not finite.
     pub fn compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> f64 {
-        match self.run(pos, q, forces, true) {
+        match self.run(pos, q, forces, true, true) {
             Ok(e) => e,
             Err(msg) => panic!("{msg}"),
         }
@@ -484,10 +484,20 @@ impl P3m {
     /// If the slab no longer fits the mesh box, the slice lengths differ, or a position or
     /// charge is not finite.
     pub fn try_compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> Result<f64, String> {
-        self.run(pos, q, forces, false)
+        self.run(pos, q, forces, false, true)
     }
 
-    fn run(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]], allow_refit: bool) -> Result<f64, String> {
+    /// As [`P3m::try_compute`], forces only: the same forces bit for bit, without the energy
+    /// sums (the real-space E1 table, the mesh energy), about 8 % of an evaluation of the
+    /// reference bed. [`P3m::energy_parts`] is then NaN.
+    ///
+    /// # Errors
+    /// As for [`P3m::try_compute`].
+    pub fn try_compute_forces(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> Result<(), String> {
+        self.run(pos, q, forces, false, false).map(|_| ())
+    }
+
+    fn run(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]], allow_refit: bool, energy: bool) -> Result<f64, String> {
         let n = pos.len();
         if q.len() != n || forces.len() != n {
             return Err(format!("P3M: pos ({n}), q ({}) and forces ({}) must have the same length", q.len(), forces.len()));
@@ -563,7 +573,7 @@ impl P3m {
         for f in forces.iter_mut() {
             *f = [0.0; 3];
         }
-        let e_real = self.real.compute(&self.cart, &self.cellc, q, &pg, forces);
+        let e_real = self.real.compute(&self.cart, &self.cellc, q, &pg, forces, energy);
         for f in forces.iter_mut() {
             for c in f.iter_mut() {
                 *c *= K_E;
@@ -594,7 +604,7 @@ impl P3m {
         st.fft.forward(&mut st.rho_r, &mut st.rho, &st.planes);
         let len = st.rho.len();
         let (rho, gw) = (&st.rho[..], &st.infl.g_energy_w[..len]);
-        let ek: f64 = rho.iter().zip(gw).map(|(r, &g)| g * r.norm_sqr()).sum();
+        let ek: f64 = if energy { rho.iter().zip(gw).map(|(r, &g)| g * r.norm_sqr()).sum() } else { f64::NAN };
         let e_kspace = ek / (2.0 * v);
         let mx = m[0];
         let inv_v = 1.0 / v;
@@ -665,8 +675,8 @@ impl P3m {
             fft: (t3 - t2).as_secs_f64(),
             interpolation: (t4 - t3).as_secs_f64(),
         };
-        self.parts = EnergyParts { real: K_E * e_real, kspace: e_kspace, self_energy: e_self, background: e_bg, slab: e_slab };
-        Ok(K_E * e_real + e_kspace + e_self + e_bg + e_slab)
+        self.parts = if energy { EnergyParts { real: K_E * e_real, kspace: e_kspace, self_energy: e_self, background: e_bg, slab: e_slab } } else { EnergyParts { real: f64::NAN, kspace: f64::NAN, self_energy: f64::NAN, background: f64::NAN, slab: f64::NAN } };
+        Ok(if energy { K_E * e_real + e_kspace + e_self + e_bg + e_slab } else { f64::NAN })
     }
 }
 

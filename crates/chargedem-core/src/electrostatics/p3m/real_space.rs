@@ -138,19 +138,32 @@ impl ScreenTable {
         self.t_max
     }
 
-    /// (E1(t), E2(t)) for 0 ≤ t < t_max.
+    /// The interval of t and the local variable u ∈ [−1, 1) on it.
     #[inline(always)]
-    pub fn eval(&self, t: f64) -> (f64, f64) {
+    fn locate(&self, t: f64) -> (&[f64; 2 * NCOEF], f64) {
         let x = t * (1.0 / DT);
         // SAFETY: the clamped x is in [0, len − 1] for t ≥ 0 (a NaN t clamps to len − 1 as
         // well), so the truncation is in range and i ≤ len − 1. Unchecked, the conversion
         // and the table read vectorise (a saturating `as usize` ran lane by lane).
         let i = unsafe { x.min(self.last).to_int_unchecked::<i64>() } as usize;
         let u = 2.0 * (x - i as f64) - 1.0;
-        let c = unsafe { self.coef.get_unchecked(i) };
+        (unsafe { self.coef.get_unchecked(i) }, u)
+    }
+
+    /// (E1(t), E2(t)) for 0 ≤ t < t_max.
+    #[inline(always)]
+    pub fn eval(&self, t: f64) -> (f64, f64) {
+        let (c, u) = self.locate(t);
         let a = c[0] + u * (c[1] + u * (c[2] + u * (c[3] + u * (c[4] + u * c[5]))));
         let b = c[6] + u * (c[7] + u * (c[8] + u * (c[9] + u * (c[10] + u * c[11]))));
         (a, b)
+    }
+
+    /// E2(t) alone, with the bits of [`ScreenTable::eval`]'s second value.
+    #[inline(always)]
+    pub fn eval_e2(&self, t: f64) -> f64 {
+        let (c, u) = self.locate(t);
+        c[6] + u * (c[7] + u * (c[8] + u * (c[9] + u * (c[10] + u * c[11]))))
     }
 }
 
@@ -184,7 +197,7 @@ fn pair_sum(table: &ScreenTable, a: [f64; 3], qi: f64, q_of: impl Fn(usize) -> f
         r2[p] = cd[p][3];
         qq[p] = qi * q_of(cj[p]);
     }
-    screened_kernel(table, a, r2, qq, fr, e);
+    screened_kernel::<true>(table, a, r2, qq, fr, e);
     let mut fi = [0.0; 3];
     let mut energy = 0.0;
     for p in 0..m {
@@ -203,18 +216,24 @@ fn pair_sum(table: &ScreenTable, a: [f64; 3], qi: f64, q_of: impl Fn(usize) -> f
     (fi, energy)
 }
 
-/// The kernel pass: force factors `fr` = q_i q_j (1/r³ + α³ E2) and energies
-/// `e` = q_i q_j (1/r − α E1) from `r2` and `qq` = q_i q_j. Not inlined: as a function of its
-/// own slices it vectorises (inlined into the caller it did not).
+/// The kernel pass: force factors `fr` = q_i q_j (1/r³ + α³ E2) and, with `ENERGY`, energies
+/// `e` = q_i q_j (1/r − α E1) from `r2` and `qq` = q_i q_j (without, half the table is read:
+/// runs need forces only). Not inlined: as a function of its own slices it vectorises
+/// (inlined into the caller it did not).
 #[inline(never)]
-fn screened_kernel(table: &ScreenTable, a: [f64; 3], r2: &[f64], qq: &[f64], fr: &mut [f64], e: &mut [f64]) {
+fn screened_kernel<const ENERGY: bool>(table: &ScreenTable, a: [f64; 3], r2: &[f64], qq: &[f64], fr: &mut [f64], e: &mut [f64]) {
     let m = r2.len();
     let (qq, fr, e) = (&qq[..m], &mut fr[..m], &mut e[..m]);
     for p in 0..m {
-        let (e1, e2) = table.eval(a[1] * r2[p]);
+        let t = a[1] * r2[p];
         let rinv = 1.0 / r2[p].sqrt();
-        e[p] = qq[p] * (rinv - a[0] * e1);
-        fr[p] = qq[p] * (rinv * rinv * rinv + a[2] * e2);
+        if ENERGY {
+            let (e1, e2) = table.eval(t);
+            e[p] = qq[p] * (rinv - a[0] * e1);
+            fr[p] = qq[p] * (rinv * rinv * rinv + a[2] * e2);
+        } else {
+            fr[p] = qq[p] * (rinv * rinv * rinv + a[2] * table.eval_e2(t));
+        }
     }
 }
 
@@ -314,11 +333,14 @@ impl RealSpace {
     ///
     /// `cart` are the (wrapped) Cartesian positions, `cell_coord` the coordinates in [0, 1)
     /// used to bin particles along each axis.
-    pub fn compute(&mut self, cart: &[[f64; 3]], cell_coord: &[[f64; 3]], q: &[f64], g: &PairGeometry, forces: &mut [[f64; 3]]) -> f64 {
+    ///
+    /// Without `energy` the slab pair-list path skips the energy and returns 0 (the general
+    /// path always computes it).
+    pub fn compute(&mut self, cart: &[[f64; 3]], cell_coord: &[[f64; 3]], q: &[f64], g: &PairGeometry, forces: &mut [[f64; 3]], energy: bool) -> f64 {
         if g.periodic == [true, true, false] && g.a[0][1] == 0.0 && g.a[1][0] == 0.0 {
             let (lx, ly) = (g.a[0][0], g.a[1][1]);
             if self.r_cut * (1.0 + SKIN) < 0.5 * lx.min(ly) {
-                return self.compute_listed(cart, q, [lx, ly], forces);
+                return if energy { self.compute_listed::<true>(cart, q, [lx, ly], forces) } else { self.compute_listed::<false>(cart, q, [lx, ly], forces) };
             }
         }
         self.list.built = false;
@@ -491,7 +513,7 @@ impl RealSpace {
     }
 
     /// The slab path: the pair list (rebuilt when needed), then the pairs within r_c.
-    fn compute_listed(&mut self, cart: &[[f64; 3]], q: &[f64], l: [f64; 2], forces: &mut [[f64; 3]]) -> f64 {
+    fn compute_listed<const ENERGY: bool>(&mut self, cart: &[[f64; 3]], q: &[f64], l: [f64; 2], forces: &mut [[f64; 3]]) -> f64 {
         let n = cart.len();
         let half_skin2 = (0.5 * SKIN * self.r_cut).powi(2);
         let inv = [1.0 / l[0], 1.0 / l[1]];
@@ -517,7 +539,7 @@ impl RealSpace {
             m = unsafe { compact(batch, m, cart[i], q[i], partners, cart, q, l, inv, rc2) };
             batch.ends.push((i, m));
             if m >= BATCH || i + 1 == n {
-                energy += batch.flush(&self.table, a, m, forces);
+                energy += batch.flush::<ENERGY>(&self.table, a, m, forces);
                 m = 0;
             }
         }
@@ -736,8 +758,8 @@ impl PairBatch {
     /// Runs the kernel on the first `m` pairs, adds F_ij to i and −F_ij to j (in pair order,
     /// each i's sum first formed on its own as in [`pair_sum`]) and returns Σ U_ij; empties
     /// the batch.
-    fn flush(&mut self, table: &ScreenTable, a: [f64; 3], m: usize, forces: &mut [[f64; 3]]) -> f64 {
-        screened_kernel(table, a, &self.r2[..m], &self.qq[..m], &mut self.fr[..m], &mut self.e[..m]);
+    fn flush<const ENERGY: bool>(&mut self, table: &ScreenTable, a: [f64; 3], m: usize, forces: &mut [[f64; 3]]) -> f64 {
+        screened_kernel::<ENERGY>(table, a, &self.r2[..m], &self.qq[..m], &mut self.fr[..m], &mut self.e[..m]);
         let (j, [dx, dy, dz], fr, e) = (&self.j[..m], &self.d, &self.fr[..m], &self.e[..m]);
         let (dx, dy, dz) = (&dx[..m], &dy[..m], &dz[..m]);
         let mut energy = 0.0;
@@ -750,7 +772,9 @@ impl PairBatch {
                 fi[0] += fx;
                 fi[1] += fy;
                 fi[2] += fz;
-                ei += e[p];
+                if ENERGY {
+                    ei += e[p];
+                }
                 // SAFETY: partners are < forces.len() (built from these positions).
                 let fj = unsafe { forces.get_unchecked_mut(j[p] as usize) };
                 fj[0] -= fx;
@@ -921,7 +945,7 @@ mod tests {
         let mut listed = RealSpace::new(alpha, rc);
         let (mut cart, _, q, g) = slab(600, l, h, 7, &listed);
         let mut f_list = vec![[0.0; 3]; cart.len()];
-        listed.compute(&cart, &binning(&cart, l, h), &q, &g, &mut f_list);
+        listed.compute(&cart, &binning(&cart, l, h), &q, &g, &mut f_list, true);
         assert_eq!(listed.list_builds(), 1);
         // Moves below half the skin (some across the periodic sides): the list is kept.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
@@ -935,12 +959,16 @@ mod tests {
         }
         let cc = binning(&cart, l, h);
         let mut f_kept = vec![[0.0; 3]; cart.len()];
-        let e_kept = listed.compute(&cart, &cc, &q, &g, &mut f_kept);
+        let e_kept = listed.compute(&cart, &cc, &q, &g, &mut f_kept, true);
         assert_eq!(listed.list_builds(), 1, "moves below half the skin keep the list");
         let mut fresh = RealSpace::new(alpha, rc);
         let mut f_fresh = vec![[0.0; 3]; cart.len()];
-        let e_fresh = fresh.compute(&cart, &cc, &q, &g, &mut f_fresh);
+        let e_fresh = fresh.compute(&cart, &cc, &q, &g, &mut f_fresh, true);
         assert_eq!(e_kept.to_bits(), e_fresh.to_bits());
+        // Forces only: the same force bits, no energy.
+        let mut f_only = vec![[0.0; 3]; cart.len()];
+        assert_eq!(fresh.compute(&cart, &cc, &q, &g, &mut f_only, false), 0.0);
+        assert!(f_only.iter().zip(&f_fresh).all(|(a, b)| (0..3).all(|d| a[d].to_bits() == b[d].to_bits())), "forces without the energy keep their bits");
         assert!(f_kept.iter().zip(&f_fresh).all(|(a, b)| (0..3).all(|d| a[d].to_bits() == b[d].to_bits())), "a kept list gives the bits of a fresh one");
         // Against the general cell-list path.
         let mut cells = RealSpace::new(alpha, rc);
@@ -956,7 +984,7 @@ mod tests {
         // A move beyond half the skin rebuilds it.
         cart[0][2] += 0.6 * SKIN * rc;
         let mut f = vec![[0.0; 3]; cart.len()];
-        listed.compute(&cart, &binning(&cart, l, h), &q, &g, &mut f);
+        listed.compute(&cart, &binning(&cart, l, h), &q, &g, &mut f, true);
         assert_eq!(listed.list_builds(), 2);
     }
 
