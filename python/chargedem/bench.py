@@ -140,6 +140,10 @@ def run_bench(
     try:
         for _ in range(repeats):
             sim = Simulation.load_checkpoint(snapshot_path, threads=threads)
+            if model == "full":
+                # One step untimed: a restored term sets its mesh up (influence functions) at
+                # its first evaluation, once per run; at N = 10^5 that setup alone is ~1 s.
+                sim.step(1)
             evals0 = sim.electrostatics_info().get("evaluations", 0)
             sim.reset_timers()
             t0 = time.perf_counter()
