@@ -8,11 +8,11 @@
 //! interpolation [ms]. Used to calibrate the tuner's cost model (`tune.rs`).
 //!
 //! `-- [ACCURACY] profile`: 3000 evaluations (forces only, as in a run) of the tuned setting
-//! (a profiler target), with
-//! the time of each stage; with
-//! `P3M_FLUSH_KB=K` in the environment, K KiB of other memory are streamed through before each
-//! evaluation (cold caches, as after the mechanics steps of a run); with `P3M_REBUILD=1` each
-//! evaluation rebuilds the real-space pair list (a rigid x shift beyond half its skin).
+//! (a profiler target), with the time of each stage; with `P3M_FLUSH_KB=K` in the environment,
+//! K KiB of other memory are streamed through before each evaluation (cold caches, as after the
+//! mechanics steps of a run); with `P3M_REBUILD=1` each evaluation rebuilds the real-space pair
+//! list (a rigid x shift beyond half its skin). In every mode `P3M_SHUFFLE=1` puts the charges
+//! in a random order (as the ids of a long-sheared bed are, not sorted by space).
 //! `-- [ACCURACY] ad`: the tuned setting with the other differentiation, then ik against
 //! analytical differentiation on four meshes and orders 4–7 at the tuned α and r_c, each with
 //! the net force, the closed-form (ik) and aliasing-sum k-space estimates and the measured error.
@@ -48,7 +48,8 @@ fn time(p: &mut P3m, pos: &[[f64; 3]], q: &[f64], reps: usize) -> (Vec<[f64; 3]>
     let mut totals = Vec::new();
     for _ in 0..reps {
         let t = std::time::Instant::now();
-        p.compute(pos, q, &mut f);
+        // Forces only, as in a run (the forces returned are those of the first call).
+        p.try_compute_forces(pos, q, &mut f).expect("p3m");
         totals.push(t.elapsed().as_secs_f64());
         parts.push(p.timings());
     }
@@ -69,6 +70,13 @@ fn main() {
             pos.push(sys.state.position[i]);
             q.push(sys.state.charge[i]);
         }
+    }
+    if std::env::var("P3M_SHUFFLE").is_ok_and(|v| v == "1") {
+        // P3M_SHUFFLE=1: the charges in a random order (as the ids of a sheared bed are).
+        use rand::{seq::SliceRandom, SeedableRng};
+        let mut idx: Vec<usize> = (0..pos.len()).collect();
+        idx.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
+        (pos, q) = (idx.iter().map(|&i| pos[i]).collect(), idx.iter().map(|&i| q[i]).collect());
     }
     let (lx, ly) = (sys.domain.lx, sys.domain.ly);
     let rep = tune(Accuracy::Relative(acc), &pos, &q, &Geometry::slab(lx, ly)).expect("tune");
@@ -101,7 +109,7 @@ fn main() {
             for (s, b) in solvers.iter_mut().zip(blocks.iter_mut()) {
                 let t = std::time::Instant::now();
                 for _ in 0..200 {
-                    s.compute(&pos, &q, &mut f);
+                    s.try_compute_forces(&pos, &q, &mut f).expect("p3m");
                 }
                 b.push(t.elapsed().as_secs_f64() / 200.0);
             }
