@@ -85,6 +85,7 @@ class System:
     def timers(self) -> dict[str, float]:
         """Seconds per stage since the last reset: neighbors, contacts, electrostatics (all of
         it), electrostatics_real and electrostatics_mesh (its P3M real-space and mesh parts),
-        integration, other."""
+        electrostatics_evaluation (its evaluations: solver plus gathering and bookkeeping; the
+        rest is the update policy's per-step work), integration, other."""
         ...
     def reset_timers(self) -> None: ...

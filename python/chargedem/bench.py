@@ -144,17 +144,19 @@ def run_bench(
                 # One step untimed: a restored term sets its mesh up (influence functions) at
                 # its first evaluation, once per run; at N = 10^5 that setup alone is ~1 s.
                 sim.step(1)
-            evals0 = sim.electrostatics_info().get("evaluations", 0)
+            info0 = sim.electrostatics_info()
+            evals0, builds0 = info0.get("evaluations", 0), info0.get("pair_list_builds", 0)
             sim.reset_timers()
             t0 = time.perf_counter()
             sim.step(steps)
             elapsed = time.perf_counter() - t0
             rates.append(steps / elapsed)
-            runs.append((sim.timers(), sim.electrostatics_info().get("evaluations", 0) - evals0, sim))
+            info = sim.electrostatics_info()
+            runs.append((sim.timers(), (info.get("evaluations", 0) - evals0, info.get("pair_list_builds", 0) - builds0), sim))
     finally:
         snapshot_path.unlink(missing_ok=True)
     median = statistics.median(rates)
-    stages, evaluations, sim = runs[rates.index(sorted(rates)[len(rates) // 2])]
+    stages, (evaluations, list_builds), sim = runs[rates.index(sorted(rates)[len(rates) // 2])]
     n_free = cfg.particles.n
     result = {
         "model": model,
@@ -178,10 +180,18 @@ def run_bench(
         result["update"] = update
         result["electrostatics"] = {k: info[k] for k in ("method", "alpha", "r_cut", "mesh", "order", "differentiation", "lz", "predicted_relative") if k in info}
         result["electrostatics_evaluations"] = evaluations
-        result["electrostatics_ms_per_evaluation"] = 1e3 * stages["electrostatics"] / max(evaluations, 1)
-        result["electrostatics_real_ms_per_evaluation"] = 1e3 * stages.get("electrostatics_real", 0.0) / max(evaluations, 1)
-        result["electrostatics_mesh_ms_per_evaluation"] = 1e3 * stages.get("electrostatics_mesh", 0.0) / max(evaluations, 1)
-        result["electrostatics_interval_steps"] = steps / max(evaluations, 1)
+        # One evaluation: real space, mesh, corrections, gathering the charges and the policy's
+        # bookkeeping at an evaluation. The policy's work on the steps between (the fresh mean
+        # field and the extrapolated forces of `extrapolated`, the displacement test of
+        # `adaptive`) and adding the forces are reported per step.
+        per_eval = max(evaluations, 1)
+        evaluation = stages.get("electrostatics_evaluation", 0.0)
+        result["electrostatics_ms_per_evaluation"] = 1e3 * evaluation / per_eval
+        result["electrostatics_real_ms_per_evaluation"] = 1e3 * stages.get("electrostatics_real", 0.0) / per_eval
+        result["electrostatics_mesh_ms_per_evaluation"] = 1e3 * stages.get("electrostatics_mesh", 0.0) / per_eval
+        result["electrostatics_policy_us_per_step"] = 1e6 * (stages["electrostatics"] - evaluation) / steps
+        result["electrostatics_interval_steps"] = steps / per_eval
+        result["electrostatics_pair_list_builds"] = list_builds
         result["warmup_steps"] = COULOMB_WARMUP_STEPS
     return result
 
@@ -194,6 +204,7 @@ def _stage_split(timers: dict) -> dict:
     real = t.pop("electrostatics_real", 0.0)
     mesh = t.pop("electrostatics_mesh", 0.0)
     total = t.pop("electrostatics", 0.0)
+    t.pop("electrostatics_evaluation", None)  # a part of `total`, not a stage of its own
     return {
         "neighbors": t.pop("neighbors", 0.0),
         "contacts": t.pop("contacts", 0.0),

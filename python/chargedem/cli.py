@@ -99,8 +99,10 @@ def bench(
     )
     if model == "full":
         console.print(
-            f"electrostatics ({update}): {result['electrostatics_ms_per_evaluation']:.3f} ms per evaluation, "
-            f"one every {result['electrostatics_interval_steps']:.1f} steps; {result['electrostatics']}"
+            f"electrostatics ({update}): {result['electrostatics_ms_per_evaluation']:.3f} ms per evaluation "
+            f"(real space {result['electrostatics_real_ms_per_evaluation']:.3f}, mesh {result['electrostatics_mesh_ms_per_evaluation']:.3f}), "
+            f"one every {result['electrostatics_interval_steps']:.1f} steps, {result['electrostatics_pair_list_builds']} pair-list builds; "
+            f"update policy {result['electrostatics_policy_us_per_step']:.1f} µs per step; {result['electrostatics']}"
         )
     table = Table(title="time per stage (median repeat)")
     table.add_column("stage")

@@ -324,7 +324,8 @@ class Simulation:
 
     def electrostatics_info(self) -> dict:
         """The Coulomb term in use: method, α [1/m], r_cut [m], mesh, order, L_z [m],
-        evaluations, and the tuner's predicted error (``enabled`` False when off). ``energy``
+        evaluations, builds of the real-space pair list (``pair_list_builds``, 0 for other
+        solvers), and the tuner's predicted error (``enabled`` False when off). ``energy``
         [J] is that of the last evaluation, NaN where it computed forces only (P3M in a run);
         :meth:`electrostatic_energies` gives fresh energies."""
         return dict(self._system.coulomb_info())

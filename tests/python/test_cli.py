@@ -90,3 +90,8 @@ def test_bench_full_model_reports_the_coulomb_split(tmp_path, monkeypatch):
     assert r["electrostatics_evaluations"] >= 1 and r["electrostatics_interval_steps"] >= 1
     total = r["electrostatics_real_ms_per_evaluation"] + r["electrostatics_mesh_ms_per_evaluation"]
     assert 0 < total <= r["electrostatics_ms_per_evaluation"] * (1 + 1e-12)
+    # The evaluations and the policy's per-step work partition the electrostatics time.
+    assert r["electrostatics_policy_us_per_step"] >= 0
+    assert 0 <= r["electrostatics_pair_list_builds"] <= r["electrostatics_evaluations"]
+    # The stages partition the timed loop (the evaluation timer is not counted twice).
+    assert sum(r["stages"].values()) <= 100 / r["steps_per_second"] * (1 + 1e-9)

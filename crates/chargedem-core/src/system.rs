@@ -63,6 +63,9 @@ pub struct StageTimes {
     /// Of `electrostatics`: the P3M mesh part (assignment, FFTs, interpolation, slab
     /// correction) [s].
     pub electrostatics_mesh: f64,
+    /// Of `electrostatics`: the evaluations (solver, gathering, the policy's bookkeeping at
+    /// an evaluation) [s]; the remainder is the policy's per-step work and adding the forces.
+    pub electrostatics_evaluation: f64,
     /// Kicks and drifts [s].
     pub integration: f64,
     /// Everything else (body forces, bookkeeping) [s].
@@ -395,12 +398,13 @@ impl System {
         self.body_forces();
         let t2 = Instant::now();
         if let Some(c) = &mut self.coulomb {
-            let before = c.solver_seconds();
+            let (before, evaluation_before) = (c.solver_seconds(), c.evaluation_seconds());
             c.update(&self.state, &self.domain, self.list.first(), self.list.second())?;
             c.add_forces(&mut self.state.force);
             let after = c.solver_seconds();
             self.timers.electrostatics_real += after.0 - before.0;
             self.timers.electrostatics_mesh += after.1 - before.1;
+            self.timers.electrostatics_evaluation += c.evaluation_seconds() - evaluation_before;
         }
         let t3 = Instant::now();
         self.timers.contacts += (t1 - t0).as_secs_f64();

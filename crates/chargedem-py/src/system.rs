@@ -330,6 +330,7 @@ impl PySystem {
         d.set_item("steps", st.steps)?;
         d.set_item("energy", st.energy.unwrap_or(f64::NAN))?;
         d.set_item("n_charged", c.charged().len())?;
+        d.set_item("pair_list_builds", c.pair_list_builds())?;
         d.set_item("update", match st.policy { UpdatePolicy::EveryStep => "every-step", UpdatePolicy::Extrapolated { .. } => "extrapolated", _ => "adaptive" })?;
         if let (UpdatePolicy::Extrapolated { budget, width, max_interval }, Some(ex)) = (st.policy, &st.extrapolation) {
             d.set_item("criterion", "extrapolated")?;
@@ -510,6 +511,7 @@ impl PySystem {
         d.set_item("electrostatics", t.electrostatics)?;
         d.set_item("electrostatics_real", t.electrostatics_real)?;
         d.set_item("electrostatics_mesh", t.electrostatics_mesh)?;
+        d.set_item("electrostatics_evaluation", t.electrostatics_evaluation)?;
         d.set_item("integration", t.integration)?;
         d.set_item("other", t.other)?;
         Ok(d)

@@ -273,6 +273,9 @@ pub struct CoulombTerm {
     pred: Vec<[f64; 3]>,
     /// P3M only: seconds in the real-space and in the mesh part, summed over evaluations.
     solver_seconds: (f64, f64),
+    /// Seconds inside evaluations (gathering the charges, the solver, the mean-field split
+    /// and the extrapolation bookkeeping), summed over evaluations.
+    evaluation_seconds: f64,
 }
 
 const EWALD_TOLERANCE: f64 = 1e-12;
@@ -422,6 +425,7 @@ impl CoulombTerm {
             mf_lanes: Vec::new(),
             pred: Vec::new(),
             solver_seconds: (0.0, 0.0),
+            evaluation_seconds: 0.0,
         }
     }
 
@@ -645,7 +649,9 @@ impl CoulombTerm {
             },
         };
         if due {
+            let t = std::time::Instant::now();
             self.evaluate(particles, domain)?;
+            self.evaluation_seconds += t.elapsed().as_secs_f64();
         } else if let UpdatePolicy::Relative { width, .. } | UpdatePolicy::Extrapolated { width: Some(width), .. } = self.state.policy {
             // The mean field depends on z only: fresh every step.
             self.zbuf.clear();
@@ -788,6 +794,14 @@ impl CoulombTerm {
     /// ((0, 0) for Ewald2d and MMM1D).
     pub fn solver_seconds(&self) -> (f64, f64) {
         self.solver_seconds
+    }
+
+    /// Seconds spent inside the evaluations of [`CoulombTerm::update`] (the solver plus the
+    /// gathering and the policy's bookkeeping at an evaluation), summed over this term's
+    /// evaluations; the rest of the term's time is the per-step work of the update policy
+    /// (mean field, extrapolated forces) and adding the forces.
+    pub fn evaluation_seconds(&self) -> f64 {
+        self.evaluation_seconds
     }
 
     /// Indices of the charged particles.
