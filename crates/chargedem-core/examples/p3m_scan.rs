@@ -16,9 +16,10 @@
 //! `-- [ACCURACY] ad`: the tuned setting with the other differentiation, then ik against
 //! analytical differentiation on four meshes and orders 4–7 at the tuned α and r_c, each with
 //! the net force, the closed-form (ik) and aliasing-sum k-space estimates and the measured error.
-//! `-- [ACCURACY] ab ORDER,RC_MM,MX,MY,MZ`: the tuned setting against the given one
-//! (α scaled as 1/r_c from the tuned α), in alternating blocks of 200 evaluations, so that
-//! both see the same machine; prints the medians over blocks and their ratio.
+//! `-- [ACCURACY] ab ORDER,RC_MM,MX,MY,MZ[,LZ_MM]`: the tuned setting against the given one
+//! (α scaled as 1/r_c from the tuned α; in a box of height LZ_MM if given), first their
+//! measured errors, then in alternating blocks of 200 evaluations, so that both see the same
+//! machine; prints the medians over blocks and their ratio.
 
 mod common;
 
@@ -95,15 +96,22 @@ fn main() {
     println!("  {pairs} pairs within r_c = {:.3} mm ({:.1} per charge)", rc * 1e3, 2.0 * pairs as f64 / pos.len() as f64);
     let args: Vec<String> = std::env::args().collect();
     if let Some(k) = args.iter().position(|a| a == "ab") {
-        let v: Vec<f64> = args.get(k + 1).expect("ab needs ORDER,RC_MM,MX,MY,MZ").split(',').map(|x| x.parse().expect("a number")).collect();
-        assert_eq!(v.len(), 5, "ab needs ORDER,RC_MM,MX,MY,MZ");
+        let v: Vec<f64> = args.get(k + 1).expect("ab needs ORDER,RC_MM,MX,MY,MZ[,LZ_MM]").split(',').map(|x| x.parse().expect("a number")).collect();
+        assert!(v.len() == 5 || v.len() == 6, "ab needs ORDER,RC_MM,MX,MY,MZ[,LZ_MM]");
         let rc = v[1] * 1e-3;
         let other = P3mParams { alpha: rep.params.alpha * rep.params.r_cut / rc, r_cut: rc, mesh: [v[2] as usize, v[3] as usize, v[4] as usize], order: v[0] as usize, differentiation: rep.params.differentiation };
-        let mut solvers = [P3m::new(rep.params, rep.geometry).expect("p3m"), P3m::new(other, rep.geometry).expect("p3m")];
+        // LZ_MM: the other setting's box height (default: the tuned one).
+        let other_geometry = if v.len() == 6 { Geometry::Slab { lx, ly, lz: Some(v[5] * 1e-3) } } else { rep.geometry };
+        let mut solvers = [P3m::new(rep.params, rep.geometry).expect("p3m"), P3m::new(other, other_geometry).expect("p3m")];
         let mut f = vec![[0.0; 3]; pos.len()];
         let mut blocks = [Vec::new(), Vec::new()];
-        for s in solvers.iter_mut() {
+        let ew = Ewald2d::with_tolerance(lx, ly, 1e-12).expect("ewald");
+        let mut fref = vec![[0.0; 3]; pos.len()];
+        ew.compute(&pos, &q, &mut fref);
+        for (s, name) in solvers.iter_mut().zip(["tuned", "other"]) {
             s.compute(&pos, &q, &mut f);
+            let diff: Vec<[f64; 3]> = f.iter().zip(&fref).map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]]).collect();
+            println!("ab: {name} measured error {:.3e} (L_z {:.3} mm)", rms(&diff) / rms(&fref), s.lz().unwrap_or(f64::NAN) * 1e3);
         }
         for _ in 0..15 {
             for (s, b) in solvers.iter_mut().zip(blocks.iter_mut()) {

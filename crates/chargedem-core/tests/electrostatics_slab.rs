@@ -146,12 +146,14 @@ fn p3m_invariances_and_momentum() {
     assert!(sum.iter().all(|c| c.abs() < 1e-11 * f_rms * n as f64), "Ewald2d ΣF = {sum:?}");
     let mut energies = Vec::new();
     let hw = 19.0 * RBAR * 0.4;
-    // Thin slab: the vacuum gap must be ≥ 2 L for 1e-6 (the image error decays as e^{−2πg/L}).
-    let settings = [(0.6, 2.2, 0.0), (0.75, 2.2, 0.0), (0.6, 3.0, 0.0), (0.6, 2.2, 3.7e-3), (0.6, 2.2, -11.0e-3)];
+    // Thin slab (H = 0.38 L). Without the image correction the gap had to be ≥ 2 L for 1e-6
+    // (the bare image error decays as e^{−2πg/L}: 1.2 % at g = 0.7 L); with it, 0.7 L holds
+    // the stencils and 5/α and gives the same energy and forces.
+    let settings = [(0.6, 2.2, 0.0), (0.75, 2.2, 0.0), (0.6, 3.0, 0.0), (0.6, 2.2, 3.7e-3), (0.6, 2.2, -11.0e-3), (0.6, 0.7, 0.0), (0.75, 0.7, 2.1e-3)];
     for (diff, (alpha, gap, shift)) in [Differentiation::Ik, Differentiation::Analytical].into_iter().flat_map(|d| settings.map(|s| (d, s))) {
         let lz = hw + gap * L;
         let params = P3mParams { alpha: alpha / RBAR, r_cut: 7.0 * RBAR, mesh: [40, 40, (40.0 * lz / L) as usize / 2 * 2 + 2], order: 7, differentiation: diff };
-        let geom = Geometry::Slab { lx: L, ly: L, gap_factor: 2.3, lz: Some(lz) };
+        let geom = Geometry::Slab { lx: L, ly: L, lz: Some(lz) };
         let mut p3m = P3m::new(params, geom).unwrap();
         let shifted: Vec<[f64; 3]> = pos.iter().map(|p| [p[0], p[1], p[2] + shift]).collect();
         let mut f = vec![[0.0; 3]; n];
@@ -178,7 +180,7 @@ fn forces_are_minus_energy_gradient() {
     let (pos, q) = random_slab(n, 19.0 * RBAR * 0.15, 1.2 * RBAR, 5);
     let ew = Ewald2d::with_tolerance(L, L, 1e-14).unwrap();
     let params = P3mParams { alpha: 0.6 / RBAR, r_cut: 7.0 * RBAR, mesh: [40, 40, 80], order: 7, differentiation: Differentiation::Ik };
-    let mut p3m = P3m::new(params, Geometry::Slab { lx: L, ly: L, gap_factor: 2.3, lz: Some(2.0 * L) }).unwrap();
+    let mut p3m = P3m::new(params, Geometry::Slab { lx: L, ly: L, lz: Some(2.0 * L) }).unwrap();
     let mut fe = vec![[0.0; 3]; n];
     let mut fp = vec![[0.0; 3]; n];
     ew.compute(&pos, &q, &mut fe);
@@ -346,7 +348,10 @@ fn wrapping_determinism_and_refit() {
     let grown: Vec<[f64; 3]> = pos.iter().map(|p| [p[0], p[1], 1.2 * p[2]]).collect();
     assert!(p3m.try_compute(&grown, &q, &mut f2).is_err());
     p3m.compute(&grown, &q, &mut f2);
-    assert!(p3m.lz().unwrap() > 1.15 * lz0);
+    // The box grows with the slab; its vacuum gap stays (it depends on α, p and h_z only).
+    let extent = |p: &[[f64; 3]]| p.iter().map(|x| x[2]).fold(f64::MIN, f64::max) - p.iter().map(|x| x[2]).fold(f64::MAX, f64::min);
+    let growth = extent(&grown) - extent(&pos);
+    assert!(p3m.lz().unwrap() - lz0 >= growth, "L_z {lz0:e} -> {:e} m for a slab grown by {growth:e} m", p3m.lz().unwrap());
     let ew = Ewald2d::with_tolerance(L, L, 1e-12).unwrap();
     let mut fr = vec![[0.0; 3]; n];
     ew.compute(&grown, &q, &mut fr);

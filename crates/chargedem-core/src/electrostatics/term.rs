@@ -897,7 +897,7 @@ pub const AUTO_Z: f64 = 2.0;
 pub const AUTO_WIDTH: f64 = 2.0;
 
 fn build_p3m(params: P3mParams, lz: f64, domain: &Domain) -> Result<P3m> {
-    P3m::new(params, Geometry::Slab { lx: domain.lx, ly: domain.ly, gap_factor: super::p3m::DEFAULT_GAP_FACTOR.min(lz / (domain.wall_z[1] - domain.wall_z[0])).max(1.0), lz: Some(lz) })
+    P3m::new(params, Geometry::Slab { lx: domain.lx, ly: domain.ly, lz: Some(lz) })
         .map_err(Error::Setup)
 }
 

@@ -15,16 +15,19 @@
 //!
 //! A relative target ΔF = ε F_rms needs the rms force: it is measured with one P3M
 //! evaluation at a coarse setting (1 % of a force scale estimated from the data), and
-//! reported. For a slab the box height is L_z = max(g H_w, H_w + gap) from the z extent H_w
-//! of the charges, with the gap long enough that the modelled image error [`gap_error`] is at
-//! most [`GAP_SHARE`] of the target (thin slabs need gaps of 1.5–2 L at 1e-5); the returned
-//! geometry fixes L_z, so that a solver built from the report uses the box that was tuned.
+//! reported. For a slab each candidate gets its own box height, L_z = H_w + room +
+//! [`slab_gap`](α, p, h) from the z extent H_w of the charges, the room left for them to
+//! spread, and the mesh spacing h: the z-images are removed on the mesh
+//! ([`super::p3m::images`]), so the gap holds two half-stencils and 5/α and does not grow with
+//! the lateral period. The returned geometry fixes L_z, so that a solver built from the
+//! report uses the box that was tuned.
 //!
 //! Estimates: see [`super::p3m::error`]. Units: forces [N], lengths [m].
 
 use super::cell::Cell;
 use super::p3m::error::{kspace_error, kspace_error_numeric, real_space_error};
-use super::p3m::{fft_friendly, slab_box_height, Differentiation, Geometry, P3m, P3mParams};
+use super::p3m::images::slab_gap;
+use super::p3m::{fft_friendly, Differentiation, Geometry, P3m, P3mParams};
 use crate::units::{EPSILON_0, K_E};
 
 /// The accuracy asked for.
@@ -49,7 +52,7 @@ pub struct TuneReport {
     pub predicted_real_space_newton: f64,
     /// Predicted k-space part ΔF_k [N].
     pub predicted_kspace_newton: f64,
-    /// Modelled error from the z-images across the vacuum gap of a slab [N] (see [`gap_error`]).
+    /// Modelled error from the z-images of a slab [N] (see [`gap_error`]).
     pub predicted_gap_newton: f64,
     /// Predicted error relative to the measured rms force.
     pub predicted_relative: f64,
@@ -74,8 +77,10 @@ struct Problem {
     h_occ: f64,
     r_max: f64,
     slab: bool,
-    /// Slab: measured z extent H_w [m] and whether L_z was given by the caller.
+    /// Slab: measured z extent H_w [m], the room [m] left above it for the charges to
+    /// spread, and whether L_z was given by the caller.
     h_w: f64,
+    room: f64,
     lz_fixed: bool,
     geometry: Geometry,
 }
@@ -130,12 +135,13 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
         return Err("tune: all charges are zero or not finite".to_string());
     }
     match *geometry {
-        Geometry::Slab { lx, ly, gap_factor, lz } => {
+        Geometry::Slab { lx, ly, lz } => {
             let zmin = pos.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
             let zmax = pos.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
             let h = zmax - zmin;
             let lz_given = lz.is_some();
-            let lz = lz.unwrap_or_else(|| slab_box_height(h, lx, ly, gap_factor));
+            // Replaced per candidate unless given ([`box_height`]).
+            let lz = lz.unwrap_or(2.0 * h.max(lx.min(ly)));
             let h_occ = h.max((lx * ly / n as f64).sqrt());
             Ok(Problem {
                 n,
@@ -147,8 +153,9 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
                 r_max: 0.5 * lx.min(ly),
                 slab: true,
                 h_w: h,
+                room: 0.0,
                 lz_fixed: lz_given,
-                geometry: Geometry::Slab { lx, ly, gap_factor, lz: Some(lz) },
+                geometry: Geometry::Slab { lx, ly, lz: Some(lz) },
             })
         }
         Geometry::Periodic { cell } => {
@@ -164,6 +171,7 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
                 r_max: 0.5 * w[0].min(w[1]).min(w[2]),
                 slab: false,
                 h_w: 0.0,
+                room: 0.0,
                 lz_fixed: true,
                 geometry: *geometry,
             })
@@ -171,49 +179,61 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
     }
 }
 
-/// Share of the target allotted to the vacuum gap of a slab.
-pub const GAP_SHARE: f64 = 0.3;
-
-/// Modelled rms force error [N] from the z-images of a slab across a vacuum gap `gap` [m]:
-/// ΔF_gap = F_near e^{−2π g/L_max}, F_near = k_e ⟨q²⟩/d² the near-field force scale
-/// (d the mean spacing). Fitted conservatively to the measured gap errors of physics.md §4
-/// (thick bed, 0.12 F_near) and of a thin slab (H ≈ 0.3 L, 0.85 F_near); the decay rate
-/// is that of the lowest lateral Fourier mode.
-pub fn gap_error(f_near: f64, gap: f64, l_max: f64) -> f64 {
-    f_near * (-2.0 * std::f64::consts::PI * gap / l_max).exp()
+/// Modelled rms force error [N] left by the image correction of a slab
+/// ([`super::p3m::images`]): the Gaussian part of the kernel at the nearest image, which is
+/// g' = L_z − H_w − (p + 1) h_z away from the charges' stencils: ΔF_gap = F_near e^{−(α g')²},
+/// with F_near = k_e ⟨q²⟩/d² the near-field force scale (d the mean spacing). Below 1e-10
+/// F_near at the gap of [`slab_gap`].
+pub fn gap_error(f_near: f64, alpha: f64, clearance: f64) -> f64 {
+    f_near * (-(alpha * clearance.max(0.0)).powi(2)).exp()
 }
 
-/// Sets the slab box height for an absolute target: L_z = max(g H_w, H_w + gap) + extra,
-/// with the gap making [`gap_error`] ≤ [`GAP_SHARE`] × target (unless L_z was given) and
-/// `extra` [m] the room for the slab to grow beyond its current height H_w.
-fn fit_box_height(pr: &mut Problem, f_near: f64, target: f64, extra: f64) {
-    if let Geometry::Slab { lx, ly, gap_factor, .. } = pr.geometry {
-        if pr.lz_fixed {
-            return;
-        }
-        let lmax = lx.max(ly);
-        let gap = (lmax / (2.0 * std::f64::consts::PI)) * (f_near / (GAP_SHARE * target)).ln().max(0.0);
-        let lz = slab_box_height(pr.h_w, lx, ly, gap_factor).max(pr.h_w + gap) + extra;
-        pr.l[2] = lz;
-        pr.geometry = Geometry::Slab { lx, ly, gap_factor, lz: Some(lz) };
+/// Slab: the box height [m] for splitting parameter `alpha`, order `p` and M_x = `m0` (the
+/// near-uniform spacing h = L_x/M_x): H_w + room + [`slab_gap`](α, p, h); the given L_z if
+/// it was fixed, or `None` where that box is too low for the gap. Periodic: the cell height.
+fn box_height(pr: &Problem, alpha: f64, p: usize, m0: usize) -> Option<f64> {
+    if !pr.slab {
+        return Some(pr.l[2]);
     }
-}
-
-/// Modelled gap error of the problem's current box [N] (0 for periodic cells).
-fn current_gap_error(pr: &Problem, f_near: f64) -> f64 {
-    match pr.geometry {
-        Geometry::Slab { lx, ly, .. } => gap_error(f_near, pr.l[2] - pr.h_w, lx.max(ly)),
-        Geometry::Periodic { .. } => 0.0,
+    let h = pr.l[0] / m0 as f64;
+    let need = pr.h_w + pr.room + slab_gap(alpha, p, h);
+    if !pr.lz_fixed {
+        return Some(need);
     }
+    (pr.l[2] >= need).then_some(pr.l[2])
 }
 
-/// Near-uniform mesh with M_x = `m0` (made FFT-friendly and even) for order `p`.
-fn mesh_for(pr: &Problem, m0: usize, p: usize) -> [usize; 3] {
+/// Near-uniform mesh with M_x = `m0` (made FFT-friendly and even) for order `p` in a box of
+/// height `lz` [m].
+fn mesh_for(pr: &Problem, m0: usize, p: usize, lz: f64) -> [usize; 3] {
     // Even M_x: the real-to-complex transform along x (realfft) halves an even length; an
     // odd one runs as a full complex transform.
     let m0 = fft_friendly(m0, true);
     let h = pr.l[0] / m0 as f64;
-    [m0, fft_friendly(((pr.l[1] / h).ceil() as usize).max(p), false), fft_friendly(((pr.l[2] / h).ceil() as usize).max(p), pr.slab)]
+    // A slab mesh needs more than p + 1 planes (`slab_box_height`).
+    let mz_min = if pr.slab { p + 2 } else { p };
+    [m0, fft_friendly(((pr.l[1] / h).ceil() as usize).max(p), false), fft_friendly(((lz / h).ceil() as usize).max(mz_min), pr.slab)]
+}
+
+/// Slab box height, in units of the charges' z extent, at which the k-space estimates were
+/// calibrated against the 2D Ewald sum (predicted/measured 0.85–1.4; sessions 2–7, when the
+/// box rule was L_z ≥ 2.3 H_w).
+const ESTIMATE_GAP_FACTOR: f64 = 2.3;
+
+/// Mesh and box lengths [m] at which to evaluate the k-space estimates of mesh `m` in a box
+/// of height `lz` [m]. The estimates model N charges spread over the whole box, so for a slab
+/// they fall as the vacuum gap grows (∝ L_z^{−1/2} at a fixed spacing), while the measured
+/// mesh error, once the images are removed, does not depend on the gap (the reference bed
+/// at 1e-4: 4.27e-5 in a 16.6 mm and in a 22.4 mm box, same spacing; `p3m_scan -- 1e-4 ab`).
+/// So a slab is estimated in the box of calibration, L_z' = max(L_z, 2.3 H_w + room), with
+/// M_z scaled to keep the spacing; a periodic cell as it is.
+fn estimate_box(pr: &Problem, lz: f64, m: [usize; 3]) -> ([usize; 3], [f64; 3]) {
+    if !pr.slab {
+        return (m, pr.l);
+    }
+    let l_est = lz.max(ESTIMATE_GAP_FACTOR * pr.h_w + pr.room);
+    let mz = ((m[2] as f64 * l_est / lz).round() as usize).max(m[2]);
+    ([m[0], m[1], mz], [pr.l[0], pr.l[1], mz as f64 * lz / m[2] as f64])
 }
 
 /// Lowest order at which the tuner tries analytical differentiation. At order 4 the
@@ -229,24 +249,25 @@ const REAL_SPACE_SHARES: [f64; 5] = [0.35, 0.55, std::f64::consts::FRAC_1_SQRT_2
 /// Most mesh refinements tried for analytical differentiation above the ik mesh.
 const AD_MESH_STEPS: usize = 8;
 
-/// Best setting for an absolute target [N]: (params, ΔF_r, ΔF_k, cost, candidates).
+/// Best setting for an absolute target [N]: (params, L_z, ΔF_r, ΔF_k, cost, candidates),
+/// L_z [m] the box height of the setting ([`box_height`]).
 /// With `with_ad`, a slab also tries analytical differentiation (orders ≥ [`AD_MIN_ORDER`]): its k-space
 /// error has no closed form, so its mesh is searched upwards from the ik mesh with the
 /// aliasing-sum estimate [`kspace_error_numeric`], and only where it could beat the best
 /// cost so far (ad's cost on the ik mesh is a lower bound).
-fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f64, f64, usize)> {
+fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f64, f64, f64, usize)> {
     let d = (pr.v_occ / pr.n as f64).cbrt();
     let r_lo = (1.5 * d).min(pr.r_max);
     let steps = 24;
-    let mut best: Option<(P3mParams, f64, f64, f64)> = None;
+    let mut best: Option<(P3mParams, f64, f64, f64, f64)> = None;
     let mut count = 0;
     let budget = SAFETY * target;
     // ik first, for every (order, r_c, split): its best cost then prunes the ad candidates.
     let mut ik = Vec::new();
-    let consider = |diff: Differentiation, (p, r_c, alpha, dfr, _): (usize, f64, f64, f64, f64), m: [usize; 3], dfk: f64, best: &mut Option<(P3mParams, f64, f64, f64)>| {
+    let consider = |diff: Differentiation, (p, r_c, alpha, dfr, _): (usize, f64, f64, f64, f64), m: [usize; 3], lz: f64, dfk: f64, best: &mut Option<(P3mParams, f64, f64, f64, f64)>| {
         let c = cost(pr, r_c, p, m, diff);
-        if best.as_ref().map_or(true, |b| c < b.3) {
-            *best = Some((P3mParams { alpha, r_cut: r_c, mesh: m, order: p, differentiation: diff }, dfr, dfk, c));
+        if best.as_ref().map_or(true, |b| c < b.4) {
+            *best = Some((P3mParams { alpha, r_cut: r_c, mesh: m, order: p, differentiation: diff }, lz, dfr, dfk, c));
         }
     };
     for p in 3..=7 {
@@ -262,11 +283,16 @@ fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f
                 let mut m0 = p.max(2);
                 count += 1;
                 while m0 <= 1024 {
-                    let m = mesh_for(pr, m0, p);
-                    m0 = m[0];
-                    let dfk = kspace_error(pr.sum_q2, pr.n, alpha, p, m, pr.l);
+                    m0 = fft_friendly(m0, true);
+                    let Some(lz) = box_height(pr, alpha, p, m0) else {
+                        m0 += 1;
+                        continue;
+                    };
+                    let m = mesh_for(pr, m0, p, lz);
+                    let (me, le) = estimate_box(pr, lz, m);
+                    let dfk = kspace_error(pr.sum_q2, pr.n, alpha, p, me, le);
                     if dfk <= goal {
-                        consider(Differentiation::Ik, (p, r_c, alpha, dfr, goal), m, dfk, &mut best);
+                        consider(Differentiation::Ik, (p, r_c, alpha, dfr, goal), m, lz, dfk, &mut best);
                         ik.push(((p, r_c, alpha, dfr, goal), m));
                         break;
                     }
@@ -278,25 +304,31 @@ fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f
     if with_ad && pr.slab {
         for (cand, m_ik) in ik {
             let (p, r_c, alpha, _, goal) = cand;
-            if p < AD_MIN_ORDER || best.as_ref().is_some_and(|b| cost(pr, r_c, p, m_ik, Differentiation::Analytical) >= b.3) {
+            if p < AD_MIN_ORDER || best.as_ref().is_some_and(|b| cost(pr, r_c, p, m_ik, Differentiation::Analytical) >= b.4) {
                 continue;
             }
             let mut m0 = m_ik[0];
             for _ in 0..AD_MESH_STEPS {
-                let m = mesh_for(pr, m0, p);
-                if best.as_ref().is_some_and(|b| cost(pr, r_c, p, m, Differentiation::Analytical) >= b.3) {
+                m0 = fft_friendly(m0, true);
+                let Some(lz) = box_height(pr, alpha, p, m0) else {
+                    m0 += 1;
+                    continue;
+                };
+                let m = mesh_for(pr, m0, p, lz);
+                if best.as_ref().is_some_and(|b| cost(pr, r_c, p, m, Differentiation::Analytical) >= b.4) {
                     break;
                 }
-                let dfk = kspace_error_numeric(pr.sum_q2, pr.sum_q4, pr.n, alpha, p, m, pr.l, true);
+                let (me, le) = estimate_box(pr, lz, m);
+                let dfk = kspace_error_numeric(pr.sum_q2, pr.sum_q4, pr.n, alpha, p, me, le, true);
                 if dfk <= goal {
-                    consider(Differentiation::Analytical, cand, m, dfk, &mut best);
+                    consider(Differentiation::Analytical, cand, m, lz, dfk, &mut best);
                     break;
                 }
                 m0 = m[0] + 1;
             }
         }
     }
-    best.map(|(p, a, b, c)| (p, a, b, c, count))
+    best.map(|(p, lz, a, b, c)| (p, lz, a, b, c, count))
 }
 
 /// Chooses P3M parameters for `target` on the configuration (`pos` [m], `q` [C]) in
@@ -333,8 +365,8 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
     if pr.slab {
         scale += q2m.sqrt() * qt.abs() / (2.0 * EPSILON_0 * pr.l[0] * pr.l[1]) / 3f64.sqrt();
     }
-    let (coarse, ..) = search(&pr, 1e-2 * scale, false).ok_or("tune: no coarse setting found")?;
-    let mut solver = P3m::new(coarse, pr.geometry)?;
+    let (coarse, coarse_lz, ..) = search(&pr, 1e-2 * scale, false).ok_or("tune: no coarse setting found")?;
+    let mut solver = P3m::new(coarse, with_box(&pr, coarse_lz))?;
     let mut f = vec![[0.0; 3]; pos.len()];
     solver.try_compute(pos, q, &mut f)?;
     let f_rms = (f.iter().map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sum::<f64>() / n).sqrt();
@@ -345,14 +377,14 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
     if !(target_newton.is_finite() && target_newton > 0.0) {
         return Err(format!("tune: target must be finite and positive, got {target:?} ({target_newton} N)"));
     }
-    fit_box_height(&mut pr, f_near, target_newton, extra);
-    let dfg = current_gap_error(&pr, f_near);
-    let (params, dfr, dfk, c, count) =
+    pr.room = extra;
+    let (params, lz, dfr, dfk, c, count) =
         search(&pr, target_newton, true).ok_or_else(|| format!("tune: no mesh up to 1024 reaches {target_newton:e} N"))?;
+    let dfg = if pr.slab { gap_error(f_near, params.alpha, lz - pr.h_w - (params.order + 1) as f64 * lz / params.mesh[2] as f64) } else { 0.0 };
     let pred = (dfr * dfr + dfk * dfk + dfg * dfg).sqrt();
     Ok(TuneReport {
         params,
-        geometry: pr.geometry,
+        geometry: with_box(&pr, lz),
         predicted_rms_error_newton: pred,
         predicted_real_space_newton: dfr,
         predicted_kspace_newton: dfk,
@@ -366,16 +398,28 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
 }
 
 /// Predicted rms force error [N] of `params` on this configuration (Kolafa–Perram plus
-/// Deserno–Holm for ik, the aliasing-sum estimate for analytical differentiation), with the slab box height rule for a slab without a fixed L_z.
+/// Deserno–Holm for ik, the aliasing-sum estimate for analytical differentiation), in the
+/// given slab box or, for a slab without a fixed L_z, the box of the gap rule
+/// ([`box_height`]).
 ///
 /// # Errors
 /// As [`tune`] for invalid input.
 pub fn predicted_error(params: &P3mParams, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<f64, String> {
     let pr = problem(pos, q, geometry)?;
+    let lz = if pr.lz_fixed { pr.l[2] } else { box_height(&pr, params.alpha, params.order, params.mesh[0]).unwrap_or(pr.l[2]) };
+    let (m, l) = estimate_box(&pr, lz, params.mesh);
     let dfr = real_space_error(pr.sum_q2, pr.n, params.r_cut, params.alpha, pr.v_occ);
     let dfk = match params.differentiation {
-        Differentiation::Ik => kspace_error(pr.sum_q2, pr.n, params.alpha, params.order, params.mesh, pr.l),
-        Differentiation::Analytical => kspace_error_numeric(pr.sum_q2, pr.sum_q4, pr.n, params.alpha, params.order, params.mesh, pr.l, true),
+        Differentiation::Ik => kspace_error(pr.sum_q2, pr.n, params.alpha, params.order, m, l),
+        Differentiation::Analytical => kspace_error_numeric(pr.sum_q2, pr.sum_q4, pr.n, params.alpha, params.order, m, l, true),
     };
     Ok((dfr * dfr + dfk * dfk).sqrt())
+}
+
+/// The problem's geometry with a slab box of height `lz` [m] (periodic cells unchanged).
+fn with_box(pr: &Problem, lz: f64) -> Geometry {
+    match pr.geometry {
+        Geometry::Slab { lx, ly, .. } => Geometry::Slab { lx, ly, lz: Some(lz) },
+        g => g,
+    }
 }

@@ -89,6 +89,13 @@ impl Fft3d {
     /// contents are garbage afterwards) into the half spectrum `spec`. Planes z with
     /// `!planes[z]` must be all zero on input (they are not read).
     pub fn forward(&mut self, data: &mut [f64], spec: &mut [Complex64], planes: &[bool]) {
+        self.forward_planes(data, spec, planes);
+        self.forward_z(spec);
+    }
+
+    /// The first half of [`Fft3d::forward`]: the x and y passes of every z-plane, leaving
+    /// `spec` in the mixed representation (k_x, k_y, z) ([z][k_y][k_x] order, as the spectrum).
+    pub fn forward_planes(&mut self, data: &mut [f64], spec: &mut [Complex64], planes: &[bool]) {
         let [mx, my, mz] = self.m;
         let h = self.h;
         assert_eq!(data.len(), mx * my * mz);
@@ -108,19 +115,40 @@ impl Fft3d {
                 sp.fill(Complex64::new(0.0, 0.0));
             }
         }
-        columns(spec, mz, hplane, &*self.fwd[1], &mut self.line, &mut self.scratch);
+    }
+
+    /// The second half of [`Fft3d::forward`]: the z pass, from the mixed representation of
+    /// [`Fft3d::forward_planes`] to the half spectrum.
+    pub fn forward_z(&mut self, spec: &mut [Complex64]) {
+        let hplane = self.h * self.m[1];
+        assert_eq!(spec.len(), hplane * self.m[2]);
+        columns(spec, self.m[2], hplane, &*self.fwd[1], &mut self.line, &mut self.scratch);
+    }
+
+    /// The first half of [`Fft3d::inverse_rows`]: the z pass (unnormalised), from the half
+    /// spectrum to the mixed representation (k_x, k_y, z).
+    pub fn inverse_z(&mut self, spec: &mut [Complex64]) {
+        let hplane = self.h * self.m[1];
+        assert_eq!(spec.len(), hplane * self.m[2]);
+        columns(spec, self.m[2], hplane, &*self.inv[1], &mut self.line, &mut self.scratch);
     }
 
     /// Inverse transform (unnormalised) of the half spectrum `spec` (used as scratch: its
     /// contents are garbage afterwards). Only planes z with `planes[z]` are completed: for
     /// each of their rows, `sink(z m_y + y, row)` receives the m_x real values of row (z, y).
-    pub fn inverse_rows(&mut self, spec: &mut [Complex64], planes: &[bool], mut sink: impl FnMut(usize, &[f64])) {
+    pub fn inverse_rows(&mut self, spec: &mut [Complex64], planes: &[bool], sink: impl FnMut(usize, &[f64])) {
+        self.inverse_z(spec);
+        self.inverse_planes_rows(spec, planes, sink);
+    }
+
+    /// The second half of [`Fft3d::inverse_rows`]: the y and x passes of the planes z with
+    /// `planes[z]`, from the mixed representation of [`Fft3d::inverse_z`], each row to `sink`.
+    pub fn inverse_planes_rows(&mut self, spec: &mut [Complex64], planes: &[bool], mut sink: impl FnMut(usize, &[f64])) {
         let [mx, my, mz] = self.m;
         let h = self.h;
         assert_eq!(spec.len(), h * my * mz);
         assert_eq!(planes.len(), mz);
         let hplane = h * my;
-        columns(spec, mz, hplane, &*self.inv[1], &mut self.line, &mut self.scratch);
         let nyquist = mx % 2 == 0;
         for z in 0..mz {
             if planes[z] {

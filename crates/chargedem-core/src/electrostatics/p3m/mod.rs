@@ -38,6 +38,7 @@
 pub mod assignment;
 pub mod error;
 pub mod fft3d;
+pub mod images;
 pub mod influence;
 pub mod real_space;
 
@@ -46,12 +47,10 @@ use super::special::FRAC_1_SQRT_PI;
 use crate::units::{EPSILON_0, K_E};
 use assignment::{with_order, wrap_table, Stencil, MAX_ORDER};
 use fft3d::Fft3d;
+use images::{slab_gap, ImageCorrection};
 use influence::Influence;
 use real_space::{PairGeometry, RealSpace};
 use rustfft::num_complex::Complex64;
-
-/// Default slab gap factor g in L_z = g H_w.
-pub const DEFAULT_GAP_FACTOR: f64 = 2.3;
 
 /// Relative growth of the slab height tolerated before the mesh box is set up again.
 pub const REFIT_TOLERANCE: f64 = 0.05;
@@ -118,9 +117,8 @@ pub enum Geometry {
         lx: f64,
         /// Period along y [m].
         ly: f64,
-        /// Gap factor g: L_z = max(g H_w, H_w + max(lx, ly)) at setup (≥ 2.3 recommended).
-        gap_factor: f64,
-        /// Fixed mesh box height L_z [m]; `None` derives it from the data at setup.
+        /// Fixed mesh box height L_z [m]; `None` derives it from the data at setup
+        /// ([`slab_box_height`]).
         lz: Option<f64>,
     },
     /// Fully periodic cell given by three cell vectors (rows) [m]; tinfoil boundary and a
@@ -132,9 +130,9 @@ pub enum Geometry {
 }
 
 impl Geometry {
-    /// Slab with periods `lx`, `ly` [m], the default gap factor and L_z from the data.
+    /// Slab with periods `lx`, `ly` [m] and L_z from the data.
     pub fn slab(lx: f64, ly: f64) -> Geometry {
-        Geometry::Slab { lx, ly, gap_factor: DEFAULT_GAP_FACTOR, lz: None }
+        Geometry::Slab { lx, ly, lz: None }
     }
 
     /// Cubic periodic cell of side `l` [m].
@@ -143,15 +141,22 @@ impl Geometry {
     }
 }
 
-/// Slab mesh-box height L_z [m] for slab height `h_w` [m]: max(g h_w, h_w + max(lx, ly)).
-pub fn slab_box_height(h_w: f64, lx: f64, ly: f64, gap_factor: f64) -> f64 {
-    (gap_factor * h_w).max(h_w + lx.max(ly))
+/// Slab mesh-box height L_z [m] for charges spanning `h_w` [m] in z, splitting parameter
+/// `alpha` [1/m], order `order` and `mz` mesh points along z: the smallest L_z with
+/// L_z ≥ h_w + [`slab_gap`](α, p, L_z/M_z), so that the image correction holds ([`images`]).
+/// Needs `mz` > order + 1 (otherwise the gap rule cannot be met; returns +∞).
+pub fn slab_box_height(h_w: f64, alpha: f64, order: usize, mz: usize) -> f64 {
+    let fill = (order + 1) as f64 / mz as f64;
+    if fill >= 1.0 {
+        return f64::INFINITY;
+    }
+    (h_w + images::IMAGE_CLEARANCE_ALPHA / alpha) / (1.0 - fill)
 }
 
-/// Largest slab height [m] that a box of height `lz` covers under the rule of
-/// [`slab_box_height`].
-pub fn slab_covered_height(lz: f64, lx: f64, ly: f64, gap_factor: f64) -> f64 {
-    (lz / gap_factor).min(lz - lx.max(ly)).max(0.0)
+/// Largest slab height [m] that a box of height `lz` [m] on `mz` mesh points along z covers
+/// under the rule of [`slab_box_height`].
+pub fn slab_covered_height(lz: f64, alpha: f64, order: usize, mz: usize) -> f64 {
+    (lz - slab_gap(alpha, order, lz / mz as f64)).max(0.0)
 }
 
 /// Smallest n' ≥ n of the form 2^a 3^b (cheap FFT lengths), even if `even`.
@@ -199,6 +204,8 @@ struct MeshSetup {
     lz: f64,
     h_cover: f64,
     infl: Influence,
+    /// Slab only: the removal of the z-images on the mesh ([`images`]).
+    images: Option<ImageCorrection>,
     fft: Fft3d,
     /// Half spectra ([`fft3d`]) of ρ and of one field component at a time (one buffer for
     /// E_x, E_y, E_z in turn: less memory to bring back into cache at each evaluation).
@@ -296,14 +303,14 @@ impl P3m {
             return Err(format!("P3M: analytical differentiation needs order >= 2 (the weights' gradient), got {order}"));
         }
         match geometry {
-            Geometry::Slab { lx, ly, gap_factor, lz } => {
-                for (name, v) in [("lx", lx), ("ly", ly), ("gap_factor", gap_factor)] {
+            Geometry::Slab { lx, ly, lz } => {
+                for (name, v) in [("lx", lx), ("ly", ly)] {
                     if !(v.is_finite() && v > 0.0) {
                         return Err(format!("P3M: slab {name} must be finite and positive, got {v}"));
                     }
                 }
-                if gap_factor < 1.0 {
-                    return Err(format!("P3M: slab gap_factor must be at least 1, got {gap_factor}"));
+                if mesh[2] <= order + 1 {
+                    return Err(format!("P3M: a slab mesh needs more than order + 1 = {} points along z (the vacuum gap holds two half-stencils), got {}", order + 1, mesh[2]));
                 }
                 if let Some(h) = lz {
                     if !(h.is_finite() && h > 0.0) {
@@ -336,8 +343,8 @@ impl P3m {
         };
         match geometry {
             Geometry::Periodic { cell } => p.build(Cell::new(cell)?, mesh, 0.0, f64::INFINITY),
-            Geometry::Slab { lx, ly, gap_factor, lz: Some(lz) } => {
-                let cover = slab_covered_height(lz, lx, ly, gap_factor);
+            Geometry::Slab { lx, ly, lz: Some(lz) } => {
+                let cover = slab_covered_height(lz, alpha, order, mesh[2]);
                 p.build(Cell::orthorhombic([lx, ly, lz])?, mesh, lz, cover)
             }
             Geometry::Slab { .. } => {}
@@ -353,6 +360,16 @@ impl P3m {
             infl.coef = Vec::new();
         }
         let total = mesh[0] * mesh[1] * mesh[2];
+        // Slab: the z-images of the lateral modes are removed on the mesh. The planes of
+        // charge span at most the covered height plus one stencil.
+        let images = match self.geometry {
+            Geometry::Slab { .. } => {
+                let l = [cell.a[0][0], cell.a[1][1], lz];
+                let clearance = lz - h_cover - self.params.order as f64 * lz / mesh[2] as f64;
+                Some(ImageCorrection::new(l, mesh, self.params.order, clearance))
+            }
+            Geometry::Periodic { .. } => None,
+        };
         let fft = Fft3d::new(mesh);
         let half = fft.spectrum_len();
         let zero = Complex64::new(0.0, 0.0);
@@ -365,6 +382,7 @@ impl P3m {
             lz,
             h_cover,
             infl,
+            images,
             fft,
             rho: vec![zero; half],
             spec_e: vec![zero; half],
@@ -378,27 +396,27 @@ impl P3m {
     }
 
     /// Sets up (again) the slab mesh box from the z extent of `pos` [m]: L_z from the gap
-    /// rule (or the fixed `lz` if it covers the slab), M_z scaled from the first setup to keep
-    /// the z mesh spacing. Computes the influence functions and plans the FFTs. A no-op for
-    /// periodic geometry.
+    /// rule [`slab_box_height`] (or the fixed `lz` if it covers the slab), M_z scaled from the
+    /// first setup to keep the z mesh spacing. Computes the influence functions and plans the
+    /// FFTs. A no-op for periodic geometry.
     pub fn setup(&mut self, pos: &[[f64; 3]]) {
-        if let Geometry::Slab { lx, ly, gap_factor, lz } = self.geometry {
+        if let Geometry::Slab { lx, ly, lz } = self.geometry {
+            let (alpha, order) = (self.params.alpha, self.params.order);
             let (zmin, zmax) = z_extent(pos);
             let h = (zmax - zmin).max(0.0);
-            let mut box_h = slab_box_height(h, lx, ly, gap_factor);
-            if let Some(l) = lz {
-                if slab_covered_height(l, lx, ly, gap_factor) * (1.0 + REFIT_TOLERANCE) >= h {
-                    box_h = l;
+            let (mesh, box_h) = match (self.first, lz) {
+                // A fixed box that covers the slab.
+                (None, Some(l)) if slab_covered_height(l, alpha, order, self.params.mesh[2]) * (1.0 + REFIT_TOLERANCE) >= h => (self.params.mesh, l),
+                (None, _) => (self.params.mesh, slab_box_height(h, alpha, order, self.params.mesh[2])),
+                (Some((m0, lz0)), _) => {
+                    // Grown: keep the z spacing h_z of the first setup.
+                    let hz = lz0 / m0[2] as f64;
+                    let need = h + slab_gap(alpha, order, hz);
+                    let mz = fft_friendly(((need / hz).ceil() as usize).max(m0[2]), true);
+                    ([m0[0], m0[1], mz], mz as f64 * hz)
                 }
-            }
-            let mesh = match self.first {
-                Some((m0, lz0)) if lz0 > 0.0 && box_h > lz0 => {
-                    [m0[0], m0[1], fft_friendly((m0[2] as f64 * box_h / lz0).ceil() as usize, true)]
-                }
-                Some((m0, _)) => m0,
-                None => self.params.mesh,
             };
-            let cover = slab_covered_height(box_h, lx, ly, gap_factor);
+            let cover = slab_covered_height(box_h, alpha, order, mesh[2]);
             // The orthorhombic constructor only fails for non-positive lengths, excluded above.
             let cell = Cell::orthorhombic([lx, ly, box_h]).expect("valid slab box");
             self.build(cell, mesh, box_h, cover);
@@ -601,10 +619,17 @@ impl P3m {
         // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w); for ad the potential
         // φ̂ = G_ad ρ̂ and one c2r inverse FFT; for ik the
         // fields Ê_d = −i G_F D_d ρ̂ on the half spectrum, three c2r inverse FFTs.
-        st.fft.forward(&mut st.rho_r, &mut st.rho, &st.planes);
+        st.fft.forward_planes(&mut st.rho_r, &mut st.rho, &st.planes);
+        if let Some(im) = &mut st.images {
+            im.gather(&st.rho, &st.planes);
+        }
+        st.fft.forward_z(&mut st.rho);
         let len = st.rho.len();
         let (rho, gw) = (&st.rho[..], &st.infl.g_energy_w[..len]);
-        let ek: f64 = if energy { rho.iter().zip(gw).map(|(r, &g)| g * r.norm_sqr()).sum() } else { f64::NAN };
+        let mut ek: f64 = if energy { rho.iter().zip(gw).map(|(r, &g)| g * r.norm_sqr()).sum() } else { f64::NAN };
+        if let (true, Some(im)) = (energy, &st.images) {
+            ek += im.energy_sum();
+        }
         let e_kspace = ek / (2.0 * v);
         let mx = m[0];
         let inv_v = 1.0 / v;
@@ -616,7 +641,11 @@ impl P3m {
                 *s = r * g;
             }
             let pot = &mut st.pot;
-            st.fft.inverse_rows(spec, &st.planes, |r, row| pot[r * mx..(r + 1) * mx].copy_from_slice(row));
+            st.fft.inverse_z(spec);
+            if let Some(im) = &mut st.images {
+                im.add(spec, &st.planes, None);
+            }
+            st.fft.inverse_planes_rows(spec, &st.planes, |r, row| pot[r * mx..(r + 1) * mx].copy_from_slice(row));
             let b = st.cell.b;
             let grad_map: [[f64; 3]; 3] = std::array::from_fn(|d| b[d].map(|x| x * m[d] as f64));
             t3 = std::time::Instant::now();
@@ -639,7 +668,11 @@ impl P3m {
                     *s = Complex64::new(c[d] * r.im, -c[d] * r.re);
                 }
                 let field = &mut st.field;
-                st.fft.inverse_rows(spec, &st.planes, |r, row| {
+                st.fft.inverse_z(spec);
+                if let Some(im) = &mut st.images {
+                    im.add(spec, &st.planes, Some(d));
+                }
+                st.fft.inverse_planes_rows(spec, &st.planes, |r, row| {
                     for (f, &e) in field[r * mx..(r + 1) * mx].iter_mut().zip(row) {
                         f[d] = e;
                     }

@@ -1,0 +1,204 @@
+//! Removal of the z-images from the slab mesh: the mesh part of P3M on a box of height L_z,
+//! periodic in z, made that of the 2D-periodic slab for every lateral mode k_∥ ≠ 0.
+//!
+//! For a lateral mode k_∥ (k = |k_∥|) the mesh's reciprocal kernel e^{−K²/4α²}/(ε0 K²),
+//! summed over k_z = 2πn/L_z, is in z the lattice sum L_z Σ_n K_1(Δ + n L_z) of the
+//! single-slab kernel K_1(z) = (1/2π)∫dk_z e^{−(k² + k_z²)/4α²}/(ε0(k² + k_z²)) e^{ik_z z},
+//! which equals e^{−k|z|}/(2ε0 k) up to O(e^{−α²z²}). With the charges of the mesh within
+//! one period (no stencil wraps in z) and every image at least g' = 5/α away, the images
+//! n ≠ 0 of two mesh planes z_a, z_b (Δ = z_a − z_b, |Δ| < L_z) sum exactly to
+//!
+//!   L_z Σ_{n≠0} K_1(Δ + n L_z) = L_z [e^{k(Δ − L_z)} + e^{−k(Δ + L_z)}] / (2ε0 k (1 − e^{−kL_z})),
+//!
+//! separable in z_a and z_b. So, in the mixed representation ρ_b(k_∥) (x and y transformed,
+//! z not) of the mesh charge, the image potential is
+//!
+//!   φ_c(k_∥, z_a) = −c_k [e^{k(z_a − L_z)} A + e^{−k z_a} B],
+//!   A = Σ_b e^{−k z_b} ρ_b,  B = Σ_b e^{k(z_b − L_z)} ρ_b,
+//!   c_k = L_z / (2ε0 k (1 − e^{−kL_z}) Û_x²(k_x) Û_y²(k_y) β²(k)),
+//!
+//! which is subtracted before the inverse y and x passes; Û_d = sinc^p(π n_d/M_d) and
+//! β = (sinh(k h_z/2)/(k h_z/2))^p undo the assignment and interpolation of the B-spline
+//! of order p (the lateral and the z moment of the spline, for the slowly varying modes
+//! that carry the images). Its field is E_c = −∇φ_c: −i k_x φ_c, −i k_y φ_c and
+//! c_k k [e^{k(z_a − L_z)} A − e^{−k z_a} B]; its energy (1/2V) Σ_{k_∥} w (−2 c_k Re(A* B)).
+//! The mode k_∥ = 0 is the Ballenegger–Arnold–Cerdà term's (in `super`); there is no other
+//! approximation than the mesh's own, so the vacuum gap no longer grows with the lateral
+//! period: L_z = H + (p + 1) h_z + 5/α ([`slab_gap`]) suffices, against H + max(L_x, L_y) for
+//! the bare image decay e^{−2π g/L}.
+//!
+//! This is the electrostatic layer correction of Arnold, de Joannis and Holm, J. Chem. Phys.
+//! 117, 2496 (2002), evaluated on the mesh: their image sums over the particles become two
+//! sums over the M_z planes of each mode, and the correction costs one pass over the mixed
+//! spectrum per transform instead of O(N) per mode. Units: lengths [m], k [1/m], c_k in the
+//! units of the influence function (`influence`), [m³/(F/m)] per mesh normalisation.
+
+use crate::units::EPSILON_0;
+use rustfft::num_complex::Complex64;
+use std::f64::consts::PI;
+
+/// Smallest distance between a mesh plane and any z-image of another, in units of 1/α:
+/// the Gaussian part of the kernel left out of the image sums is then below e^{−25}.
+pub const IMAGE_CLEARANCE_ALPHA: f64 = 5.0;
+
+/// Empty height [m] that the slab box needs beyond the z extent of the charges for the
+/// image correction to hold: the two half-stencils of order `order` at spacing `hz` [m]
+/// plus one spacing, and [`IMAGE_CLEARANCE_ALPHA`]/α (`alpha` [1/m]).
+pub fn slab_gap(alpha: f64, order: usize, hz: f64) -> f64 {
+    IMAGE_CLEARANCE_ALPHA / alpha + (order + 1) as f64 * hz
+}
+
+/// Image amplitudes e^{−k g'} below this are not corrected (no effect in f64).
+const NEGLIGIBLE: f64 = 1e-17;
+
+/// One lateral mode of the half spectrum that carries images.
+#[derive(Clone, Copy, Debug)]
+struct Mode {
+    /// Index within a z-plane of the mixed representation: k_y index × H + k_x index.
+    at: usize,
+    /// |k_∥| [1/m].
+    k: f64,
+    /// c_k (module docs).
+    c: f64,
+    /// e^{−k h_z}.
+    step: f64,
+    /// The ik operators D_x, D_y [1/m] (zero at a Nyquist index, as in `influence`).
+    d: [f64; 2],
+    /// Hermitian weight of the half spectrum (1 or 2).
+    w: f64,
+}
+
+/// The image correction of one slab mesh ([`ImageCorrection::new`]), with its scratch.
+#[derive(Clone, Debug)]
+pub struct ImageCorrection {
+    modes: Vec<Mode>,
+    mz: usize,
+    /// Elements per z-plane of the mixed representation: H M_y.
+    plane: usize,
+    /// (A, B) per mode, from the last [`ImageCorrection::gather`].
+    ab: Vec<(Complex64, Complex64)>,
+    /// Per-plane exponentials of one mode (scratch): e^{−k z_a}, e^{k(z_a − L_z)}.
+    down: Vec<f64>,
+    up: Vec<f64>,
+}
+
+fn sinc(x: f64) -> f64 {
+    if x.abs() < 1e-8 {
+        1.0 - x * x / 6.0
+    } else {
+        x.sin() / x
+    }
+}
+
+impl ImageCorrection {
+    /// The modes of a slab box `l` = (L_x, L_y, L_z) [m] on mesh `m` (half spectrum along
+    /// x, H = M_x/2 + 1), order `order`, whose images are at least `clearance` [m] from
+    /// any mesh plane of charge (L_z less the occupied height): those with e^{−k g'} above
+    /// 1e-17.
+    pub fn new(l: [f64; 3], m: [usize; 3], order: usize, clearance: f64) -> ImageCorrection {
+        let hx = m[0] / 2 + 1;
+        let hz = l[2] / m[2] as f64;
+        let p = order as i32;
+        let mut modes = Vec::new();
+        for jy in 0..m[1] {
+            let ny = super::influence::signed(jy, m[1]);
+            for jx in 0..hx {
+                let nx = jx as i64;
+                if nx == 0 && ny == 0 {
+                    continue;
+                }
+                let kx = 2.0 * PI * nx as f64 / l[0];
+                let ky = 2.0 * PI * ny as f64 / l[1];
+                let k = kx.hypot(ky);
+                if (-k * clearance.max(0.0)).exp() < NEGLIGIBLE {
+                    continue;
+                }
+                let ux = sinc(PI * nx as f64 / m[0] as f64).powi(p);
+                let uy = sinc(PI * ny as f64 / m[1] as f64).powi(p);
+                let s = 0.5 * k * hz;
+                let beta = (s.sinh() / s).powi(p);
+                let deconv = (ux * uy * beta).powi(2);
+                let c = l[2] / (2.0 * EPSILON_0 * k * (-(-k * l[2]).exp_m1()) * deconv);
+                let nyq = |j: usize, md: usize| md % 2 == 0 && 2 * j == md;
+                let d = [if nyq(jx, m[0]) { 0.0 } else { kx }, if nyq(jy, m[1]) { 0.0 } else { ky }];
+                let w = super::influence::hermitian_weight(jx, m[0]);
+                modes.push(Mode { at: jy * hx + jx, k, c, step: (-k * hz).exp(), d, w });
+            }
+        }
+        let n = modes.len();
+        ImageCorrection { modes, mz: m[2], plane: hx * m[1], ab: vec![(Complex64::new(0.0, 0.0), Complex64::new(0.0, 0.0)); n], down: vec![0.0; m[2]], up: vec![0.0; m[2]] }
+    }
+
+    /// Number of corrected lateral modes.
+    pub fn modes(&self) -> usize {
+        self.modes.len()
+    }
+
+    /// e^{−k z_a} and e^{k(z_a − L_z)} for a = 0…M_z−1 (z_a = a h_z), by recurrence from the
+    /// end where each is 1 or e^{−k h_z}, so that neither underflows where it matters.
+    fn exponentials(mode: &Mode, mz: usize, down: &mut [f64], up: &mut [f64]) {
+        let mut e = 1.0;
+        for x in down.iter_mut() {
+            *x = e;
+            e *= mode.step;
+        }
+        let mut e = mode.step;
+        for x in up.iter_mut().rev() {
+            *x = e;
+            e *= mode.step;
+        }
+        debug_assert_eq!(down.len(), mz);
+    }
+
+    /// The image sums A, B of every mode from the mixed representation `mixed` of the mesh
+    /// charge ([z][k_y][k_x], after the x and y passes); planes with `!planes[a]` are zero.
+    pub fn gather(&mut self, mixed: &[Complex64], planes: &[bool]) {
+        let (mz, plane) = (self.mz, self.plane);
+        assert_eq!(mixed.len(), mz * plane);
+        for (mode, ab) in self.modes.iter().zip(self.ab.iter_mut()) {
+            Self::exponentials(mode, mz, &mut self.down, &mut self.up);
+            let (mut a, mut b) = (Complex64::new(0.0, 0.0), Complex64::new(0.0, 0.0));
+            for z in 0..mz {
+                if planes[z] {
+                    let r = mixed[z * plane + mode.at];
+                    a += r * self.down[z];
+                    b += r * self.up[z];
+                }
+            }
+            *ab = (a, b);
+        }
+    }
+
+    /// Σ over the half spectrum of w Σ_a ρ_a* φ_c(z_a), i.e. 2V times the image energy [J]
+    /// (module docs), from the sums of the last [`ImageCorrection::gather`].
+    pub fn energy_sum(&self) -> f64 {
+        self.modes.iter().zip(&self.ab).map(|(m, (a, b))| -2.0 * m.w * m.c * (a.conj() * b).re).sum()
+    }
+
+    /// Adds the image potential φ_c (component `None`) or its field E_c along x, y, z
+    /// (`Some(0 | 1 | 2)`) to `mixed`, the mixed representation after the inverse z pass,
+    /// on the planes with `planes[a]`.
+    pub fn add(&mut self, mixed: &mut [Complex64], planes: &[bool], component: Option<usize>) {
+        let (mz, plane) = (self.mz, self.plane);
+        assert_eq!(mixed.len(), mz * plane);
+        for (mode, &(a, b)) in self.modes.iter().zip(&self.ab) {
+            Self::exponentials(mode, mz, &mut self.down, &mut self.up);
+            for z in 0..mz {
+                if !planes[z] {
+                    continue;
+                }
+                let (u, d) = (self.up[z], self.down[z]);
+                let v = match component {
+                    None => -mode.c * (a * u + b * d),
+                    // −i D φ_c.
+                    Some(c @ (0 | 1)) => {
+                        let phi = -mode.c * (a * u + b * d);
+                        Complex64::new(mode.d[c] * phi.im, -mode.d[c] * phi.re)
+                    }
+                    Some(_) => mode.c * mode.k * (a * u - b * d),
+                };
+                mixed[z * plane + mode.at] += v;
+            }
+        }
+    }
+}
