@@ -53,9 +53,9 @@
 //! staleness 3.5e-5 (mean 1.4e-5); small bed 13.1 and 3.1e-5 (`examples/staleness.rs … extrap`).
 //!
 //! The slab mesh box height L_z is fixed when the term is created, from the span between the
-//! two walls (so that no configuration between the walls can outgrow it) times the gap factor
-//! that the tuner chose for the accuracy asked; the solver never re-fits during a run, which
-//! keeps a run and its continuation from a checkpoint bit-identical.
+//! two walls (so that no configuration between the walls can outgrow it) plus the vacuum gap
+//! of the setting the tuner chose (`p3m::slab_box_height`); the solver never re-fits during
+//! a run, which keeps a run and its continuation from a checkpoint bit-identical.
 //!
 //! Lees–Edwards (or plain periodic) domains (physics.md §5). The charges and their images form
 //! the lattice a_1 = (L_x,0,0), a_2 = (0,L_y,0), a_3 = (δ,0,L_z), δ the image offset remapped

@@ -1,8 +1,8 @@
 //! Automatic choice of P3M parameters (α, r_c, mesh, order, differentiation) for a target
 //! rms force error.
 //!
-//! For each order p ∈ {3…7}, each cutoff r_c on a grid between 1.5 and (L_min/2)/d mean
-//! spacings d = (V_occ/N)^{1/3}, and each split of the budget s ΔF into a real-space share
+//! For each order p ∈ {3…7}, each cutoff r_c on a grid of 25 between 1.5 d and
+//! min(L_min/2, [`R_CUT_MAX_SPACINGS`] d), d = (V_occ/N)^{1/3} the mean spacing, and each split of the budget s ΔF into a real-space share
 //! σ ∈ `REAL_SPACE_SHARES` and a mesh share √(1 − σ²): α is fixed by the Kolafa–Perram
 //! estimate ΔF_r(α, r_c) = σ s ΔF, then the smallest mesh (near-uniform spacing, FFT-friendly
 //! sizes, even M_z for a slab) with the Deserno–Holm estimate ΔF_k ≤ √(1 − σ²) s ΔF is taken
@@ -246,6 +246,12 @@ const AD_MIN_ORDER: usize = 5;
 /// mesh): the budget can be split unevenly where one part is cheap. 1/√2 is the even split.
 const REAL_SPACE_SHARES: [f64; 5] = [0.35, 0.55, std::f64::consts::FRAC_1_SQRT_2, 0.85, 0.95];
 
+/// Largest cutoff tried, in mean spacings. Without it the grid of cutoffs spans up to half the
+/// lateral period and coarsens as the box widens: at N = 10^5 (L = 100 mm) its steps were
+/// 2 mm, and the tuner took r_c = 3.5 mm where 2.3 mm is the cost optimum at N = 1000. The
+/// optimum stays near 2.5 d from 1e-3 to 1e-5 (the reference bed, L/2 = 5.2 d).
+const R_CUT_MAX_SPACINGS: f64 = 6.0;
+
 /// Most mesh refinements tried for analytical differentiation above the ik mesh.
 const AD_MESH_STEPS: usize = 8;
 
@@ -258,6 +264,7 @@ const AD_MESH_STEPS: usize = 8;
 fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f64, f64, f64, usize)> {
     let d = (pr.v_occ / pr.n as f64).cbrt();
     let r_lo = (1.5 * d).min(pr.r_max);
+    let r_hi = pr.r_max.min(R_CUT_MAX_SPACINGS * d);
     let steps = 24;
     let mut best: Option<(P3mParams, f64, f64, f64, f64)> = None;
     let mut count = 0;
@@ -272,7 +279,7 @@ fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f
     };
     for p in 3..=7 {
         for s in 0..=steps {
-            let r_c = r_lo + (pr.r_max - r_lo) * s as f64 / steps as f64;
+            let r_c = r_lo + (r_hi - r_lo) * s as f64 / steps as f64;
             for share in REAL_SPACE_SHARES {
                 let (real_goal, goal) = (share * budget, (1.0 - share * share).sqrt() * budget);
                 // Kolafa–Perram solved for α.

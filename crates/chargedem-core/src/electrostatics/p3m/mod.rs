@@ -11,7 +11,10 @@
 //!   (slab only), one inverse FFT of φ̂ = G_ad ρ̂ and F_i = −q_i Σ_mesh ∇W_p φ, less the
 //!   net mesh force shared ∝ q_i²;
 //! - self term: −k_e (α/√π) Σ q_i²; neutralising background: −Q²/(8ε0 V α²);
-//! - slab only, the Ballenegger–Arnold–Cerdà correction for a non-neutral slab:
+//! - slab only, the z-images of every lateral mode k_∥ ≠ 0 removed on the mesh, between the
+//!   z and the y passes of the transforms ([`images`], the electrostatic layer correction);
+//! - slab only, the Ballenegger–Arnold–Cerdà correction for a non-neutral slab (the mode
+//!   k_∥ = 0):
 //!   E_sl = (1/2ε0V)[M_z² − Q Σ q_i z_i² − Q² L_z²/12], F_{i,z} = −(q_i/ε0V)(M_z − Q z_i),
 //!   with M_z = Σ q_i z_i. With it the energy is independent of α, of L_z and of a rigid
 //!   z-shift, and the forces carry the exact 2D mean field (q_i/2ε0A) Σ_j q_j sign(z_i − z_j).
@@ -25,11 +28,15 @@
 //! J. J. Cerdà, J. Chem. Phys. 131, 094107 (2009); physics.md §4.
 //!
 //! Parameters ([`P3mParams`]): α [1/m], r_c [m], mesh M_x × M_y × M_z, order p ∈ 1…7
-//! (3–7 recommended). Validated production setting for the 1000-grain bed (R̄ = 0.5 mm):
-//! r_c = 5R̄, α = 0.5/R̄, p = 5, mesh 20×20×48, L_z = 2.3 H_w (≈ 1e-4 relative rms force error).
+//! (3–7 recommended). A setting for the 1000-grain bed (R̄ = 0.5 mm) at about 1e-4 relative
+//! rms force error: r_c = 4.7R̄, α = 1150 m⁻¹, p = 5, mesh 24×24×48, ad, L_z = 20 mm
+//! (`examples/p3m_scan -- 1e-4 ab 5,2.335,24,24,48,20`: 4.24e-5 against the 2D Ewald sum).
 //!
-//! Slab box. The mesh box height is L_z = max(g H_w, H_w + max(L_x, L_y)) with g the gap
-//! factor (default 2.3) and H_w the z extent of the charges at setup, unless L_z is given.
+//! Slab box. The mesh box height is L_z = H_w + 5/α + (p + 1) h_z ([`slab_box_height`]) with
+//! H_w the z extent of the charges at setup and h_z = L_z/M_z, unless L_z is given: two
+//! half-stencils and the clearance that the image correction needs, independent of L_x, L_y.
+//! (Without the correction the gap had to grow with the lateral period, as the image error
+//! decays as e^{−2π g/L}.)
 //! Each call centres the box on the current slab (all terms are shift invariant). If the
 //! slab has grown beyond what L_z covers (by more than 5 %), [`P3m::compute`] sets the
 //! mesh box up again (larger L_z, M_z scaled to keep the z spacing; this allocates) and
