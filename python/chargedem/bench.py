@@ -136,6 +136,8 @@ def run_bench(
         raise ValueError(f"model = {model!r} is not allowed: use 'mechanics' or 'full'")
     snapshot_path = cache_dir() / f"bench-current-{os.getpid()}.h5"
     base.save_checkpoint(snapshot_path)
+    # One simulation in memory at a time, so that peak_rss_bytes is that of one run.
+    del base
     rates, runs = [], []
     try:
         for _ in range(repeats):
@@ -152,11 +154,12 @@ def run_bench(
             elapsed = time.perf_counter() - t0
             rates.append(steps / elapsed)
             info = sim.electrostatics_info()
-            runs.append((sim.timers(), (info.get("evaluations", 0) - evals0, info.get("pair_list_builds", 0) - builds0), sim))
+            runs.append((sim.timers(), (info.get("evaluations", 0) - evals0, info.get("pair_list_builds", 0) - builds0), (sim.contact_count(), info)))
+            del sim
     finally:
         snapshot_path.unlink(missing_ok=True)
     median = statistics.median(rates)
-    stages, (evaluations, list_builds), sim = runs[rates.index(sorted(rates)[len(rates) // 2])]
+    stages, (evaluations, list_builds), (contact_count, info) = runs[rates.index(sorted(rates)[len(rates) // 2])]
     n_free = cfg.particles.n
     result = {
         "model": model,
@@ -172,11 +175,10 @@ def run_bench(
         "steps_per_second_max": max(rates),
         "ns_per_particle_step": 1e9 / (median * n_free),
         "stages": _stage_split(stages),
-        "contacts": sim.contact_count(),
+        "contacts": contact_count,
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
     }
     if model == "full":
-        info = sim.electrostatics_info()
         result["update"] = update
         result["electrostatics"] = {k: info[k] for k in ("method", "alpha", "r_cut", "mesh", "order", "differentiation", "lz", "predicted_relative") if k in info}
         result["electrostatics_evaluations"] = evaluations
