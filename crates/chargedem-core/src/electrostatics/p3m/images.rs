@@ -48,8 +48,10 @@ pub fn slab_gap(alpha: f64, order: usize, hz: f64) -> f64 {
     IMAGE_CLEARANCE_ALPHA / alpha + (order + 1) as f64 * hz
 }
 
-/// Image amplitudes e^{−k g'} below this are not corrected (no effect in f64).
-const NEGLIGIBLE: f64 = 1e-17;
+/// Modes whose image amplitude e^{−k g'} (relative to the mode's direct interaction, g' the
+/// clearance) is below this are not corrected: their images change the forces by less than
+/// 1e-12 of F_rms, far below any accuracy the tuner reaches.
+const NEGLIGIBLE: f64 = 1e-12;
 
 /// One lateral mode of the half spectrum that carries images.
 #[derive(Clone, Copy, Debug)]
@@ -75,11 +77,19 @@ pub struct ImageCorrection {
     mz: usize,
     /// Elements per z-plane of the mixed representation: H M_y.
     plane: usize,
-    /// (A, B) per mode, from the last [`ImageCorrection::gather`].
-    ab: Vec<(Complex64, Complex64)>,
-    /// Per-plane exponentials of one mode (scratch): e^{−k z_a}, e^{k(z_a − L_z)}.
-    down: Vec<f64>,
-    up: Vec<f64>,
+    /// Per mode, in `modes` order: its index within a plane and e^{−k h_z} (the sweeps' data,
+    /// apart).
+    at: Vec<usize>,
+    step: Vec<f64>,
+    /// A and B per mode, from the last [`ImageCorrection::gather`].
+    a: Vec<Complex64>,
+    b: Vec<Complex64>,
+    /// The factors of [`ImageCorrection::add`] (scratch).
+    fa: Vec<Complex64>,
+    fb: Vec<Complex64>,
+    /// Running exponentials per mode (scratch): e^{−k z_a} or e^{k(z_a − L_z)} at the plane
+    /// of the sweep.
+    run: Vec<f64>,
 }
 
 fn sinc(x: f64) -> f64 {
@@ -126,7 +136,10 @@ impl ImageCorrection {
             }
         }
         let n = modes.len();
-        ImageCorrection { modes, mz: m[2], plane: hx * m[1], ab: vec![(Complex64::new(0.0, 0.0), Complex64::new(0.0, 0.0)); n], down: vec![0.0; m[2]], up: vec![0.0; m[2]] }
+        let zero = Complex64::new(0.0, 0.0);
+        let at = modes.iter().map(|m| m.at).collect();
+        let step = modes.iter().map(|m| m.step).collect();
+        ImageCorrection { modes, mz: m[2], plane: hx * m[1], at, step, a: vec![zero; n], b: vec![zero; n], fa: vec![zero; n], fb: vec![zero; n], run: vec![0.0; n] }
     }
 
     /// Number of corrected lateral modes.
@@ -134,71 +147,79 @@ impl ImageCorrection {
         self.modes.len()
     }
 
-    /// e^{−k z_a} and e^{k(z_a − L_z)} for a = 0…M_z−1 (z_a = a h_z), by recurrence from the
-    /// end where each is 1 or e^{−k h_z}, so that neither underflows where it matters.
-    fn exponentials(mode: &Mode, mz: usize, down: &mut [f64], up: &mut [f64]) {
-        let mut e = 1.0;
-        for x in down.iter_mut() {
-            *x = e;
-            e *= mode.step;
+    /// One sweep over the planes a with `planes[a]`: `op(a, e)` with e[k] = e^{−k z_a} (`up`
+    /// false: a ascending from 1 at a = 0) or e^{k(z_a − L_z)} (`up` true: a descending from
+    /// e^{−k h_z} at a = M_z − 1), each by recurrence from the end where it is largest, so
+    /// that neither underflows where it matters. Plane by plane, so that the spectrum is read
+    /// in memory order.
+    #[inline(always)]
+    fn sweep(steps: &[f64], run: &mut [f64], planes: &[bool], up: bool, mut op: impl FnMut(usize, &[f64])) {
+        let mz = planes.len();
+        for (r, s) in run.iter_mut().zip(steps) {
+            *r = if up { *s } else { 1.0 };
         }
-        let mut e = mode.step;
-        for x in up.iter_mut().rev() {
-            *x = e;
-            e *= mode.step;
+        for i in 0..mz {
+            let z = if up { mz - 1 - i } else { i };
+            if planes[z] {
+                op(z, run);
+            }
+            for (r, s) in run.iter_mut().zip(steps) {
+                *r *= s;
+            }
         }
-        debug_assert_eq!(down.len(), mz);
     }
 
     /// The image sums A, B of every mode from the mixed representation `mixed` of the mesh
     /// charge ([z][k_y][k_x], after the x and y passes); planes with `!planes[a]` are zero.
     pub fn gather(&mut self, mixed: &[Complex64], planes: &[bool]) {
-        let (mz, plane) = (self.mz, self.plane);
-        assert_eq!(mixed.len(), mz * plane);
-        for (mode, ab) in self.modes.iter().zip(self.ab.iter_mut()) {
-            Self::exponentials(mode, mz, &mut self.down, &mut self.up);
-            let (mut a, mut b) = (Complex64::new(0.0, 0.0), Complex64::new(0.0, 0.0));
-            for z in 0..mz {
-                if planes[z] {
-                    let r = mixed[z * plane + mode.at];
-                    a += r * self.down[z];
-                    b += r * self.up[z];
+        let plane = self.plane;
+        assert_eq!(mixed.len(), self.mz * plane);
+        assert_eq!(planes.len(), self.mz);
+        let Self { at, step, a, b, run, .. } = self;
+        for (acc, up) in [(&mut *a, false), (&mut *b, true)] {
+            acc.fill(Complex64::new(0.0, 0.0));
+            Self::sweep(step, run, planes, up, |z, e| {
+                let row = &mixed[z * plane..(z + 1) * plane];
+                for ((s, &j), &x) in acc.iter_mut().zip(at.iter()).zip(e) {
+                    *s += row[j] * x;
                 }
-            }
-            *ab = (a, b);
+            });
         }
     }
 
     /// Σ over the half spectrum of w Σ_a ρ_a* φ_c(z_a), i.e. 2V times the image energy [J]
     /// (module docs), from the sums of the last [`ImageCorrection::gather`].
     pub fn energy_sum(&self) -> f64 {
-        self.modes.iter().zip(&self.ab).map(|(m, (a, b))| -2.0 * m.w * m.c * (a.conj() * b).re).sum()
+        self.modes.iter().zip(self.a.iter().zip(&self.b)).map(|(m, (a, b))| -2.0 * m.w * m.c * (a.conj() * b).re).sum()
     }
 
     /// Adds the image potential φ_c (component `None`) or its field E_c along x, y, z
     /// (`Some(0 | 1 | 2)`) to `mixed`, the mixed representation after the inverse z pass,
     /// on the planes with `planes[a]`.
     pub fn add(&mut self, mixed: &mut [Complex64], planes: &[bool], component: Option<usize>) {
-        let (mz, plane) = (self.mz, self.plane);
-        assert_eq!(mixed.len(), mz * plane);
-        for (mode, &(a, b)) in self.modes.iter().zip(&self.ab) {
-            Self::exponentials(mode, mz, &mut self.down, &mut self.up);
-            for z in 0..mz {
-                if !planes[z] {
-                    continue;
+        let plane = self.plane;
+        assert_eq!(mixed.len(), self.mz * plane);
+        assert_eq!(planes.len(), self.mz);
+        // φ_c = −c (A e^{k(z − L)} + B e^{−kz}); E_x,y = −i D φ_c;
+        // E_z = c k (A e^{k(z − L)} − B e^{−kz}): per mode, the factors of B e^{−kz} (swept
+        // upwards) and of A e^{k(z − L)} (swept downwards).
+        for ((m, (fa, fb)), (a, b)) in self.modes.iter().zip(self.fa.iter_mut().zip(self.fb.iter_mut())).zip(self.a.iter().zip(&self.b)) {
+            let (ka, kb) = match component {
+                None => (Complex64::new(-m.c, 0.0), Complex64::new(-m.c, 0.0)),
+                Some(c @ (0 | 1)) => (Complex64::new(0.0, m.c * m.d[c]), Complex64::new(0.0, m.c * m.d[c])),
+                Some(_) => (Complex64::new(m.c * m.k, 0.0), Complex64::new(-m.c * m.k, 0.0)),
+            };
+            *fa = ka * a;
+            *fb = kb * b;
+        }
+        let Self { at, step, fa, fb, run, .. } = self;
+        for (f, up) in [(&*fb, false), (&*fa, true)] {
+            Self::sweep(step, run, planes, up, |z, e| {
+                let row = &mut mixed[z * plane..(z + 1) * plane];
+                for ((&c, &j), &x) in f.iter().zip(at.iter()).zip(e) {
+                    row[j] += c * x;
                 }
-                let (u, d) = (self.up[z], self.down[z]);
-                let v = match component {
-                    None => -mode.c * (a * u + b * d),
-                    // −i D φ_c.
-                    Some(c @ (0 | 1)) => {
-                        let phi = -mode.c * (a * u + b * d);
-                        Complex64::new(mode.d[c] * phi.im, -mode.d[c] * phi.re)
-                    }
-                    Some(_) => mode.c * mode.k * (a * u - b * d),
-                };
-                mixed[z * plane + mode.at] += v;
-            }
+            });
         }
     }
 }
