@@ -223,3 +223,59 @@ impl ImageCorrection {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The separable sweeps equal the direct double sum over plane pairs of the image kernel
+    /// L_z Σ_{n≠0} e^{−k|Δ + n L_z|}/(2ε0k) (times the deconvolution), for the potential, the
+    /// three field components and the energy sum.
+    #[test]
+    fn sweeps_equal_the_direct_image_sums() {
+        let (l, m, p) = ([3e-3, 4e-3, 5e-3], [6usize, 8, 10], 4);
+        let mut im = ImageCorrection::new(l, m, p, 1e-3);
+        assert!(im.modes() > 0);
+        let plane = (m[0] / 2 + 1) * m[1];
+        let planes: Vec<bool> = (0..m[2]).map(|z| (2..8).contains(&z)).collect();
+        let rho: Vec<Complex64> = (0..plane * m[2]).map(|i| if planes[i / plane] { Complex64::new((0.7 * i as f64).sin(), (1.3 * i as f64).cos()) } else { Complex64::new(0.0, 0.0) }).collect();
+        im.gather(&rho, &planes);
+        let hz = l[2] / m[2] as f64;
+        let direct = |mode: &Mode, za: usize, deriv: bool| -> Complex64 {
+            let mut s = Complex64::new(0.0, 0.0);
+            for zb in 0..m[2] {
+                let d = (za as f64 - zb as f64) * hz;
+                let (u, v) = ((mode.k * (d - l[2])).exp(), (-mode.k * (d + l[2])).exp());
+                // φ kernel u + v; −∂_z of it: −k(u − v).
+                s += rho[zb * plane + mode.at] * if deriv { -mode.k * (u - v) } else { u + v };
+            }
+            -mode.c * s
+        };
+        let mut energy = 0.0;
+        for component in [None, Some(0), Some(1), Some(2)] {
+            let mut out = vec![Complex64::new(0.0, 0.0); plane * m[2]];
+            im.add(&mut out, &planes, component);
+            for mode in &im.modes {
+                for za in 0..m[2] {
+                    let phi = direct(mode, za, false);
+                    let want = match component {
+                        None => phi,
+                        Some(c @ (0 | 1)) => Complex64::new(0.0, -mode.d[c]) * phi,
+                        Some(_) => direct(mode, za, true),
+                    };
+                    let got = out[za * plane + mode.at];
+                    if !planes[za] {
+                        assert_eq!(got, Complex64::new(0.0, 0.0));
+                        continue;
+                    }
+                    assert!((got - want).norm() <= 1e-12 * want.norm().max(mode.c.abs() * 1e-3), "{component:?} mode {} plane {za}: {got} vs {want}", mode.at);
+                    if component.is_none() {
+                        energy += mode.w * (rho[za * plane + mode.at].conj() * phi).re;
+                    }
+                }
+            }
+        }
+        let sum = im.energy_sum();
+        assert!((sum - energy).abs() <= 1e-12 * energy.abs(), "energy sum {sum} vs {energy}");
+    }
+}
