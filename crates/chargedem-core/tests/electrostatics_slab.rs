@@ -377,3 +377,30 @@ fn ewald2d_alpha_independent() {
         assert!(de.abs() < 1e-11 && df < 1e-11);
     }
 }
+
+/// A thin, wide slab (L = 40 mm, H = 3 mm: the box of the gap rule is 5 H high), where the
+/// k-space estimates, evaluated in the box itself, fell 2.2× below the measured error and the
+/// tuned setting missed the target (1.28e-3 at 1e-3). Tuned at 1e-3 and 1e-4: within the
+/// target, and the estimate within 2× of the measured error.
+#[test]
+fn thin_wide_slab_meets_the_target() {
+    let (lw, h, n) = (40e-3, 3e-3, 800);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let pos: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen::<f64>() * lw, rng.gen::<f64>() * lw, rng.gen::<f64>() * h]).collect();
+    let q: Vec<f64> = (0..n).map(|_| if rng.gen::<bool>() { 2.0 * Q } else { Q }).collect();
+    let ew = Ewald2d::with_tolerance(lw, lw, 1e-12).unwrap();
+    let mut f_ref = vec![[0.0; 3]; n];
+    ew.compute(&pos, &q, &mut f_ref);
+    let f_rms = rms(&f_ref);
+    for rel in [1e-3, 1e-4] {
+        let rep = tune(Accuracy::Relative(rel), &pos, &q, &Geometry::slab(lw, lw)).unwrap();
+        let mut p3m = P3m::new(rep.params, rep.geometry).unwrap();
+        let mut f = vec![[0.0; 3]; n];
+        p3m.compute(&pos, &q, &mut f);
+        let err = rms_diff(&f, &f_ref) / f_rms;
+        let ratio = rep.predicted_relative / err;
+        println!("thin wide slab, rel {rel:e}: {:?}, L_z/H {:.2}: measured {err:.3e}, predicted {:.3e} (ratio {ratio:.2})", rep.params, p3m.lz().unwrap() / h, rep.predicted_relative);
+        assert!(err <= rel, "measured {err:e} above the requested {rel:e}");
+        assert!(ratio > 0.5 && ratio < 2.0, "a-priori estimate off by {ratio}");
+    }
+}

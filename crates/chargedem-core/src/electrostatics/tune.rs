@@ -220,19 +220,22 @@ fn mesh_for(pr: &Problem, m0: usize, p: usize, lz: f64) -> [usize; 3] {
 /// box rule was L_z ≥ 2.3 H_w).
 const ESTIMATE_GAP_FACTOR: f64 = 2.3;
 
-/// Mesh and box lengths [m] at which to evaluate the k-space estimates of mesh `m` in a box
-/// of height `lz` [m]. The estimates model N charges spread over the whole box, so for a slab
-/// they fall as the vacuum gap grows (∝ L_z^{−1/2} at a fixed spacing), while the measured
-/// mesh error, once the images are removed, does not depend on the gap (the reference bed
-/// at 1e-4: 4.27e-5 in a 16.6 mm and in a 22.4 mm box, same spacing; `p3m_scan -- 1e-4 ab`).
-/// So a slab is estimated in the box of calibration, L_z' = max(L_z, 2.3 H_w + room), with
-/// M_z scaled to keep the spacing; a periodic cell as it is.
-fn estimate_box(pr: &Problem, lz: f64, m: [usize; 3]) -> ([usize; 3], [f64; 3]) {
+/// Mesh and box lengths [m] at which to evaluate the k-space estimates of mesh `m` (order
+/// `p`) in a box of height `lz` [m]. The estimates model N charges spread over the whole box,
+/// so for a slab they fall as the vacuum gap grows (∝ L_z^{−1/2} at a fixed spacing), while
+/// the measured mesh error, once the images are removed, does not depend on the gap (the
+/// reference bed at 1e-4: 4.27e-5 in a 16.6 mm and in a 22.4 mm box, same spacing;
+/// `p3m_scan -- 1e-4 ab`). So a slab is estimated in the box of calibration,
+/// L_z' = 2.3 H_w + room (at least p + 2 planes), with M_z scaled to keep the spacing,
+/// whether that is above or below L_z; a periodic cell as it is. Estimated in its own box, a
+/// thin wide slab (L = 40 mm, H = 3 mm, 800 charges, L_z = 5.2 H) measured 2.2× its estimate
+/// and missed the target (1.28e-3 at 1e-3).
+fn estimate_box(pr: &Problem, lz: f64, m: [usize; 3], p: usize) -> ([usize; 3], [f64; 3]) {
     if !pr.slab {
         return (m, pr.l);
     }
-    let l_est = lz.max(ESTIMATE_GAP_FACTOR * pr.h_w + pr.room);
-    let mz = ((m[2] as f64 * l_est / lz).round() as usize).max(m[2]);
+    let l_est = ESTIMATE_GAP_FACTOR * pr.h_w + pr.room;
+    let mz = ((m[2] as f64 * l_est / lz).round() as usize).max(p + 2);
     ([m[0], m[1], mz], [pr.l[0], pr.l[1], mz as f64 * lz / m[2] as f64])
 }
 
@@ -296,7 +299,7 @@ fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f
                         continue;
                     };
                     let m = mesh_for(pr, m0, p, lz);
-                    let (me, le) = estimate_box(pr, lz, m);
+                    let (me, le) = estimate_box(pr, lz, m, p);
                     let dfk = kspace_error(pr.sum_q2, pr.n, alpha, p, me, le);
                     if dfk <= goal {
                         consider(Differentiation::Ik, (p, r_c, alpha, dfr, goal), m, lz, dfk, &mut best);
@@ -325,7 +328,7 @@ fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f
                 if best.as_ref().is_some_and(|b| cost(pr, r_c, p, m, Differentiation::Analytical) >= b.4) {
                     break;
                 }
-                let (me, le) = estimate_box(pr, lz, m);
+                let (me, le) = estimate_box(pr, lz, m, p);
                 let dfk = kspace_error_numeric(pr.sum_q2, pr.sum_q4, pr.n, alpha, p, me, le, true);
                 if dfk <= goal {
                     consider(Differentiation::Analytical, cand, m, lz, dfk, &mut best);
@@ -414,7 +417,7 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
 pub fn predicted_error(params: &P3mParams, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<f64, String> {
     let pr = problem(pos, q, geometry)?;
     let lz = if pr.lz_fixed { pr.l[2] } else { box_height(&pr, params.alpha, params.order, params.mesh[0]).unwrap_or(pr.l[2]) };
-    let (m, l) = estimate_box(&pr, lz, params.mesh);
+    let (m, l) = estimate_box(&pr, lz, params.mesh, params.order);
     let dfr = real_space_error(pr.sum_q2, pr.n, params.r_cut, params.alpha, pr.v_occ);
     let dfk = match params.differentiation {
         Differentiation::Ik => kspace_error(pr.sum_q2, pr.n, params.alpha, params.order, m, l),
