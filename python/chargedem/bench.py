@@ -154,12 +154,19 @@ def run_bench(
             elapsed = time.perf_counter() - t0
             rates.append(steps / elapsed)
             info = sim.electrostatics_info()
-            runs.append((sim.timers(), (info.get("evaluations", 0) - evals0, info.get("pair_list_builds", 0) - builds0), (sim.contact_count(), info)))
+            runs.append({
+                "timers": sim.timers(),
+                "evaluations": info.get("evaluations", 0) - evals0,
+                "list_builds": info.get("pair_list_builds", 0) - builds0,
+                "contacts": sim.contact_count(),
+                "info": info,
+            })
             del sim
     finally:
         snapshot_path.unlink(missing_ok=True)
     median = statistics.median(rates)
-    stages, (evaluations, list_builds), (contact_count, info) = runs[rates.index(sorted(rates)[len(rates) // 2])]
+    run = runs[rates.index(sorted(rates)[len(rates) // 2])]
+    stages, evaluations, info = run["timers"], run["evaluations"], run["info"]
     n_free = cfg.particles.n
     result = {
         "model": model,
@@ -175,7 +182,7 @@ def run_bench(
         "steps_per_second_max": max(rates),
         "ns_per_particle_step": 1e9 / (median * n_free),
         "stages": _stage_split(stages),
-        "contacts": contact_count,
+        "contacts": run["contacts"],
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
     }
     if model == "full":
@@ -193,7 +200,7 @@ def run_bench(
         result["electrostatics_mesh_ms_per_evaluation"] = 1e3 * stages.get("electrostatics_mesh", 0.0) / per_eval
         result["electrostatics_policy_us_per_step"] = 1e6 * (stages["electrostatics"] - evaluation) / steps
         result["electrostatics_interval_steps"] = steps / per_eval
-        result["electrostatics_pair_list_builds"] = list_builds
+        result["electrostatics_pair_list_builds"] = run["list_builds"]
         result["warmup_steps"] = COULOMB_WARMUP_STEPS
     return result
 

@@ -2,8 +2,8 @@
 //! rms force error.
 //!
 //! For each order p ∈ {3…7}, each cutoff r_c on a grid of 25 between 1.5 d and
-//! min(L_min/2, [`R_CUT_MAX_SPACINGS`] d), d = (V_occ/N)^{1/3} the mean spacing, and each split of the budget s ΔF into a real-space share
-//! σ ∈ `REAL_SPACE_SHARES` and a mesh share √(1 − σ²): α is fixed by the Kolafa–Perram
+//! min(L_min/2, [`R_CUT_MAX_SPACINGS`] d), d = (V_occ/N)^{1/3} the mean spacing, and each
+//! split of the budget s ΔF into a real-space share σ ∈ `REAL_SPACE_SHARES` and a mesh share √(1 − σ²): α is fixed by the Kolafa–Perram
 //! estimate ΔF_r(α, r_c) = σ s ΔF, then the smallest mesh (near-uniform spacing, FFT-friendly
 //! sizes, even M_z for a slab) with the Deserno–Holm estimate ΔF_k ≤ √(1 − σ²) s ΔF is taken
 //! for ik (physics.md §4, "To choose"); s = [`SAFETY`] = 0.6 keeps the measured error below
@@ -70,7 +70,8 @@ struct Problem {
     n: usize,
     sum_q2: f64,
     sum_q4: f64,
-    /// Box lengths used by the k-space estimate [m].
+    /// Box lengths [m]; for a slab without a given L_z, l[2] is NaN (each candidate gets
+    /// its own, [`box_height`]).
     l: [f64; 3],
     v_occ: f64,
     /// Extent of the occupied region along z (slab) or the cell width [m].
@@ -139,23 +140,20 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
             let zmin = pos.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
             let zmax = pos.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
             let h = zmax - zmin;
-            let lz_given = lz.is_some();
-            // Replaced per candidate unless given ([`box_height`]).
-            let lz = lz.unwrap_or(2.0 * h.max(lx.min(ly)));
             let h_occ = h.max((lx * ly / n as f64).sqrt());
             Ok(Problem {
                 n,
                 sum_q2,
                 sum_q4,
-                l: [lx, ly, lz],
+                l: [lx, ly, lz.unwrap_or(f64::NAN)],
                 v_occ: lx * ly * h_occ,
                 h_occ,
                 r_max: 0.5 * lx.min(ly),
                 slab: true,
                 h_w: h,
                 room: 0.0,
-                lz_fixed: lz_given,
-                geometry: Geometry::Slab { lx, ly, lz: Some(lz) },
+                lz_fixed: lz.is_some(),
+                geometry: *geometry,
             })
         }
         Geometry::Periodic { cell } => {
@@ -416,7 +414,8 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
 /// As [`tune`] for invalid input.
 pub fn predicted_error(params: &P3mParams, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<f64, String> {
     let pr = problem(pos, q, geometry)?;
-    let lz = if pr.lz_fixed { pr.l[2] } else { box_height(&pr, params.alpha, params.order, params.mesh[0]).unwrap_or(pr.l[2]) };
+    // A given box too low for the gap is estimated as it is.
+    let lz = box_height(&pr, params.alpha, params.order, params.mesh[0]).unwrap_or(pr.l[2]);
     let (m, l) = estimate_box(&pr, lz, params.mesh, params.order);
     let dfr = real_space_error(pr.sum_q2, pr.n, params.r_cut, params.alpha, pr.v_occ);
     let dfk = match params.differentiation {

@@ -53,17 +53,14 @@ pub fn slab_gap(alpha: f64, order: usize, hz: f64) -> f64 {
 /// 1e-12 of F_rms, far below any accuracy the tuner reaches.
 const NEGLIGIBLE: f64 = 1e-12;
 
-/// One lateral mode of the half spectrum that carries images.
+/// One lateral mode of the half spectrum that carries images (its plane index and e^{−k h_z},
+/// which the sweeps read, are kept apart in [`ImageCorrection`]).
 #[derive(Clone, Copy, Debug)]
 struct Mode {
-    /// Index within a z-plane of the mixed representation: k_y index × H + k_x index.
-    at: usize,
     /// |k_∥| [1/m].
     k: f64,
     /// c_k (module docs).
     c: f64,
-    /// e^{−k h_z}.
-    step: f64,
     /// The ik operators D_x, D_y [1/m] (zero at a Nyquist index, as in `influence`).
     d: [f64; 2],
     /// Hermitian weight of the half spectrum (1 or 2).
@@ -77,8 +74,8 @@ pub struct ImageCorrection {
     mz: usize,
     /// Elements per z-plane of the mixed representation: H M_y.
     plane: usize,
-    /// Per mode, in `modes` order: its index within a plane and e^{−k h_z} (the sweeps' data,
-    /// apart).
+    /// Per mode, in `modes` order: its index within a z-plane of the mixed representation
+    /// (k_y index × H + k_x index) and e^{−k h_z}.
     at: Vec<usize>,
     step: Vec<f64>,
     /// A and B per mode, from the last [`ImageCorrection::gather`].
@@ -104,12 +101,12 @@ impl ImageCorrection {
     /// The modes of a slab box `l` = (L_x, L_y, L_z) [m] on mesh `m` (half spectrum along
     /// x, H = M_x/2 + 1), order `order`, whose images are at least `clearance` [m] from
     /// any mesh plane of charge (L_z less the occupied height): those with e^{−k g'} above
-    /// 1e-17.
+    /// [`NEGLIGIBLE`].
     pub fn new(l: [f64; 3], m: [usize; 3], order: usize, clearance: f64) -> ImageCorrection {
         let hx = m[0] / 2 + 1;
         let hz = l[2] / m[2] as f64;
         let p = order as i32;
-        let mut modes = Vec::new();
+        let (mut modes, mut at, mut step) = (Vec::new(), Vec::new(), Vec::new());
         for jy in 0..m[1] {
             let ny = super::influence::signed(jy, m[1]);
             for jx in 0..hx {
@@ -132,13 +129,13 @@ impl ImageCorrection {
                 let nyq = |j: usize, md: usize| md % 2 == 0 && 2 * j == md;
                 let d = [if nyq(jx, m[0]) { 0.0 } else { kx }, if nyq(jy, m[1]) { 0.0 } else { ky }];
                 let w = super::influence::hermitian_weight(jx, m[0]);
-                modes.push(Mode { at: jy * hx + jx, k, c, step: (-k * hz).exp(), d, w });
+                modes.push(Mode { k, c, d, w });
+                at.push(jy * hx + jx);
+                step.push((-k * hz).exp());
             }
         }
         let n = modes.len();
         let zero = Complex64::new(0.0, 0.0);
-        let at = modes.iter().map(|m| m.at).collect();
-        let step = modes.iter().map(|m| m.step).collect();
         ImageCorrection { modes, mz: m[2], plane: hx * m[1], at, step, a: vec![zero; n], b: vec![zero; n], fa: vec![zero; n], fb: vec![zero; n], run: vec![0.0; n] }
     }
 
@@ -241,13 +238,13 @@ mod tests {
         let rho: Vec<Complex64> = (0..plane * m[2]).map(|i| if planes[i / plane] { Complex64::new((0.7 * i as f64).sin(), (1.3 * i as f64).cos()) } else { Complex64::new(0.0, 0.0) }).collect();
         im.gather(&rho, &planes);
         let hz = l[2] / m[2] as f64;
-        let direct = |mode: &Mode, za: usize, deriv: bool| -> Complex64 {
+        let direct = |mode: &Mode, at: usize, za: usize, deriv: bool| -> Complex64 {
             let mut s = Complex64::new(0.0, 0.0);
             for zb in 0..m[2] {
                 let d = (za as f64 - zb as f64) * hz;
                 let (u, v) = ((mode.k * (d - l[2])).exp(), (-mode.k * (d + l[2])).exp());
                 // φ kernel u + v; −∂_z of it: −k(u − v).
-                s += rho[zb * plane + mode.at] * if deriv { -mode.k * (u - v) } else { u + v };
+                s += rho[zb * plane + at] * if deriv { -mode.k * (u - v) } else { u + v };
             }
             -mode.c * s
         };
@@ -255,22 +252,22 @@ mod tests {
         for component in [None, Some(0), Some(1), Some(2)] {
             let mut out = vec![Complex64::new(0.0, 0.0); plane * m[2]];
             im.add(&mut out, &planes, component);
-            for mode in &im.modes {
+            for (mode, &at) in im.modes.iter().zip(&im.at) {
                 for za in 0..m[2] {
-                    let phi = direct(mode, za, false);
+                    let phi = direct(mode, at, za, false);
                     let want = match component {
                         None => phi,
                         Some(c @ (0 | 1)) => Complex64::new(0.0, -mode.d[c]) * phi,
-                        Some(_) => direct(mode, za, true),
+                        Some(_) => direct(mode, at, za, true),
                     };
-                    let got = out[za * plane + mode.at];
+                    let got = out[za * plane + at];
                     if !planes[za] {
                         assert_eq!(got, Complex64::new(0.0, 0.0));
                         continue;
                     }
-                    assert!((got - want).norm() <= 1e-12 * want.norm().max(mode.c.abs() * 1e-3), "{component:?} mode {} plane {za}: {got} vs {want}", mode.at);
+                    assert!((got - want).norm() <= 1e-12 * want.norm().max(mode.c.abs() * 1e-3), "{component:?} mode {at} plane {za}: {got} vs {want}");
                     if component.is_none() {
-                        energy += mode.w * (rho[za * plane + mode.at].conj() * phi).re;
+                        energy += mode.w * (rho[za * plane + at].conj() * phi).re;
                     }
                 }
             }

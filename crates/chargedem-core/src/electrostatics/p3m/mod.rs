@@ -402,20 +402,18 @@ impl P3m {
         });
     }
 
-    /// Sets up (again) the slab mesh box from the z extent of `pos` [m]: L_z from the gap
-    /// rule [`slab_box_height`] (or the fixed `lz` if it covers the slab), M_z scaled from the
-    /// first setup to keep the z mesh spacing. Computes the influence functions and plans the
-    /// FFTs. A no-op for periodic geometry.
+    /// Sets up (again) the slab mesh box from the z extent of `pos` [m]: at the first setup
+    /// L_z from the gap rule [`slab_box_height`] (a fixed `lz` is set up at construction);
+    /// later, a box grown to cover the slab with the z mesh spacing of the first setup.
+    /// Computes the influence functions and plans the FFTs. A no-op for periodic geometry.
     pub fn setup(&mut self, pos: &[[f64; 3]]) {
-        if let Geometry::Slab { lx, ly, lz } = self.geometry {
+        if let Geometry::Slab { lx, ly, .. } = self.geometry {
             let (alpha, order) = (self.params.alpha, self.params.order);
             let (zmin, zmax) = z_extent(pos);
             let h = (zmax - zmin).max(0.0);
-            let (mesh, box_h) = match (self.first, lz) {
-                // A fixed box that covers the slab.
-                (None, Some(l)) if slab_covered_height(l, alpha, order, self.params.mesh[2]) * (1.0 + REFIT_TOLERANCE) >= h => (self.params.mesh, l),
-                (None, _) => (self.params.mesh, slab_box_height(h, alpha, order, self.params.mesh[2])),
-                (Some((m0, lz0)), _) => {
+            let (mesh, box_h) = match self.first {
+                None => (self.params.mesh, slab_box_height(h, alpha, order, self.params.mesh[2])),
+                Some((m0, lz0)) => {
                     // Grown: keep the z spacing h_z of the first setup.
                     let hz = lz0 / m0[2] as f64;
                     let need = h + slab_gap(alpha, order, hz);
@@ -625,7 +623,9 @@ impl P3m {
         let t2 = std::time::Instant::now();
         // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w); for ad the potential
         // φ̂ = G_ad ρ̂ and one c2r inverse FFT; for ik the
-        // fields Ê_d = −i G_F D_d ρ̂ on the half spectrum, three c2r inverse FFTs.
+        // fields Ê_d = −i G_F D_d ρ̂ on the half spectrum, three c2r inverse FFTs. A slab's
+        // image sums are gathered, and its image terms added, in the mixed representation
+        // between the z and the y passes.
         st.fft.forward_planes(&mut st.rho_r, &mut st.rho, &st.planes);
         if let Some(im) = &mut st.images {
             im.gather(&st.rho, &st.planes);
