@@ -114,7 +114,7 @@ class ElectrostaticsConfig(_Section):
     enabled: bool = Field(True, description="compute Coulomb forces once charges are assigned")
     method: Literal["auto", "p3m", "ewald2d", "mmm1d", "ewald3d"] = Field("auto", description="auto: p3m in 3D, mmm1d in 2D; p3m (slab, tuned; on the tilted periodic cell with lees-edwards) or ewald2d (exact slab reference, small N); mmm1d (periodic in x only, for 2D beds); ewald3d (exact tilted-cell reference for lees-edwards, small N)")
     accuracy: float = Field(1e-4, gt=0, lt=1, description="target rms force error relative to the rms Coulomb force [1]")
-    update: Literal["adaptive", "extrapolated", "every-step"] = Field("extrapolated", description="adaptive: recompute when the charges moved enough relative to each other (or more than displacement_threshold) and hold the forces in between; extrapolated: recompute at intervals set by the measured error of a linear extrapolation in time of the forces between evaluations; every-step")
+    update: Literal["adaptive", "extrapolated", "every-step"] = Field("extrapolated", description="adaptive: recompute when the charges moved enough relative to each other (or more than displacement_threshold) and hold the forces in between; extrapolated: recompute at intervals set by the measured error of a quadratic extrapolation in time (through the last three evaluations) of the forces between evaluations; every-step")
     displacement_threshold: Optional[float] = Field(None, gt=0, description="adaptive update threshold [m]; none: chosen from the accuracy so that the staleness stays below half of it")
 
     @model_validator(mode="after")

@@ -568,7 +568,7 @@ class Simulation:
                     for key in ("threshold", "threshold_z", "mean_field_width"):
                         if key in coulomb:
                             coulomb[key] = None if np.isnan(coulomb[key]) else float(coulomb[key])
-                    for key in ("order", "evaluations", "steps", "max_interval", "previous_step", "last_step", "interval"):
+                    for key in ("order", "evaluations", "steps", "max_interval", "previous_step", "last_step", "interval", "extrapolation_order", "older_step"):
                         if key in coulomb:
                             coulomb[key] = int(coulomb[key])
                     for key in ("alpha", "r_cut", "lz", "energy"):

@@ -3,6 +3,7 @@ Coulomb term of a simulation (staleness of the adaptive update, checkpoint conti
 
 from __future__ import annotations
 
+import h5py
 import numpy as np
 import pytest
 
@@ -160,6 +161,22 @@ def test_extrapolated_update_staleness_intervals_and_checkpoint(charged, tmp_pat
     assert np.array_equal(a.positions, c.positions)
     assert np.array_equal(a.forces, c.forces)
     assert a.electrostatics_info()["evaluations"] == c.electrostatics_info()["evaluations"]
+    assert ia["extrapolation_order"] == 2 and ia["mean_field_width"] is None
+
+    # A checkpoint written before the quadratic form (no order, no third evaluation) continues
+    # with the linear form it was written under.
+
+    legacy = tmp_path / "legacy.h5"
+    legacy.write_bytes(mid.read_bytes())
+    with h5py.File(legacy, "r+") as f:
+        g = f["coulomb"]
+        del g.attrs["extrapolation_order"], g.attrs["older_step"], g["older_forces"]
+    d = Simulation.load_checkpoint(legacy)
+    assert d.electrostatics_info()["extrapolation_order"] == 1
+    e0 = d.electrostatics_info()["evaluations"]
+    d.step(100)
+    assert d.electrostatics_info()["evaluations"] > e0
+    assert d.coulomb_staleness() < d.config.electrostatics.accuracy
 
 
 def test_displacement_threshold_needs_the_adaptive_update():

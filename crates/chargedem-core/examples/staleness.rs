@@ -1,5 +1,5 @@
 //! Staleness of the cached Coulomb forces under an update policy, and steps per evaluation.
-//! `cargo run --release --example staleness -- [ref|small] [auto|extrap|old|every|rel C_PAIR C_Z]`
+//! `cargo run --release --example staleness -- [ref|small] [auto|extrap|extrap1|extrap2|extrap1-nomf|extrap2-nomf|old|every|rel C_PAIR C_Z]`
 //!
 //! After a 200-step warm-up the bed is stepped 40 times by a random 1–40 steps (fixed seed);
 //! after each, staleness = rms|F_cached − F_fresh| / rms|F_fresh| over the charges.
@@ -25,7 +25,7 @@ fn main() {
     let auto = auto_policy(target, &pos, &q, &sys.domain);
     let policy = match mode {
         "every" => UpdatePolicy::EveryStep,
-        "auto" | "extrap" => auto,
+        m if m == "auto" || m.starts_with("extrap") => auto,
         "old" => {
             let n = q.len() as f64;
             let h = pos.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max) - pos.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
@@ -43,8 +43,22 @@ fn main() {
         }
     };
     // Same tuned solver, new policy: restore from the term's state with the policy swapped.
-    let mut sys = if mode == "extrap" {
-        common::bed::charged(if bed == "small" { common::bed::small_bed() } else { common::bed::reference_bed() }, UpdatePolicy::AutoExtrapolated)
+    let mut sys = if let Some(variant) = mode.strip_prefix("extrap") {
+        let sys = common::bed::charged(if bed == "small" { common::bed::small_bed() } else { common::bed::reference_bed() }, UpdatePolicy::AutoExtrapolated);
+        if variant.is_empty() {
+            sys
+        } else {
+            // extrap1 / extrap2 [-nomf]: the resolved policy with that order (and no mean-field split).
+            let mut snap = sys.snapshot();
+            let mut cs = snap.coulomb.take().unwrap();
+            if let UpdatePolicy::Extrapolated { budget, width, max_interval, .. } = cs.policy {
+                let order = if variant.starts_with('1') { 1 } else { 2 };
+                let width = if variant.ends_with("nomf") { None } else { width };
+                cs.policy = UpdatePolicy::Extrapolated { budget, width, max_interval, order };
+            }
+            snap.coulomb = Some(cs);
+            chargedem_core::System::restore(snap, sys.params().clone()).unwrap()
+        }
     } else {
         let mut snap = sys.snapshot();
         let mut cs = st;
@@ -52,6 +66,16 @@ fn main() {
         snap.coulomb = Some(cs);
         chargedem_core::System::restore(snap, sys.params().clone()).unwrap()
     };
+    // STALENESS_VS: shear at that v_s (in units of 2R̄/s, the bed was prepared at 10) with a
+    // 4000-step warm-up; STALENESS_PROBES: number of probes (default 40).
+    let vs: f64 = std::env::var("STALENESS_VS").ok().and_then(|v| v.parse().ok()).unwrap_or(10.0);
+    let probes: usize = std::env::var("STALENESS_PROBES").ok().and_then(|v| v.parse().ok()).unwrap_or(40);
+    if vs != 10.0 {
+        let vw = vs * 2.0 * common::bed::RBAR;
+        sys.set_wall_velocity(0, [-vw, 0.0, 0.0]);
+        sys.set_wall_velocity(1, [vw, 0.0, 0.0]);
+        sys.step(4000).unwrap();
+    }
     sys.step(200).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let (ev0, steps0) = { let s = sys.coulomb().unwrap().state(); (s.evaluations, s.steps) };
@@ -60,7 +84,7 @@ fn main() {
     let t0 = std::time::Instant::now();
     let mut stepped = 0;
     let mut tstep = 0.0;
-    for _ in 0..40 {
+    for _ in 0..probes {
         let k = rng.gen_range(1..=40);
         let ts = std::time::Instant::now();
         sys.step(k).unwrap();
@@ -80,6 +104,6 @@ fn main() {
     let evals = s.evaluations - ev0;
     println!(
         "{bed} {mode}: policy {:?}\n  worst staleness {:.2e}, mean {:.2e} (target 1e-4, half 5e-5); {} evaluations in {} steps = {:.1} steps/evaluation; {:.0} steps/s",
-        s.policy, worst, sum / 40.0, evals, s.steps - steps0, (s.steps - steps0) as f64 / evals.max(1) as f64, stepped as f64 / tstep
+        s.policy, worst, sum / probes as f64, evals, s.steps - steps0, (s.steps - steps0) as f64 / evals.max(1) as f64, stepped as f64 / tstep
     );
 }

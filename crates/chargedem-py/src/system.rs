@@ -166,6 +166,11 @@ impl PySystem {
                             budget,
                             width,
                             max_interval: c.get_item("max_interval")?.ok_or_else(|| PyValueError::new_err("snapshot coulomb lacks 'max_interval'"))?.extract()?,
+                            // Snapshots written before the quadratic form extrapolated linearly.
+                            order: match c.get_item("extrapolation_order")? {
+                                Some(v) => v.extract()?,
+                                None => 1,
+                            },
                         },
                         (None, None, _) => UpdatePolicy::EveryStep,
                         (None, Some(pair), (Some(z), Some(width))) => UpdatePolicy::Relative { pair, z, width },
@@ -197,9 +202,21 @@ impl PySystem {
                             if rows != 0 && rows != forces {
                                 return Err(PyValueError::new_err(format!("'previous_forces' has {rows} rows, expected 0 or {forces}")));
                             }
+                            let older_rows = match c.get_item("older_forces")? {
+                                Some(v) => {
+                                    let a: numpy::PyReadonlyArray2<f64> = v.extract()?;
+                                    a.as_array().shape()[0]
+                                }
+                                None => 0,
+                            };
+                            if older_rows != 0 && older_rows != forces {
+                                return Err(PyValueError::new_err(format!("'older_forces' has {older_rows} rows, expected 0 or {forces}")));
+                            }
                             Some(Extrapolation {
                                 previous: get_rows(&c, "previous_forces", rows)?,
                                 previous_step: int("previous_step")?,
+                                older: if older_rows == 0 { Vec::new() } else { get_rows(&c, "older_forces", older_rows)? },
+                                older_step: if older_rows == 0 { 0 } else { int("older_step")? },
                                 last_step: int("last_step")?,
                                 interval: int("interval")?,
                                 last_error: get_f64(&c, "last_error")?,
@@ -247,11 +264,14 @@ impl PySystem {
                 UpdatePolicy::Extrapolated { width, .. } => (None, None, width),
                 _ => (None, None, None),
             };
-            if let (UpdatePolicy::Extrapolated { budget, max_interval, .. }, Some(ex)) = (c.policy, &c.extrapolation) {
+            if let (UpdatePolicy::Extrapolated { budget, max_interval, order, .. }, Some(ex)) = (c.policy, &c.extrapolation) {
                 cd.set_item("extrapolation_budget", budget)?;
                 cd.set_item("max_interval", max_interval)?;
+                cd.set_item("extrapolation_order", order)?;
                 cd.set_item("previous_forces", rows_to_py(py, &ex.previous)?)?;
                 cd.set_item("previous_step", ex.previous_step)?;
+                cd.set_item("older_forces", rows_to_py(py, &ex.older)?)?;
+                cd.set_item("older_step", ex.older_step)?;
                 cd.set_item("last_step", ex.last_step)?;
                 cd.set_item("interval", ex.interval)?;
                 cd.set_item("last_error", ex.last_error)?;
@@ -332,9 +352,10 @@ impl PySystem {
         d.set_item("n_charged", c.charged().len())?;
         d.set_item("pair_list_builds", c.pair_list_builds())?;
         d.set_item("update", match st.policy { UpdatePolicy::EveryStep => "every-step", UpdatePolicy::Extrapolated { .. } => "extrapolated", _ => "adaptive" })?;
-        if let (UpdatePolicy::Extrapolated { budget, width, max_interval }, Some(ex)) = (st.policy, &st.extrapolation) {
+        if let (UpdatePolicy::Extrapolated { budget, width, max_interval, order }, Some(ex)) = (st.policy, &st.extrapolation) {
             d.set_item("criterion", "extrapolated")?;
             d.set_item("extrapolation_budget", budget)?;
+            d.set_item("extrapolation_order", order)?;
             d.set_item("mean_field_width", width)?;
             d.set_item("max_interval", max_interval)?;
             d.set_item("interval", ex.interval)?;

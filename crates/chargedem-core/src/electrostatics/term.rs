@@ -50,7 +50,24 @@
 //! so a controller sets the next interval, τ ← τ·clamp(0.9 √(budget/e), ½, 2), with the budget
 //! half the target (at the end of an interval, where the error is largest) and τ at most
 //! [`AUTO_MAX_INTERVAL`]. Same probes as above: reference bed 24.0 steps per evaluation, worst
-//! staleness 3.5e-5 (mean 1.4e-5); small bed 13.1 and 3.1e-5 (`examples/staleness.rs … extrap`).
+//! staleness 3.5e-5 (mean 1.4e-5); small bed 13.1 and 3.1e-5 (`examples/staleness.rs … extrap1`).
+//!
+//! `order = 2` (what `AutoExtrapolated` takes since session 10) extrapolates with the
+//! quadratic through the last three evaluations (Lagrange form, unequal intervals), whose error
+//! grows as τ³, so the controller takes the cube root: τ ← τ·clamp(0.9 ∛(budget/e), ½, 2).
+//! And `AutoExtrapolated` no longer splits off the mean field: the extrapolation follows the
+//! slab's mean field as well as it follows the near field (the grains' z move as smoothly as
+//! their lateral positions), so the O(N) per-step mean field (7 µs per step on the reference
+//! bed, 9 % of a step) bought nothing. `examples/staleness.rs` with `STALENESS_PROBES=300`
+//! (6 000 steps; v_s = 60 with `STALENESS_VS=60`, 200 probes):
+//!
+//! | policy | ref: steps/eval. | ref: worst (mean) | small | small: worst (mean) | ref v_s = 60 | worst (mean) |
+//! |---|---|---|---|---|---|---|
+//! | linear, mean field split (`extrap1`) | 22.0 | 4.33e-5 (1.52e-5) | 11.4 | 3.64e-5 (1.46e-5) | 15.4 | 3.74e-5 (1.45e-5) |
+//! | quadratic, split (`extrap2`) | 28.9 | 4.45e-5 (1.48e-5) | 18.0 | 4.04e-5 (1.24e-5) | 22.2 | 3.71e-5 (1.34e-5) |
+//! | quadratic, no split (`extrap2-nomf`, `AutoExtrapolated`) | 28.2 | 4.07e-5 (1.36e-5) | 17.6 | 3.79e-5 (1.21e-5) | 21.4 | 3.54e-5 (1.27e-5) |
+//!
+//! Checkpoints written before carry no order and continue with the linear form, bit for bit.
 //!
 //! The slab mesh box height L_z is fixed when the term is created, from the span between the
 //! two walls (so that no configuration between the walls can outgrow it) plus the vacuum gap
@@ -128,10 +145,11 @@ pub enum UpdatePolicy {
     /// to a `Relative` when the term is made.
     Auto,
     /// Evaluations at intervals set by a controller, with the forces between them extrapolated
-    /// linearly in time from the last two evaluations (the mean field fresh every step, as for
-    /// `Relative`). At each evaluation the extrapolation to that step is compared with the fresh
-    /// forces: the rms error e [N] sets the next interval, τ ← τ·clamp(0.9 √(budget/e), ½, 2),
-    /// since the error of a linear extrapolation grows as τ². See the module docs.
+    /// in time from the last two (linear) or three (quadratic) evaluations, optionally less a
+    /// mean field that is fresh every step, as for `Relative`. At each evaluation the
+    /// extrapolation to that step is compared with the fresh forces: the rms error e [N] sets
+    /// the next interval, τ ← τ·clamp(0.9 (budget/e)^(1/(order+1)), ½, 2), since the error of
+    /// a degree-d extrapolation grows as τ^(d+1). See the module docs.
     Extrapolated {
         /// Allowed rms error of the extrapolated forces at the end of an interval [N].
         budget: f64,
@@ -140,8 +158,12 @@ pub enum UpdatePolicy {
         width: Option<f64>,
         /// Longest interval [steps].
         max_interval: u64,
+        /// Degree of the extrapolating polynomial in time: 1 (through the last two
+        /// evaluations, error ∝ τ²) or 2 (through the last three, error ∝ τ³).
+        order: u8,
     },
-    /// `Extrapolated`, with the budget half the accuracy target; resolved when the term is made.
+    /// `Extrapolated`, with the budget half the accuracy target, order 2 and no mean-field
+    /// split; resolved when the term is made.
     AutoExtrapolated,
 }
 
@@ -149,6 +171,9 @@ pub enum UpdatePolicy {
 /// contact time, so that the velocities (hence the forces' rates of change) cannot turn over
 /// unseen between two evaluations.
 pub const AUTO_MAX_INTERVAL: u64 = 100;
+
+/// Degree of the extrapolation of `AutoExtrapolated` (see the module docs).
+pub const AUTO_ORDER: u8 = 2;
 
 /// State of the `Extrapolated` policy between evaluations (checkpointed).
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -158,6 +183,11 @@ pub struct Extrapolation {
     pub previous: Vec<[f64; 3]>,
     /// Term step (`CoulombState::steps`) of that evaluation.
     pub previous_step: u64,
+    /// Forces less the mean field at the evaluation before `previous` [N] (order 2 only);
+    /// empty until there have been three evaluations.
+    pub older: Vec<[f64; 3]>,
+    /// Term step of that evaluation.
+    pub older_step: u64,
     /// Term step of the last evaluation.
     pub last_step: u64,
     /// Steps from the last evaluation to the next.
@@ -316,7 +346,10 @@ impl CoulombTerm {
                 }
             }
         }
-        if let UpdatePolicy::Extrapolated { budget, width, max_interval } = policy {
+        if let UpdatePolicy::Extrapolated { budget, width, max_interval, order } = policy {
+            if !(order == 1 || order == 2) {
+                return Err(Error::invalid("electrostatics.extrapolation_order", order as f64, "must be 1 (linear) or 2 (quadratic)"));
+            }
             for (name, d) in [("electrostatics.extrapolation_budget", budget), ("electrostatics.mean_field_width", width.unwrap_or(1.0))] {
                 if !(d.is_finite() && d > 0.0) {
                     return Err(Error::invalid(name, d, "must be finite and > 0"));
@@ -385,14 +418,12 @@ impl CoulombTerm {
                 auto_policy(target, &term.pos, &term.q, domain)
             };
             term.state.policy = match (policy, relative) {
-                (UpdatePolicy::AutoExtrapolated, rel) => {
-                    // The mean-field split is a slab notion (module docs).
-                    let width = match (rel, periodic) {
-                        (UpdatePolicy::Relative { width, .. }, None) => Some(width),
-                        _ => None,
-                    };
+                (UpdatePolicy::AutoExtrapolated, _) => {
+                    // No mean-field split: the extrapolation follows the mean field as well as
+                    // the split does, at no per-step cost (module docs).
+                    let width = None;
                     term.state.extrapolation = Some(Extrapolation { interval: 1, last_step: term.state.steps, ..Default::default() });
-                    UpdatePolicy::Extrapolated { budget: 0.5 * target, width, max_interval: AUTO_MAX_INTERVAL }
+                    UpdatePolicy::Extrapolated { budget: 0.5 * target, width, max_interval: AUTO_MAX_INTERVAL, order: AUTO_ORDER }
                 }
                 _ => relative,
             };
@@ -485,18 +516,25 @@ impl CoulombTerm {
 
     fn evaluate(&mut self, particles: &ParticleState, domain: &Domain) -> Result<()> {
         let extrapolating = self.state.extrapolation.is_some() && !self.rest.is_empty();
-        if extrapolating {
+        let w = if extrapolating {
             // The extrapolation to this step, before the fresh forces replace it.
-            let x = self.extrapolation_factor();
+            let w = self.extrapolation_weights();
+            let keep_older = matches!(self.state.policy, UpdatePolicy::Extrapolated { order: 2, .. });
             let ex = self.state.extrapolation.as_mut().expect("checked");
             self.pred.clear();
-            if ex.previous.is_empty() {
-                self.pred.extend_from_slice(&self.rest);
-            } else {
-                self.pred.extend(self.rest.iter().zip(&ex.previous).map(|(r, p)| [r[0] + (r[0] - p[0]) * x, r[1] + (r[1] - p[1]) * x, r[2] + (r[2] - p[2]) * x]));
+            self.pred.resize(self.rest.len(), [0.0; 3]);
+            let pred = &mut self.pred;
+            for_each_extrapolated(w, &self.rest, &ex.previous, &ex.older, |k, v| pred[k] = v);
+            // older ← previous ← rest (rest is then refilled from the fresh forces).
+            if keep_older {
+                std::mem::swap(&mut ex.older, &mut ex.previous);
+                ex.older_step = ex.previous_step;
             }
             std::mem::swap(&mut self.rest, &mut ex.previous);
-        }
+            w
+        } else {
+            Weights::Hold
+        };
         self.gather(particles);
         // Runs need the forces only; observables ask for fresh energies (`energies`).
         let e = self.solver.compute(&self.pos, &self.q, &mut self.state.forces, self.periodic, domain.shear_offset(), false)?;
@@ -511,6 +549,13 @@ impl CoulombTerm {
         self.split_mean_field();
         if extrapolating {
             let UpdatePolicy::Extrapolated { budget, max_interval, .. } = self.state.policy else { unreachable!("extrapolation state without the policy") };
+            // The error of a polynomial of degree d grows as τ^(d+1): the next interval is
+            // scaled by the (d+1)-th root of budget/error, d that of this prediction (lower
+            // early in a run; a hold is treated as linear).
+            let root = |r: f64| match w {
+                Weights::Quadratic(..) => r.cbrt(),
+                Weights::Hold | Weights::Linear(_) => r.sqrt(),
+            };
             let n = self.rest.len().max(1) as f64;
             let e2: f64 = self.rest.iter().zip(&self.pred).map(|(r, p)| (r[0] - p[0]).powi(2) + (r[1] - p[1]).powi(2) + (r[2] - p[2]).powi(2)).sum::<f64>() / n;
             let e = e2.sqrt();
@@ -518,22 +563,25 @@ impl CoulombTerm {
             ex.previous_step = ex.last_step;
             ex.last_step = self.state.steps;
             ex.last_error = e;
-            // Linear extrapolation errs as τ²; the first interval after a hold only grows.
-            let factor = if e > 0.0 { (0.9 * (budget / e).sqrt()).clamp(0.5, 2.0) } else { 2.0 };
+            let factor = if e > 0.0 { (0.9 * root(budget / e)).clamp(0.5, 2.0) } else { 2.0 };
             ex.interval = ((ex.interval as f64 * factor).floor() as u64).clamp(1, max_interval);
         }
         Ok(())
     }
 
-    /// (steps since the last evaluation) / (steps between the last two), the weight of the
-    /// last difference in the linear extrapolation.
-    fn extrapolation_factor(&self) -> f64 {
-        match &self.state.extrapolation {
-            Some(ex) if ex.last_step > ex.previous_step && !ex.previous.is_empty() => {
-                (self.state.steps - ex.last_step) as f64 / (ex.last_step - ex.previous_step) as f64
-            }
-            _ => 0.0,
+    /// The weights of the extrapolation to the current step (see [`Weights`]).
+    fn extrapolation_weights(&self) -> Weights {
+        let Some(ex) = &self.state.extrapolation else { return Weights::Hold };
+        if ex.previous.is_empty() || ex.last_step <= ex.previous_step {
+            return Weights::Hold;
         }
+        let t = self.state.steps as f64;
+        let (t2, t1) = (ex.last_step as f64, ex.previous_step as f64);
+        if !ex.older.is_empty() && ex.previous_step > ex.older_step {
+            let (w2, w1, w0) = lagrange_weights(t, [ex.older_step as f64, t1, t2]);
+            return Weights::Quadratic(w2, w1, w0);
+        }
+        Weights::Linear((t - t2) / (t2 - t1))
     }
 
     /// `Relative` policy: rest = cached forces − mean field at the reference positions (and
@@ -739,15 +787,13 @@ impl CoulombTerm {
     #[inline(always)]
     fn for_each_in_use(&self, mut f: impl FnMut(usize, [f64; 3])) {
         let extrapolated = match (self.state.policy, &self.state.extrapolation) {
-            (UpdatePolicy::Extrapolated { .. }, Some(ex)) if !ex.previous.is_empty() => Some(&ex.previous),
+            (UpdatePolicy::Extrapolated { .. }, Some(ex)) if !ex.previous.is_empty() => Some(ex),
             _ => None,
         };
         match (self.state.policy, extrapolated) {
-            (_, Some(previous)) => {
-                let x = self.extrapolation_factor();
-                for (k, ((r, p), m)) in self.rest.iter().zip(previous).zip(&self.mf).enumerate() {
-                    f(k, [r[0] + (r[0] - p[0]) * x, r[1] + (r[1] - p[1]) * x, r[2] + (r[2] - p[2]) * x + m]);
-                }
+            (_, Some(ex)) => {
+                let mf = &self.mf;
+                for_each_extrapolated(self.extrapolation_weights(), &self.rest, &ex.previous, &ex.older, |k, v| f(k, [v[0], v[1], v[2] + mf[k]]));
             }
             (UpdatePolicy::Relative { .. } | UpdatePolicy::Extrapolated { .. }, None) => {
                 for (k, (r, m)) in self.rest.iter().zip(&self.mf).enumerate() {
@@ -825,6 +871,48 @@ impl CoulombTerm {
     /// What the tuner chose (`None` after a restore or for Ewald2d).
     pub fn report(&self) -> Option<&TuneReport> {
         self.report.as_ref()
+    }
+}
+
+/// How the rest (forces less the mean field) is predicted from the stored evaluations: held
+/// (one evaluation so far), linear through the last two, r + (r − p)·x with
+/// x = (t − t_last)/(t_last − t_prev), or the Lagrange polynomial through the last three,
+/// w_r·r + w_p·p + w_o·o.
+#[derive(Debug, Clone, Copy)]
+enum Weights {
+    Hold,
+    Linear(f64),
+    Quadratic(f64, f64, f64),
+}
+
+/// The Lagrange basis through the nodes t0 < t1 < t2, evaluated at t: (w2, w1, w0), the
+/// weights of the values at t2, t1 and t0 (they sum to 1; exact for quadratics).
+fn lagrange_weights(t: f64, [t0, t1, t2]: [f64; 3]) -> (f64, f64, f64) {
+    let w2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1));
+    let w1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2));
+    let w0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2));
+    (w2, w1, w0)
+}
+
+/// Calls `f(k, prediction_k)` for every charge k; one loop per form, no branch inside.
+#[inline(always)]
+fn for_each_extrapolated(w: Weights, rest: &[[f64; 3]], previous: &[[f64; 3]], older: &[[f64; 3]], mut f: impl FnMut(usize, [f64; 3])) {
+    match w {
+        Weights::Hold => {
+            for (k, r) in rest.iter().enumerate() {
+                f(k, *r);
+            }
+        }
+        Weights::Linear(x) => {
+            for (k, (r, p)) in rest.iter().zip(previous).enumerate() {
+                f(k, [r[0] + (r[0] - p[0]) * x, r[1] + (r[1] - p[1]) * x, r[2] + (r[2] - p[2]) * x]);
+            }
+        }
+        Weights::Quadratic(wr, wp, wo) => {
+            for (k, ((r, p), o)) in rest.iter().zip(previous).zip(older).enumerate() {
+                f(k, [wr * r[0] + wp * p[0] + wo * o[0], wr * r[1] + wp * p[1] + wo * o[1], wr * r[2] + wp * p[2] + wo * o[2]]);
+            }
+        }
     }
 }
 
@@ -908,4 +996,36 @@ fn charged_indices(p: &ParticleState) -> Vec<u32> {
 fn z_span(pos: &[[f64; 3]]) -> f64 {
     let (lo, hi) = pos.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
     (hi - lo).max(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The quadratic extrapolation reproduces any quadratic in time exactly, at unequal
+    /// intervals and beyond the last node (where the policy uses it); the linear form any line.
+    #[test]
+    fn extrapolation_weights_are_exact_for_their_degree() {
+        let nodes = [100.0, 117.0, 151.0];
+        let f = |t: f64| [3.0 - 0.2 * t + 1e-3 * t * t, -1.5 + 0.05 * t - 4e-4 * t * t, 7.0];
+        let rows = |t: f64| vec![f(t), [0.5 * t, -t, 2.0]];
+        for t in [151.0, 160.0, 175.5, 251.0] {
+            let (w2, w1, w0) = lagrange_weights(t, nodes);
+            assert!((w2 + w1 + w0 - 1.0).abs() < 1e-12);
+            let mut got = Vec::new();
+            for_each_extrapolated(Weights::Quadratic(w2, w1, w0), &rows(nodes[2]), &rows(nodes[1]), &rows(nodes[0]), |_, v| got.push(v));
+            for (g, e) in got.iter().zip(rows(t)) {
+                for c in 0..3 {
+                    assert!((g[c] - e[c]).abs() <= 1e-10 * (1.0 + e[c].abs()), "t = {t}: got {g:?}, expected {e:?}");
+                }
+            }
+            // The linear form through the last two nodes is exact for the second (linear) row.
+            let x = (t - nodes[2]) / (nodes[2] - nodes[1]);
+            let mut lin = Vec::new();
+            for_each_extrapolated(Weights::Linear(x), &rows(nodes[2]), &rows(nodes[1]), &[], |_, v| lin.push(v));
+            for c in 0..3 {
+                assert!((lin[1][c] - rows(t)[1][c]).abs() <= 1e-10 * (1.0 + rows(t)[1][c].abs()));
+            }
+        }
+    }
 }
