@@ -3,8 +3,9 @@
 //! One step (velocity Verlet, see [`crate::integrate`]):
 //! 1. half kick; 2. drift (walls move with their prescribed velocity);
 //! 3. rebuild the Verlet list if some particle moved more than skin/2 (wrapping positions and
-//!    carrying contact history over by id pair); 4. forces: contacts, body forces (gravity,
-//!    preparation drag, constant external forces), then any cached long-range forces;
+//!    carrying contact history over by id pair); 4. forces: body forces (gravity,
+//!    preparation drag, constant external forces), then contacts, then any cached long-range
+//!    forces;
 //! 5. half kick.
 //!
 //! Lees–Edwards (physics.md §5, no walls, z periodic): the drift also advances the image
@@ -16,13 +17,16 @@
 //! cell a3 = (Δ, 0, L_z) that follows Δ at each evaluation (see [`crate::electrostatics::term`]).
 //!
 //! Forces are accumulated in pair order, so the result is bit-identical whatever the number
-//! of threads: with several threads the pair kernels run in parallel into a per-pair buffer
-//! and are then summed in the same order as the serial loop.
+//! of threads: with several threads the pair kernels run in parallel into a per-pair buffer,
+//! which each thread then sums, in the same order as the serial loop, into the grains of its
+//! own range ([`crate::contact::owner_scatter`]). The serial parts of a step (rebuild
+//! bookkeeping, the Coulomb term) run on a worker of the pool.
 
 use std::time::Instant;
 
 use rayon::prelude::*;
 
+use crate::contact::owner_scatter::scatter_by_owner;
 use crate::contact::{evaluate_pair, evaluate_pair_sheared, find_touching, ContactHistory, ContactModel, Friction, PairForce, SharedHistory, TangentialLaw};
 use crate::domain::Domain;
 use crate::electrostatics::term::{CoulombState, CoulombTerm, Method, UpdatePolicy};
@@ -107,7 +111,7 @@ pub struct System {
     touching: Vec<u32>,
     pair_buffer: Vec<Option<PairForce>>,
     touching_runs: Vec<Vec<u32>>,
-    pool: Option<rayon::ThreadPool>,
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     /// Simulated time [s].
     pub time: f64,
     /// Steps taken.
@@ -174,12 +178,12 @@ impl System {
         validate_params(&params, &state)?;
         validate_lees_edwards(&domain, &state)?;
         let pool = if params.threads > 1 {
-            Some(
+            Some(std::sync::Arc::new(
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(params.threads)
                     .build()
                     .map_err(|e| Error::Setup(format!("cannot start {} threads: {e}", params.threads)))?,
-            )
+            ))
         } else {
             None
         };
@@ -252,6 +256,16 @@ impl System {
     /// [`Error::Unstable`] if a grain leaves the domain or a coordinate becomes non-finite;
     /// the state is then that of the failing step.
     pub fn step(&mut self, n: u64) -> Result<()> {
+        // With threads, the serial parts of a step run on a worker of the pool too: the
+        // calling thread would otherwise be a third runnable thread, competing with the
+        // workers (which spin a while after each parallel pass) for the cores.
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| self.step_here(n)),
+            None => self.step_here(n),
+        }
+    }
+
+    fn step_here(&mut self, n: u64) -> Result<()> {
         let dt = self.params.dt;
         let half = 0.5 * dt;
         // The closing half kick of one step and the opening one of the next run in the same
@@ -268,9 +282,9 @@ impl System {
                 }
             };
             let stale = if s == 0 {
-                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, self.pool.as_ref())
+                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, self.pool.as_deref())
             } else {
-                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, self.pool.as_ref())
+                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, self.pool.as_deref())
             };
             let t1 = Instant::now();
             if self.domain.lees_edwards.is_some() && !stale.list {
@@ -279,7 +293,7 @@ impl System {
             if stale.list {
                 self.rebuild()?;
             } else if stale.near {
-                self.list.build_near(&self.state.position, &self.state.radius, &self.history.delta_max);
+                self.list.build_near_on(&self.state.position, &self.state.radius, &self.history.delta_max, self.pool.as_deref());
             }
             let t2 = Instant::now();
             self.compute_forces()?;
@@ -302,9 +316,9 @@ impl System {
         self.history.stash(&self.list, &self.state.id);
         // Lees–Edwards: also wraps Δ and moves grains across top/bottom by a3 (v_x −= n γ̇ L_z).
         self.domain.wrap_lees_edwards(&mut self.state.position, &mut self.state.velocity);
-        self.list.build(&self.state.position, &self.state.radius, &self.state.kind, &self.domain)?;
+        self.list.build_on(&self.state.position, &self.state.radius, &self.state.kind, &self.domain, self.pool.as_deref())?;
         self.history.carry_over(&self.list, &self.state.id);
-        self.list.build_near(&self.state.position, &self.state.radius, &self.history.delta_max);
+        self.list.build_near_on(&self.state.position, &self.state.radius, &self.history.delta_max, self.pool.as_deref());
         Ok(())
     }
 
@@ -381,12 +395,9 @@ impl System {
     /// The electrostatics solver failed.
     pub fn compute_forces(&mut self) -> Result<()> {
         let t0 = Instant::now();
-        for f in self.state.force.iter_mut() {
-            *f = [0.0; 3];
-        }
-        for t in self.state.torque.iter_mut() {
-            *t = [0.0; 3];
-        }
+        // Body forces first, in the pass that clears the forces and torques: the contacts
+        // then add to them.
+        self.body_forces();
         let u = self.domain.image_velocity();
         match (self.params.contact.friction, self.domain.lees_edwards.is_some()) {
             (Friction::HaffWerner(law), false) => self.contact_forces::<_, false>(law, 0.0),
@@ -395,8 +406,7 @@ impl System {
             (Friction::CundallStrack(law), true) => self.contact_forces::<_, true>(law, u),
         }
         let t1 = Instant::now();
-        self.body_forces();
-        let t2 = Instant::now();
+        let t2 = t1;
         if let Some(c) = &mut self.coulomb {
             let (before, evaluation_before) = (c.solver_seconds(), c.evaluation_seconds());
             c.update(&self.state, &self.domain, self.list.first(), self.list.second())?;
@@ -421,7 +431,7 @@ impl System {
         let state = &mut self.state;
         let history = &mut self.history;
         // Pass 1 (branch-free): the few listed pairs that touch. Pass 2: their forces.
-        find_touching(list, state, history, &mut self.touching, self.pool.as_ref(), &mut self.touching_runs);
+        find_touching(list, state, history, &mut self.touching, self.pool.as_deref(), &mut self.touching_runs);
         let touching = &self.touching;
         match &self.pool {
             None => {
@@ -456,38 +466,48 @@ impl System {
                         };
                     });
                 });
-                // The scatter stays serial and in pair order: the sums per particle then have
-                // one order whatever the thread count.
-                for (&k, f) in touching.iter().zip(buffer.iter()) {
-                    if let Some(p) = f {
-                        let k = k as usize;
-                        scatter(state, list.first()[k] as usize, list.second()[k] as usize, p);
-                    }
-                }
+                // Each grain sums its own pairs in pair order: the bits of the serial scatter.
+                scatter_by_owner(list, touching, buffer, state, pool, pool.current_num_threads());
             }
         }
     }
 
+    /// Sets the forces to gravity, the constant external forces and the preparation drag
+    /// (free grains; zero for the others) and the torques to zero; per grain, so the same bits
+    /// in chunks on the pool.
     fn body_forces(&mut self) {
         let g = self.params.gravity;
         let inv_tau = self.params.drag_time.map(|t| 1.0 / t);
         let s = &mut self.state;
-        for i in 0..s.len() {
-            if s.kind[i] != Kind::Free {
-                continue;
-            }
-            let m = s.mass[i];
-            let e = s.external_force[i];
-            let f = &mut s.force[i];
-            for a in 0..3 {
-                f[a] += m * g[a] + e[a];
-            }
-            if let Some(r) = inv_tau {
-                let v = s.velocity[i];
+        let n = s.len();
+        let (kind, mass, external, velocity) = (&s.kind[..n], &s.mass[..n], &s.external_force[..n], &s.velocity[..n]);
+        let rows = |lo: usize, force: &mut [[f64; 3]], torque: &mut [[f64; 3]]| {
+            torque.fill([0.0; 3]);
+            for (k, f) in force.iter_mut().enumerate() {
+                let i = lo + k;
+                *f = [0.0; 3];
+                if kind[i] != Kind::Free {
+                    continue;
+                }
+                let m = mass[i];
+                let e = external[i];
                 for a in 0..3 {
-                    f[a] -= m * r * v[a];
+                    f[a] += m * g[a] + e[a];
+                }
+                if let Some(r) = inv_tau {
+                    let v = velocity[i];
+                    for a in 0..3 {
+                        f[a] -= m * r * v[a];
+                    }
                 }
             }
+        };
+        match self.pool.as_deref() {
+            Some(pool) if n > integrate::CHUNK => {
+                use rayon::prelude::*;
+                pool.install(|| s.force[..n].par_chunks_mut(integrate::CHUNK).zip(s.torque[..n].par_chunks_mut(integrate::CHUNK)).enumerate().for_each(|(c, (f, t))| rows(c * integrate::CHUNK, f, t)));
+            }
+            _ => rows(0, &mut s.force[..n], &mut s.torque[..n]),
         }
     }
 

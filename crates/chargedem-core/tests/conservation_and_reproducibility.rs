@@ -59,7 +59,8 @@ fn same_trajectory_with_one_and_two_threads_and_after_snapshot() {
 
 /// A bed large enough that the threaded passes split their work (more than
 /// `integrate::CHUNK` particles and `contact::TOUCH_CHUNK` near pairs): the same bits with 1
-/// and 2 threads.
+/// and 2 threads (the threaded scatter sums by owner of the grains, the serial one in pair
+/// order).
 #[test]
 fn large_bed_same_trajectory_with_one_and_two_threads() {
     use chargedem_core::contact::TOUCH_CHUNK;

@@ -83,3 +83,28 @@ fn cutoff_above_half_box_is_refused() {
     let err = list.build(&[[0.0, 0.0, 1e-3]], &[RBAR], &[Kind::Free], &domain).unwrap_err();
     assert!(err.to_string().contains("half the period"), "{err}");
 }
+
+/// The threaded build and near selection give the same list, in the same order, as the
+/// serial ones (runs of `BUILD_CHUNK` particles and pairs joined in order).
+#[test]
+fn threaded_build_equals_serial_build() {
+    use chargedem_core::neighbor::verlet_list::BUILD_CHUNK;
+    let (l, h) = (40.0 * RBAR, 30.0 * RBAR);
+    let (pos, radius, kind) = random_config(3, 3 * BUILD_CHUNK + 517, l, l, (0.0, h), 200);
+    let domain = Domain::slab(l, l, [0.0, h]).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let mut serial = VerletList::new(0.2 * RBAR);
+    let mut threaded = VerletList::new(0.2 * RBAR);
+    serial.build(&pos, &radius, &kind, &domain).unwrap();
+    threaded.build_on(&pos, &radius, &kind, &domain, Some(&pool)).unwrap();
+    assert!(serial.len() > 2 * BUILD_CHUNK, "{} pairs: too few to split the near selection", serial.len());
+    assert_eq!(serial.first(), threaded.first());
+    assert_eq!(serial.second(), threaded.second());
+    assert_eq!(serial.shift(), threaded.shift());
+    // Some pairs with contact state, so that the selection keeps a few far pairs too.
+    let delta_max: Vec<f64> = (0..serial.len()).map(|k| if k % 97 == 0 { 1e-7 } else { 0.0 }).collect();
+    serial.build_near(&pos, &radius, &delta_max);
+    threaded.build_near_on(&pos, &radius, &delta_max, Some(&pool));
+    assert!(!serial.near().is_empty());
+    assert_eq!(serial.near(), threaded.near());
+}

@@ -20,6 +20,7 @@
 
 pub mod cundall_strack;
 pub mod haff_werner;
+pub mod owner_scatter;
 pub mod walton_braun;
 
 pub use cundall_strack::CundallStrack;

@@ -50,6 +50,47 @@ pub struct VerletList {
     offset: f64,
     /// Offset Δ [m] at the last near selection.
     near_offset: f64,
+    /// Per-run pair buffers of the threaded build.
+    runs: Vec<(Vec<u32>, Vec<u32>, Vec<[f64; 3]>)>,
+    /// Per-run buffers of the threaded near selection.
+    near_runs: Vec<Vec<u32>>,
+}
+
+/// What the near selection reads.
+struct NearPairs<'a> {
+    first: &'a [u32],
+    second: &'a [u32],
+    shift: &'a [[f64; 3]],
+    positions: &'a [[f64; 3]],
+    radius: &'a [f64],
+    delta_max: &'a [f64],
+    s_near: f64,
+}
+
+impl NearPairs<'_> {
+    /// The near pairs among `ks` into `out` (cleared first), increasing; branch-free.
+    ///
+    /// # Safety
+    /// Every k in `ks` indexes the pair arrays and `delta_max`, and every particle index of
+    /// the pairs indexes `positions` and `radius`.
+    unsafe fn select(&self, ks: std::ops::Range<usize>, out: &mut Vec<u32>) {
+        out.clear();
+        out.reserve(ks.len());
+        let dst = out.as_mut_ptr();
+        let mut count = 0usize;
+        for k in ks {
+            let (i, j) = (*self.first.get_unchecked(k) as usize, *self.second.get_unchecked(k) as usize);
+            let (pi, pj, ri, rj) = (*self.positions.get_unchecked(i), *self.positions.get_unchecked(j), *self.radius.get_unchecked(i), *self.radius.get_unchecked(j));
+            let s = *self.shift.get_unchecked(k);
+            let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
+            let reach = ri + rj + self.s_near;
+            let keep = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach || *self.delta_max.get_unchecked(k) != 0.0;
+            // count ≤ number of pairs seen ≤ capacity.
+            *dst.add(count) = k as u32;
+            count += keep as usize;
+        }
+        out.set_len(count);
+    }
 }
 
 /// Near-list skin as a fraction of the Verlet skin (s_near = 0.2 skin; measured on the
@@ -59,7 +100,7 @@ pub const NEAR_FRACTION: f64 = 0.1;
 impl VerletList {
     /// An empty list with the given skin [m].
     pub fn new(skin: f64) -> Self {
-        VerletList { skin, first: Vec::new(), second: Vec::new(), shift: Vec::new(), reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reference: Vec::new(), near_builds: 0, z_image: Vec::new(), crossing: Vec::new(), crossing_base: Vec::new(), build_offset: 0.0, offset: 0.0, near_offset: 0.0 }
+        VerletList { skin, first: Vec::new(), second: Vec::new(), shift: Vec::new(), reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reference: Vec::new(), near_builds: 0, z_image: Vec::new(), crossing: Vec::new(), crossing_base: Vec::new(), build_offset: 0.0, offset: 0.0, near_offset: 0.0, runs: Vec::new(), near_runs: Vec::new() }
     }
 
     /// First particle index of each pair.
@@ -156,6 +197,15 @@ impl VerletList {
     /// # Errors
     /// When the interaction range reaches half of a period.
     pub fn build(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], domain: &Domain) -> Result<()> {
+        self.build_on(positions, radius, kind, domain, None)
+    }
+
+    /// [`VerletList::build`], with the unsheared pair search on `pool` when given (the same
+    /// list, in the same order).
+    ///
+    /// # Errors
+    /// When the interaction range reaches half of a period.
+    pub fn build_on(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], domain: &Domain, pool: Option<&rayon::ThreadPool>) -> Result<()> {
         let r_max = radius.iter().cloned().fold(0.0, f64::max);
         let cutoff = 2.0 * r_max + self.skin;
         self.grid.build(positions, [Some(domain.lx), Some(domain.ly), domain.lz], cutoff)?;
@@ -171,7 +221,7 @@ impl VerletList {
         if domain.lees_edwards.is_some() && domain.lz.is_some() {
             self.build_sheared(positions, radius, kind, delta);
         } else {
-            self.build_plain(positions, radius, kind);
+            self.build_plain(positions, radius, kind, pool);
         }
         self.max_index = self.second.iter().map(|&j| j as usize + 1).max().unwrap_or(0);
         self.reference.clear();
@@ -211,35 +261,33 @@ impl VerletList {
         }
     }
 
-    fn build_plain(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind]) {
-        for i in 0..positions.len() {
-            let pi = positions[i];
-            let ri = radius[i];
-            let wi = kind[i].is_wall();
-            let first = &mut self.first;
-            let second = &mut self.second;
-            let shifts = &mut self.shift;
-            let skin = self.skin;
-            self.grid.for_each_half_candidate(i, |j, s| {
-                if j == i || (wi && kind[j].is_wall()) {
-                    return;
+    /// The pairs from the half stencils, particle by particle ([`plain_rows`]); on the pool
+    /// in runs of [`BUILD_CHUNK`] particles, joined in order: the same list.
+    fn build_plain(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], pool: Option<&rayon::ThreadPool>) {
+        use rayon::prelude::*;
+        let n = positions.len();
+        let (grid, skin) = (&self.grid, self.skin);
+        match pool {
+            Some(pool) if n > BUILD_CHUNK => {
+                let runs = n.div_ceil(BUILD_CHUNK);
+                if self.runs.len() < runs {
+                    self.runs.resize_with(runs, Default::default);
                 }
-                let pj = positions[j];
-                let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
-                let reach = ri + radius[j] + skin;
-                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
-                    // Keep first < second; the image shift changes sign with the order.
-                    if i < j {
-                        first.push(i as u32);
-                        second.push(j as u32);
-                        shifts.push(s);
-                    } else {
-                        first.push(j as u32);
-                        second.push(i as u32);
-                        shifts.push([-s[0], -s[1], -s[2]]);
-                    }
+                pool.install(|| {
+                    self.runs[..runs].par_iter_mut().enumerate().for_each(|(c, run)| {
+                        run.0.clear();
+                        run.1.clear();
+                        run.2.clear();
+                        plain_rows(grid, positions, radius, kind, skin, c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n), &mut run.0, &mut run.1, &mut run.2);
+                    });
+                });
+                for run in &self.runs[..runs] {
+                    self.first.extend_from_slice(&run.0);
+                    self.second.extend_from_slice(&run.1);
+                    self.shift.extend_from_slice(&run.2);
                 }
-            });
+            }
+            _ => plain_rows(grid, positions, radius, kind, skin, 0..n, &mut self.first, &mut self.second, &mut self.shift),
         }
         self.z_image.resize(self.first.len(), 0);
     }
@@ -275,27 +323,40 @@ impl VerletList {
     /// # Panics
     /// If `delta_max` is not aligned with the pairs or the arrays are shorter than the list needs.
     pub fn build_near(&mut self, positions: &[[f64; 3]], radius: &[f64], delta_max: &[f64]) {
+        self.build_near_on(positions, radius, delta_max, None);
+    }
+
+    /// [`VerletList::build_near`], on `pool` when given, in runs of [`BUILD_CHUNK`] pairs
+    /// joined in order (the same list).
+    ///
+    /// # Panics
+    /// As [`VerletList::build_near`].
+    pub fn build_near_on(&mut self, positions: &[[f64; 3]], radius: &[f64], delta_max: &[f64], pool: Option<&rayon::ThreadPool>) {
+        use rayon::prelude::*;
         let n = self.first.len();
         assert!(delta_max.len() == n && self.max_index <= positions.len() && self.max_index <= radius.len(), "near list: arrays do not match the pairs");
-        let s_near = NEAR_FRACTION * self.skin;
+        let pairs = NearPairs { first: &self.first, second: &self.second, shift: &self.shift, positions, radius, delta_max, s_near: NEAR_FRACTION * self.skin };
         self.near.clear();
-        self.near.reserve(n);
-        let out = self.near.as_mut_ptr();
-        let mut count = 0usize;
-        for k in 0..n {
-            let (i, j) = (self.first[k] as usize, self.second[k] as usize);
-            // SAFETY: i, j < max_index <= positions.len(), radius.len() (asserted above).
-            let (pi, pj, ri, rj) = unsafe { (*positions.get_unchecked(i), *positions.get_unchecked(j), *radius.get_unchecked(i), *radius.get_unchecked(j)) };
-            let s = self.shift[k];
-            let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
-            let reach = ri + rj + s_near;
-            let keep = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach || delta_max[k] != 0.0;
-            // SAFETY: count <= k < n <= capacity.
-            unsafe { *out.add(count) = k as u32 };
-            count += keep as usize;
+        match pool {
+            Some(pool) if n > BUILD_CHUNK => {
+                let runs = n.div_ceil(BUILD_CHUNK);
+                if self.near_runs.len() < runs {
+                    self.near_runs.resize_with(runs, Vec::new);
+                }
+                pool.install(|| {
+                    self.near_runs[..runs].par_iter_mut().enumerate().for_each(|(c, run)| {
+                        // SAFETY: the pair arrays and delta_max hold n pairs and every particle index is below max_index (asserted above).
+                        unsafe { pairs.select(c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n), run) };
+                    });
+                });
+                self.near.reserve(n);
+                for run in &self.near_runs[..runs] {
+                    self.near.extend_from_slice(run);
+                }
+            }
+            // SAFETY: as above.
+            _ => unsafe { pairs.select(0..n, &mut self.near) },
         }
-        // SAFETY: the first `count` slots were written above.
-        unsafe { self.near.set_len(count) };
         self.near_reference.clear();
         self.near_reference.extend_from_slice(positions);
         self.near_offset = self.offset;
@@ -313,6 +374,41 @@ impl VerletList {
             let d = [p[0] - r[0], p[1] - r[1], p[2] - r[2]];
             d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > limit
         })
+    }
+}
+
+/// Particles per task of the threaded [`VerletList::build`] (fixed, so that nothing depends on
+/// the thread count).
+pub const BUILD_CHUNK: usize = 2048;
+
+/// Appends the pairs of the particles `rows` found in their half stencils: (i, j) with
+/// |x_i − x_j + s| < R_i + R_j + skin, stored with first < second.
+#[allow(clippy::too_many_arguments)]
+fn plain_rows(grid: &CellGrid, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], skin: f64, rows: std::ops::Range<usize>, first: &mut Vec<u32>, second: &mut Vec<u32>, shifts: &mut Vec<[f64; 3]>) {
+    for i in rows {
+        let pi = positions[i];
+        let ri = radius[i];
+        let wi = kind[i].is_wall();
+        grid.for_each_half_candidate(i, |j, s| {
+            if j == i || (wi && kind[j].is_wall()) {
+                return;
+            }
+            let pj = positions[j];
+            let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
+            let reach = ri + radius[j] + skin;
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
+                // Keep first < second; the image shift changes sign with the order.
+                if i < j {
+                    first.push(i as u32);
+                    second.push(j as u32);
+                    shifts.push(s);
+                } else {
+                    first.push(j as u32);
+                    second.push(i as u32);
+                    shifts.push([-s[0], -s[1], -s[2]]);
+                }
+            }
+        });
     }
 }
 
