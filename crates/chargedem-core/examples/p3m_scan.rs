@@ -7,12 +7,13 @@
 //! error, and the median of 40 evaluations split into real space / assignment / FFT /
 //! interpolation [ms]. Used to calibrate the tuner's cost model (`tune.rs`).
 //!
-//! `-- [ACCURACY] profile`: 3000 evaluations (forces only, as in a run) of the tuned setting
+//! `-- [ACCURACY] profile`: 3000 (`P3M_EVALS`) evaluations (forces only, as in a run) of the tuned setting
 //! (a profiler target), with the time of each stage; with `P3M_FLUSH_KB=K` in the environment,
 //! K KiB of other memory are streamed through before each evaluation (cold caches, as after the
 //! mechanics steps of a run); with `P3M_REBUILD=1` each evaluation rebuilds the real-space pair
 //! list (a rigid x shift beyond half its skin). In every mode `P3M_SHUFFLE=1` puts the charges
-//! in a random order (as the ids of a long-sheared bed are, not sorted by space).
+//! in a random order (as the ids of a long-sheared bed are, not sorted by space), and
+//! `P3M_TILE=K` tiles the bed K × K times in x and y (N = 1000 K²).
 //! `-- [ACCURACY] ad`: the tuned setting with the other differentiation, then ik against
 //! analytical differentiation on four meshes and orders 4–7 at the tuned α and r_c, each with
 //! the net force, the closed-form (ik) and aliasing-sum k-space estimates and the measured error.
@@ -79,13 +80,27 @@ fn main() {
         idx.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
         (pos, q) = (idx.iter().map(|&i| pos[i]).collect(), idx.iter().map(|&i| q[i]).collect());
     }
-    let (lx, ly) = (sys.domain.lx, sys.domain.ly);
+    let (mut lx, mut ly) = (sys.domain.lx, sys.domain.ly);
+    // P3M_TILE=K: the bed tiled K × K times in x, y (N = 1000 K², as `chargedem bench --n`
+    // does with the prepared bed); the pair count below is then skipped (O(N²)).
+    let tiles: usize = std::env::var("P3M_TILE").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+    if tiles > 1 {
+        let (p0, q0) = (pos.clone(), q.clone());
+        (pos, q) = (Vec::new(), Vec::new());
+        for cy in 0..tiles {
+            for cx in 0..tiles {
+                pos.extend(p0.iter().map(|p| [p[0] + cx as f64 * lx, p[1] + cy as f64 * ly, p[2]]));
+                q.extend_from_slice(&q0);
+            }
+        }
+        (lx, ly) = (tiles as f64 * lx, tiles as f64 * ly);
+    }
     let rep = tune(Accuracy::Relative(acc), &pos, &q, &Geometry::slab(lx, ly)).expect("tune");
     println!("tuned: {:?}\n  geometry {:?}\n  predicted {:.2e} (real {:.2e} k {:.2e} gap {:.2e} N), model cost {:.3} ms", rep.params, rep.geometry, rep.predicted_relative, rep.predicted_real_space_newton, rep.predicted_kspace_newton, rep.predicted_gap_newton, rep.estimated_cost_seconds * 1e3);
     // Pairs within r_c (minimum image in x, y; r_c < L/2): the real-space work.
     let rc = rep.params.r_cut;
     let mut pairs = 0usize;
-    for i in 0..pos.len() {
+    for i in 0..if tiles > 1 { 0 } else { pos.len() } {
         for j in i + 1..pos.len() {
             let mut d = [pos[i][0] - pos[j][0], pos[i][1] - pos[j][1], pos[i][2] - pos[j][2]];
             d[0] -= lx * (d[0] / lx).round();
@@ -147,8 +162,11 @@ fn main() {
         let shift = 0.06 * rep.params.r_cut;
         let mut flush_time = 0.0;
         let mut stages = [0.0; 4];
+        // P3M_EVALS=E: E evaluations instead of 3000 (large tiled beds).
+        let evals: usize = std::env::var("P3M_EVALS").ok().and_then(|v| v.parse().ok()).unwrap_or(3000);
+        let per_ms = evals as f64 / 1e3;
         let (t, c) = (std::time::Instant::now(), cpu_seconds());
-        for k in 0..3000 {
+        for k in 0..evals {
             if rebuild {
                 let dz = if k % 2 == 0 { shift } else { -shift };
                 for p in pos.iter_mut() {
@@ -172,8 +190,8 @@ fn main() {
         }
         let wall = t.elapsed().as_secs_f64() - flush_time;
         let c = c + flush_time;
-        println!("profile: {:.3} ms per evaluation (wall), {:.3} ms (CPU, less the flushes' wall time)", wall / 3.0, (cpu_seconds() - c) / 3.0);
-        let [r, a, ff, i] = stages.map(|x| x / 3.0);
+        println!("profile: {:.3} ms per evaluation (wall), {:.3} ms (CPU, less the flushes' wall time)", wall / per_ms, (cpu_seconds() - c) / per_ms);
+        let [r, a, ff, i] = stages.map(|x| x / per_ms);
         println!("  stages [ms]: real space {r:.3}, assignment {a:.3}, fft {ff:.3}, interpolation {i:.3}");
         return;
     }

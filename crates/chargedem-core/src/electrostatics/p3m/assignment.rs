@@ -159,8 +159,9 @@ pub fn wrap_table(m: usize, stride: usize) -> Vec<usize> {
 pub struct Stencil {
     /// Weights W_p along x, y, z; entries ≥ p unused.
     pub w: [[f64; MAX_ORDER]; 3],
-    /// Flat offsets along x, y, z; entries ≥ p unused.
-    pub idx: [[usize; MAX_ORDER]; 3],
+    /// Flat offsets along x, y, z; entries ≥ p unused (u32: a sixth less memory to stream
+    /// where the stencils of 10⁵ charges no longer fit in cache).
+    pub idx: [[u32; MAX_ORDER]; 3],
     /// Derivatives ∂W_p/∂u of the weights along x, y, z (analytical differentiation only;
     /// left as they were otherwise).
     pub dw: [[f64; MAX_ORDER]; 3],
@@ -202,69 +203,78 @@ pub fn mesh_order(u: &[[f64; 3]], m: [usize; 3], counts: &mut Vec<u32>, keys: &m
 /// scratch (grows to the number of charges, then is reused).
 #[allow(clippy::too_many_arguments)]
 pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[Vec<usize>; 3], ws: &mut WeightScratch, st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], plane_len: usize, derivatives: bool) {
-    // The weights of all charges first, axis by axis (vectorised across charges).
     let n = order.len();
+    assert!(st.len() >= n && rho.len() < u32::MAX as usize, "stencils for every charge, a mesh below 2^32 points");
+    // Blocks of charges: the weights of a block axis by axis (vectorised across its charges),
+    // then its stencils onto the mesh while they are in cache. (Whole arrays at a time, the
+    // stencils of 10⁵ charges, 42 MB, went three times through memory before the mesh pass:
+    // the assignment took 5× as long per charge as at 10³ charges.)
     let half = 0.5 * P as f64;
-    ws.t.resize(n, 0.0);
-    ws.w.resize(P * n, 0.0);
-    if derivatives {
-        ws.dw.resize(P * n, 0.0);
-    }
-    for d in 0..3 {
-        let tab = &wrap[d];
-        for ((t, s), &i) in ws.t.iter_mut().zip(st[..n].iter_mut()).zip(order) {
-            let ud = u[i as usize][d];
-            let j = (ud - half).ceil();
-            *t = j - ud + half;
-            let j0 = j as i64;
-            let at = j0 + WRAP_OFFSET as i64;
-            // Positions are wrapped (x, y) or inside the box (z), so `at` is always in the
-            // table; the slow path only guards against misuse.
-            if at >= 0 && (at as usize) + P <= tab.len() {
-                s.idx[d][..P].copy_from_slice(&tab[at as usize..at as usize + P]);
-            } else {
-                let m = (tab.len() - 3 * MAX_ORDER) as i64;
-                let stride = if m > 1 { tab[WRAP_OFFSET + 1] } else { 1 };
-                for k in 0..P {
-                    s.idx[d][k] = (j0 + k as i64).rem_euclid(m) as usize * stride;
-                }
-            }
-        }
-        bspline_weights_and_derivatives::<P>(&ws.t, &mut ws.w, if derivatives { Some(&mut ws.dw[..P * n]) } else { None });
-        for (c, s) in st[..n].iter_mut().enumerate() {
-            for k in 0..P {
-                s.w[d][k] = ws.w[k * n + c];
-            }
-            if derivatives {
-                for k in 0..P {
-                    s.dw[d][k] = ws.dw[k * n + c];
-                }
-            }
-        }
-    }
-    for (&i, s) in order.iter().zip(st.iter_mut()) {
-        let qi = q[i as usize];
-        // Local copies: the stores into rho would otherwise force reloads of the stencil.
-        let (w, idx) = (s.w, s.idx);
-        let wx: [f64; P] = std::array::from_fn(|a| w[0][a]);
-        // An x run that does not wrap is a contiguous slice (one bounds check, vector code).
-        let x0 = idx[0][0];
-        let contiguous = idx[0][P - 1] == x0 + P - 1;
-        for c in 0..P {
-            let oz = idx[2][c];
-            planes[oz / plane_len] = true;
-            let wz = qi * w[2][c];
-            for b in 0..P {
-                let base = oz + idx[1][b];
-                let wyz = wz * w[1][b];
-                if contiguous {
-                    let row = &mut rho[base + x0..base + x0 + P];
-                    for a in 0..P {
-                        row[a] += wyz * wx[a];
+    ws.t.resize(ASSIGN_BLOCK, 0.0);
+    ws.w.resize(P * ASSIGN_BLOCK, 0.0);
+    ws.dw.resize(P * ASSIGN_BLOCK, 0.0);
+    for start in (0..n).step_by(ASSIGN_BLOCK) {
+        let nb = ASSIGN_BLOCK.min(n - start);
+        let (ord, sts) = (&order[start..start + nb], &mut st[start..start + nb]);
+        for d in 0..3 {
+            let tab = &wrap[d];
+            for ((t, s), &i) in ws.t[..nb].iter_mut().zip(sts.iter_mut()).zip(ord) {
+                let ud = u[i as usize][d];
+                let j = (ud - half).ceil();
+                *t = j - ud + half;
+                let j0 = j as i64;
+                let at = j0 + WRAP_OFFSET as i64;
+                // Positions are wrapped (x, y) or inside the box (z), so `at` is always in the
+                // table; the slow path only guards against misuse.
+                if at >= 0 && (at as usize) + P <= tab.len() {
+                    for k in 0..P {
+                        s.idx[d][k] = tab[at as usize + k] as u32;
                     }
                 } else {
-                    for a in 0..P {
-                        rho[base + idx[0][a]] += wyz * wx[a];
+                    let m = (tab.len() - 3 * MAX_ORDER) as i64;
+                    let stride = if m > 1 { tab[WRAP_OFFSET + 1] } else { 1 };
+                    for k in 0..P {
+                        s.idx[d][k] = ((j0 + k as i64).rem_euclid(m) as usize * stride) as u32;
+                    }
+                }
+            }
+            let (w, dw) = (&mut ws.w[..P * nb], &mut ws.dw[..P * nb]);
+            bspline_weights_and_derivatives::<P>(&ws.t[..nb], w, if derivatives { Some(&mut *dw) } else { None });
+            for (c, s) in sts.iter_mut().enumerate() {
+                for k in 0..P {
+                    s.w[d][k] = w[k * nb + c];
+                }
+                if derivatives {
+                    for k in 0..P {
+                        s.dw[d][k] = dw[k * nb + c];
+                    }
+                }
+            }
+        }
+        for (&i, s) in ord.iter().zip(sts.iter()) {
+            let qi = q[i as usize];
+            // Local copies: the stores into rho would otherwise force reloads of the stencil.
+            let (w, idx) = (s.w, s.idx);
+            let wx: [f64; P] = std::array::from_fn(|a| w[0][a]);
+            // An x run that does not wrap is a contiguous slice (one bounds check, vector code).
+            let x0 = idx[0][0] as usize;
+            let contiguous = idx[0][P - 1] as usize == x0 + P - 1;
+            for c in 0..P {
+                let oz = idx[2][c] as usize;
+                planes[oz / plane_len] = true;
+                let wz = qi * w[2][c];
+                for b in 0..P {
+                    let base = oz + idx[1][b] as usize;
+                    let wyz = wz * w[1][b];
+                    if contiguous {
+                        let row = &mut rho[base + x0..base + x0 + P];
+                        for a in 0..P {
+                            row[a] += wyz * wx[a];
+                        }
+                    } else {
+                        for a in 0..P {
+                            rho[base + idx[0][a] as usize] += wyz * wx[a];
+                        }
                     }
                 }
             }
@@ -272,25 +282,28 @@ pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[
     }
 }
 
+/// Charges per block of [`assign`].
+const ASSIGN_BLOCK: usize = 256;
+
 /// Adds s_i Σ_mesh W_p(r_i) E to `forces`, s_i = q_i × `scale`, for the three field
 /// components stored together per mesh point (one pass for all three). `st[k]` is the
 /// stencil of charge `order[k]`, as [`assign`] left them.
 pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, field: &[[f64; 3]], forces: &mut [[f64; 3]]) {
     for (s, &i) in st.iter().zip(order) {
         let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
-        let x0 = s.idx[0][0];
-        let contiguous = s.idx[0][P - 1] == x0 + P - 1;
+        let x0 = s.idx[0][0] as usize;
+        let contiguous = s.idx[0][P - 1] as usize == x0 + P - 1;
         for c in 0..P {
-            let oz = s.idx[2][c];
+            let oz = s.idx[2][c] as usize;
             for b in 0..P {
-                let base = oz + s.idx[1][b];
+                let base = oz + s.idx[1][b] as usize;
                 let wyz = s.w[2][c] * s.w[1][b];
                 // Same products and sums in the same order on both paths (same bits).
                 let [sx, sy, sz] = if contiguous {
                     let row = &field[base + x0..base + x0 + P];
                     row_sum::<P>(&s.w[0], |a| row[a])
                 } else {
-                    row_sum::<P>(&s.w[0], |a| field[base + s.idx[0][a]])
+                    row_sum::<P>(&s.w[0], |a| field[base + s.idx[0][a] as usize])
                 };
                 fx += wyz * sx;
                 fy += wyz * sy;
@@ -313,13 +326,13 @@ pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], sca
 pub fn interpolate_gradient<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], forces: &mut [[f64; 3]]) {
     for (s, &i) in st.iter().zip(order) {
         let (mut gx, mut gy, mut gz) = (0.0, 0.0, 0.0);
-        let x0 = s.idx[0][0];
-        let contiguous = s.idx[0][P - 1] == x0 + P - 1;
+        let x0 = s.idx[0][0] as usize;
+        let contiguous = s.idx[0][P - 1] as usize == x0 + P - 1;
         for c in 0..P {
-            let oz = s.idx[2][c];
+            let oz = s.idx[2][c] as usize;
             let (wz, dz) = (s.w[2][c], s.dw[2][c]);
             for b in 0..P {
-                let base = oz + s.idx[1][b];
+                let base = oz + s.idx[1][b] as usize;
                 let (mut s0, mut s1) = (0.0, 0.0);
                 if contiguous {
                     let row = &pot[base + x0..base + x0 + P];
@@ -329,7 +342,7 @@ pub fn interpolate_gradient<const P: usize>(st: &[Stencil], order: &[u32], q: &[
                     }
                 } else {
                     for a in 0..P {
-                        let v = pot[base + s.idx[0][a]];
+                        let v = pot[base + s.idx[0][a] as usize];
                         s0 += s.w[0][a] * v;
                         s1 += s.dw[0][a] * v;
                     }
