@@ -72,7 +72,7 @@ pub struct StageTimes {
     pub electrostatics_evaluation: f64,
     /// Kicks and drifts [s].
     pub integration: f64,
-    /// Everything else (body forces, bookkeeping) [s].
+    /// Everything else: the pass that clears the forces and sets the body forces, bookkeeping [s].
     pub other: f64,
 }
 
@@ -398,6 +398,7 @@ impl System {
         // Body forces first, in the pass that clears the forces and torques: the contacts
         // then add to them.
         self.body_forces();
+        let tb = Instant::now();
         let u = self.domain.image_velocity();
         match (self.params.contact.friction, self.domain.lees_edwards.is_some()) {
             (Friction::HaffWerner(law), false) => self.contact_forces::<_, false>(law, 0.0),
@@ -406,7 +407,6 @@ impl System {
             (Friction::CundallStrack(law), true) => self.contact_forces::<_, true>(law, u),
         }
         let t1 = Instant::now();
-        let t2 = t1;
         if let Some(c) = &mut self.coulomb {
             let (before, evaluation_before) = (c.solver_seconds(), c.evaluation_seconds());
             c.update(&self.state, &self.domain, self.list.first(), self.list.second())?;
@@ -416,10 +416,10 @@ impl System {
             self.timers.electrostatics_mesh += after.1 - before.1;
             self.timers.electrostatics_evaluation += c.evaluation_seconds() - evaluation_before;
         }
-        let t3 = Instant::now();
-        self.timers.contacts += (t1 - t0).as_secs_f64();
-        self.timers.other += (t2 - t1).as_secs_f64();
-        self.timers.electrostatics += (t3 - t2).as_secs_f64();
+        let t2 = Instant::now();
+        self.timers.contacts += (t1 - tb).as_secs_f64();
+        self.timers.other += (tb - t0).as_secs_f64();
+        self.timers.electrostatics += (t2 - t1).as_secs_f64();
         Ok(())
     }
 
@@ -504,7 +504,6 @@ impl System {
         };
         match self.pool.as_deref() {
             Some(pool) if n > integrate::CHUNK => {
-                use rayon::prelude::*;
                 pool.install(|| s.force[..n].par_chunks_mut(integrate::CHUNK).zip(s.torque[..n].par_chunks_mut(integrate::CHUNK)).enumerate().for_each(|(c, (f, t))| rows(c * integrate::CHUNK, f, t)));
             }
             _ => rows(0, &mut s.force[..n], &mut s.torque[..n]),
