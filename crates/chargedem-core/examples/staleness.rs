@@ -1,5 +1,7 @@
 //! Staleness of the cached Coulomb forces under an update policy, and steps per evaluation.
-//! `cargo run --release --example staleness -- [ref|small] [auto|extrap|extrap1|extrap2|extrap1-nomf|extrap2-nomf|old|every|rel C_PAIR C_Z]`
+//! `cargo run --release --example staleness -- [ref|small] [auto|extrap|extrap1|extrap2|extrap1-mf|extrap2-mf|old|every|rel C_PAIR C_Z]`
+//! (`extrapN`: order N, no mean-field split, as `AutoExtrapolated` resolves; `-mf`: with the
+//! split of `Relative`, fresh mean field every step)
 //!
 //! After a 200-step warm-up the bed is stepped 40 times by a random 1–40 steps (fixed seed);
 //! after each, staleness = rms|F_cached − F_fresh| / rms|F_fresh| over the charges.
@@ -48,12 +50,16 @@ fn main() {
         if variant.is_empty() {
             sys
         } else {
-            // extrap1 / extrap2 [-nomf]: the resolved policy with that order (and no mean-field split).
+            // extrap1 / extrap2 [-mf]: the resolved policy with that order (and the mean-field split).
             let mut snap = sys.snapshot();
             let mut cs = snap.coulomb.take().unwrap();
             if let UpdatePolicy::Extrapolated { budget, width, max_interval, .. } = cs.policy {
                 let order = if variant.starts_with('1') { 1 } else { 2 };
-                let width = if variant.ends_with("nomf") { None } else { width };
+                let split = match auto {
+                    UpdatePolicy::Relative { width, .. } => Some(width),
+                    _ => None,
+                };
+                let width = if variant.ends_with("-mf") { split } else { width };
                 cs.policy = UpdatePolicy::Extrapolated { budget, width, max_interval, order };
             }
             snap.coulomb = Some(cs);

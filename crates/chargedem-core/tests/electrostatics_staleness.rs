@@ -107,3 +107,28 @@ fn extrapolated_update_keeps_staleness_below_half_the_target_with_longer_interva
     assert_eq!(a.state.force, c.state.force);
     assert_eq!(a.coulomb().unwrap().state(), c.coulomb().unwrap().state());
 }
+
+/// A saved extrapolation state that cannot be continued is refused with a clear message: an
+/// order other than 1 or 2, and stored forces of the wrong length (which would otherwise
+/// leave some charges without their extrapolated force).
+#[test]
+fn restore_refuses_a_bad_extrapolation_state() {
+    let mut sys = bed::charged(bed::small_bed(), UpdatePolicy::AutoExtrapolated);
+    sys.step(60).unwrap();
+    let snap = sys.snapshot();
+    let params = sys.params().clone();
+    let mut bad_order = snap.clone();
+    let cs = bad_order.coulomb.as_mut().unwrap();
+    let UpdatePolicy::Extrapolated { budget, width, max_interval, order } = cs.policy else { panic!("AutoExtrapolated did not resolve") };
+    assert_eq!(order, 2);
+    cs.policy = UpdatePolicy::Extrapolated { budget, width, max_interval, order: 3 };
+    let err = System::restore(bad_order, params.clone()).err().expect("order 3 must be refused").to_string();
+    assert!(err.contains("extrapolation_order") && err.contains('3'), "{err}");
+    let mut bad_rows = snap.clone();
+    let ex = bad_rows.coulomb.as_mut().unwrap().extrapolation.as_mut().unwrap();
+    assert!(!ex.older.is_empty(), "three evaluations by now");
+    ex.older.pop();
+    let err = System::restore(bad_rows, params.clone()).err().expect("short rows must be refused").to_string();
+    assert!(err.contains("older") && err.contains("rows"), "{err}");
+    assert!(System::restore(snap, params).is_ok());
+}

@@ -50,7 +50,7 @@
 //! so a controller sets the next interval, τ ← τ·clamp(0.9 √(budget/e), ½, 2), with the budget
 //! half the target (at the end of an interval, where the error is largest) and τ at most
 //! [`AUTO_MAX_INTERVAL`]. Same probes as above: reference bed 24.0 steps per evaluation, worst
-//! staleness 3.5e-5 (mean 1.4e-5); small bed 13.1 and 3.1e-5 (`examples/staleness.rs … extrap1`).
+//! staleness 3.5e-5 (mean 1.4e-5); small bed 13.1 and 3.1e-5 (`examples/staleness.rs … extrap1-mf`).
 //!
 //! `order = 2` (what `AutoExtrapolated` takes since session 10) extrapolates with the
 //! quadratic through the last three evaluations (Lagrange form, unequal intervals), whose error
@@ -59,13 +59,13 @@
 //! slab's mean field as well as it follows the near field (the grains' z move as smoothly as
 //! their lateral positions), so the O(N) per-step mean field (7 µs per step on the reference
 //! bed, 9 % of a step) bought nothing. `examples/staleness.rs` with `STALENESS_PROBES=300`
-//! (6 000 steps; v_s = 60 with `STALENESS_VS=60`, 200 probes):
+//! (6 000 steps; v_s = 60 with `STALENESS_VS=60`, 200 probes), worst (mean) staleness:
 //!
 //! | policy | ref: steps/eval. | ref: worst (mean) | small | small: worst (mean) | ref v_s = 60 | worst (mean) |
 //! |---|---|---|---|---|---|---|
-//! | linear, mean field split (`extrap1`) | 22.0 | 4.33e-5 (1.52e-5) | 11.4 | 3.64e-5 (1.46e-5) | 15.4 | 3.74e-5 (1.45e-5) |
-//! | quadratic, split (`extrap2`) | 28.9 | 4.45e-5 (1.48e-5) | 18.0 | 4.04e-5 (1.24e-5) | 22.2 | 3.71e-5 (1.34e-5) |
-//! | quadratic, no split (`extrap2-nomf`, `AutoExtrapolated`) | 28.2 | 4.07e-5 (1.36e-5) | 17.6 | 3.79e-5 (1.21e-5) | 21.4 | 3.54e-5 (1.27e-5) |
+//! | linear, mean field split (`extrap1-mf`, the default before) | 22.0 | 4.19e-5 (1.54e-5) | 11.4 | 3.64e-5 (1.40e-5) | 15.3 | 4.08e-5 (1.49e-5) |
+//! | quadratic, split (`extrap2-mf`) | 29.0 | 4.07e-5 (1.35e-5) | 18.0 | 4.04e-5 (1.28e-5) | 22.2 | 3.56e-5 (1.26e-5) |
+//! | quadratic, no split (`extrap2`, `AutoExtrapolated`) | 28.3 | 3.88e-5 (1.29e-5) | 17.6 | 3.44e-5 (1.28e-5) | 21.3 | 3.72e-5 (1.21e-5) |
 //!
 //! Checkpoints written before carry no order and continue with the linear form, bit for bit.
 //!
@@ -478,6 +478,18 @@ impl CoulombTerm {
                 charged.len()
             )));
         }
+        if let UpdatePolicy::Extrapolated { order, .. } = saved.policy {
+            if !(order == 1 || order == 2) {
+                return Err(Error::invalid("electrostatics.extrapolation_order", order as f64, "must be 1 (linear) or 2 (quadratic)"));
+            }
+        }
+        if let Some(ex) = &saved.extrapolation {
+            for (name, rows) in [("previous", ex.previous.len()), ("older", ex.older.len())] {
+                if rows != 0 && rows != charged.len() {
+                    return Err(Error::Shape(format!("saved extrapolation state '{name}' has {rows} rows, the particles {} charges", charged.len())));
+                }
+            }
+        }
         let periodic = periodic_box(domain);
         let solver = match saved.method {
             Method::P3m if periodic.is_some() => {
@@ -572,12 +584,13 @@ impl CoulombTerm {
     /// The weights of the extrapolation to the current step (see [`Weights`]).
     fn extrapolation_weights(&self) -> Weights {
         let Some(ex) = &self.state.extrapolation else { return Weights::Hold };
+        let quadratic = matches!(self.state.policy, UpdatePolicy::Extrapolated { order: 2, .. });
         if ex.previous.is_empty() || ex.last_step <= ex.previous_step {
             return Weights::Hold;
         }
         let t = self.state.steps as f64;
         let (t2, t1) = (ex.last_step as f64, ex.previous_step as f64);
-        if !ex.older.is_empty() && ex.previous_step > ex.older_step {
+        if quadratic && !ex.older.is_empty() && ex.previous_step > ex.older_step {
             let (w2, w1, w0) = lagrange_weights(t, [ex.older_step as f64, t1, t2]);
             return Weights::Quadratic(w2, w1, w0);
         }
