@@ -86,7 +86,7 @@ class IntegratorConfig(_Section):
 
     dt: float = Field(5e-5, gt=0, description="time step [s]; refused above t_c/20")
     skin: Optional[float] = Field(None, gt=0, description="Verlet skin [m]; none: 0.2 R̄")
-    threads: int = Field(1, ge=1, le=512, description="threads for the pair loop (results are identical for any count)")
+    threads: int = Field(1, ge=1, le=512, description="threads of a step (mechanics; used from 10 000 particles on, below which one thread is faster; results are identical for any count)")
 
 
 class PreparationConfig(_Section):

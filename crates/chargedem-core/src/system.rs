@@ -259,7 +259,7 @@ impl System {
         // With threads, the serial parts of a step run on a worker of the pool too: the
         // calling thread would otherwise be a third runnable thread, competing with the
         // workers (which spin a while after each parallel pass) for the cores.
-        match self.pool.clone() {
+        match self.pool.clone().filter(|_| self.state.len() >= PARALLEL_MIN_PARTICLES) {
             Some(pool) => pool.install(|| self.step_here(n)),
             None => self.step_here(n),
         }
@@ -281,10 +281,11 @@ impl System {
                     (self.list.limit2_sheared(next), self.list.near_limit2_sheared(next))
                 }
             };
+            let pool = active(&self.pool, self.state.len());
             let stale = if s == 0 {
-                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, self.pool.as_deref())
+                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, pool)
             } else {
-                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, self.pool.as_deref())
+                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, pool)
             };
             let t1 = Instant::now();
             if self.domain.lees_edwards.is_some() && !stale.list {
@@ -293,7 +294,7 @@ impl System {
             if stale.list {
                 self.rebuild()?;
             } else if stale.near {
-                self.list.build_near_on(&self.state.position, &self.state.radius, &self.history.delta_max, self.pool.as_deref());
+                self.list.build_near_on(&self.state.position, &self.state.radius, &self.history.delta_max, pool);
             }
             let t2 = Instant::now();
             self.compute_forces()?;
@@ -316,9 +317,10 @@ impl System {
         self.history.stash(&self.list, &self.state.id);
         // Lees–Edwards: also wraps Δ and moves grains across top/bottom by a3 (v_x −= n γ̇ L_z).
         self.domain.wrap_lees_edwards(&mut self.state.position, &mut self.state.velocity);
-        self.list.build_on(&self.state.position, &self.state.radius, &self.state.kind, &self.domain, self.pool.as_deref())?;
+        let pool = active(&self.pool, self.state.len());
+        self.list.build_on(&self.state.position, &self.state.radius, &self.state.kind, &self.domain, pool)?;
         self.history.carry_over(&self.list, &self.state.id);
-        self.list.build_near_on(&self.state.position, &self.state.radius, &self.history.delta_max, self.pool.as_deref());
+        self.list.build_near_on(&self.state.position, &self.state.radius, &self.history.delta_max, pool);
         Ok(())
     }
 
@@ -431,9 +433,10 @@ impl System {
         let state = &mut self.state;
         let history = &mut self.history;
         // Pass 1 (branch-free): the few listed pairs that touch. Pass 2: their forces.
-        find_touching(list, state, history, &mut self.touching, self.pool.as_deref(), &mut self.touching_runs);
+        let pool = active(&self.pool, state.len());
+        find_touching(list, state, history, &mut self.touching, pool, &mut self.touching_runs);
         let touching = &self.touching;
-        match &self.pool {
+        match pool {
             None => {
                 for &k in touching {
                     let k = k as usize;
@@ -502,7 +505,7 @@ impl System {
                 }
             }
         };
-        match self.pool.as_deref() {
+        match active(&self.pool, n) {
             Some(pool) if n > integrate::CHUNK => {
                 pool.install(|| s.force[..n].par_chunks_mut(integrate::CHUNK).zip(s.torque[..n].par_chunks_mut(integrate::CHUNK)).enumerate().for_each(|(c, (f, t))| rows(c * integrate::CHUNK, f, t)));
             }
@@ -528,6 +531,17 @@ impl System {
     pub fn contact_count(&self) -> usize {
         self.history.delta_max.iter().filter(|d| **d > 0.0).count()
     }
+}
+
+/// Fewest particles for which a step uses the thread pool. Below it the threaded passes cost
+/// more than they save (N = 1000 free grains: 13 900 steps/s with 2 threads against 27 000
+/// with one; N = 4000: 0.87–0.90×; N = 10⁴, 12 000 particles: 1.02–1.13×); the serial passes
+/// give the same bits, so the choice is invisible in the results.
+pub const PARALLEL_MIN_PARTICLES: usize = 10_000;
+
+/// The pool, if there is one and `n` particles are enough to use it.
+fn active(pool: &Option<std::sync::Arc<rayon::ThreadPool>>, n: usize) -> Option<&rayon::ThreadPool> {
+    pool.as_deref().filter(|_| n >= PARALLEL_MIN_PARTICLES)
 }
 
 #[inline(always)]

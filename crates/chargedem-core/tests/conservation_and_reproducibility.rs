@@ -57,16 +57,16 @@ fn same_trajectory_with_one_and_two_threads_and_after_snapshot() {
     assert_same(&one, &resumed);
 }
 
-/// A bed large enough that the threaded passes split their work (more than
-/// `integrate::CHUNK` particles and `contact::TOUCH_CHUNK` near pairs): the same bits with 1
-/// and 2 threads (the threaded scatter sums by owner of the grains, the serial one in pair
-/// order).
+/// A bed large enough that a step uses the pool (`system::PARALLEL_MIN_PARTICLES`) and the
+/// threaded passes split their work (more than `integrate::CHUNK` particles and
+/// `contact::TOUCH_CHUNK` near pairs): the same bits with 1 and 2 threads (the threaded
+/// scatter sums by owner of the grains, the serial one in pair order).
 #[test]
 fn large_bed_same_trajectory_with_one_and_two_threads() {
     use chargedem_core::contact::TOUCH_CHUNK;
     use chargedem_core::integrate::CHUNK;
     let bed = |threads: usize| {
-        let p = BedParams { n_free: 6000, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: 40.0 * RBAR, ly: 40.0 * RBAR, wall_nx: 20, wall_ny: 20, phi_insert: 0.34, dimension: 3 };
+        let p = BedParams { n_free: 10_000, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: 50.0 * RBAR, ly: 50.0 * RBAR, wall_nx: 25, wall_ny: 25, phi_insert: 0.3, dimension: 3 };
         let (s, d) = build_walled_bed(&p, 7).unwrap();
         let mut params = params(threads);
         params.gravity = [0.0, 0.0, -9.81];
@@ -77,7 +77,7 @@ fn large_bed_same_trajectory_with_one_and_two_threads() {
     let (mut one, mut two) = (bed(1), bed(2));
     one.step(400).unwrap();
     two.step(400).unwrap();
-    assert!(one.state.len() > 2 * CHUNK, "{} particles", one.state.len());
+    assert!(one.state.len() > 2 * CHUNK && one.state.len() >= chargedem_core::system::PARALLEL_MIN_PARTICLES, "{} particles", one.state.len());
     let near = one.neighbor_list().near().len();
     assert!(near > 2 * TOUCH_CHUNK, "{near} near pairs");
     assert!(one.contact_count() > 1000, "the bed must be in contact ({})", one.contact_count());
