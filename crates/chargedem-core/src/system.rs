@@ -259,7 +259,8 @@ impl System {
         // With threads, the serial parts of a step run on a worker of the pool too: the
         // calling thread would otherwise be a third runnable thread, competing with the
         // workers (which spin a while after each parallel pass) for the cores.
-        match self.pool.clone().filter(|_| self.state.len() >= PARALLEL_MIN_PARTICLES) {
+        let pooled = active(&self.pool, self.state.len()).is_some();
+        match self.pool.clone().filter(|_| pooled) {
             Some(pool) => pool.install(|| self.step_here(n)),
             None => self.step_here(n),
         }
@@ -470,7 +471,7 @@ impl System {
                     });
                 });
                 // Each grain sums its own pairs in pair order: the bits of the serial scatter.
-                scatter_by_owner(list, touching, buffer, state, pool, pool.current_num_threads());
+                scatter_by_owner(list, touching, buffer, state, pool);
             }
         }
     }

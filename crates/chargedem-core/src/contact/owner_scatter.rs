@@ -19,15 +19,15 @@ use crate::state::ParticleState;
 
 /// Adds the results `results` of the pairs `touching` (increasing pair indices of `list`;
 /// `None` for a pair the kernel found apart) to the forces and torques of `state`, split into
-/// `tasks` ranges of grains on `pool`: the same bits as the serial scatter in pair order
-/// (module docs), for any `tasks` ≥ 1.
-pub fn scatter_by_owner(list: &VerletList, touching: &[u32], results: &[Option<PairForce>], state: &mut ParticleState, pool: &rayon::ThreadPool, tasks: usize) {
+/// one range of grains per thread of `pool`: the same bits as the serial scatter in pair order
+/// (module docs), whatever the number of threads.
+pub fn scatter_by_owner(list: &VerletList, touching: &[u32], results: &[Option<PairForce>], state: &mut ParticleState, pool: &rayon::ThreadPool) {
     use rayon::prelude::*;
     assert_eq!(touching.len(), results.len(), "one result per touching pair");
     let n = state.len();
     assert!(list.max_index() <= n, "neighbor list does not match the particle arrays");
     let (first, second) = (list.first(), list.second());
-    let per = n.div_ceil(tasks.max(1)).max(1);
+    let per = n.div_ceil(pool.current_num_threads().max(1)).max(1);
     let (force, torque) = (&mut state.force[..n], &mut state.torque[..n]);
     pool.install(|| {
         force.par_chunks_mut(per).zip(torque.par_chunks_mut(per)).enumerate().for_each(|(c, (f, t))| {

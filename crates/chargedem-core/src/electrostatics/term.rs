@@ -347,9 +347,7 @@ impl CoulombTerm {
             }
         }
         if let UpdatePolicy::Extrapolated { budget, width, max_interval, order } = policy {
-            if !(order == 1 || order == 2) {
-                return Err(Error::invalid("electrostatics.extrapolation_order", order as f64, "must be 1 (linear) or 2 (quadratic)"));
-            }
+            check_order(order)?;
             for (name, d) in [("electrostatics.extrapolation_budget", budget), ("electrostatics.mean_field_width", width.unwrap_or(1.0))] {
                 if !(d.is_finite() && d > 0.0) {
                     return Err(Error::invalid(name, d, "must be finite and > 0"));
@@ -479,9 +477,7 @@ impl CoulombTerm {
             )));
         }
         if let UpdatePolicy::Extrapolated { order, .. } = saved.policy {
-            if !(order == 1 || order == 2) {
-                return Err(Error::invalid("electrostatics.extrapolation_order", order as f64, "must be 1 (linear) or 2 (quadratic)"));
-            }
+            check_order(order)?;
         }
         if let Some(ex) = &saved.extrapolation {
             for (name, rows) in [("previous", ex.previous.len()), ("older", ex.older.len())] {
@@ -804,6 +800,7 @@ impl CoulombTerm {
             _ => None,
         };
         match (self.state.policy, extrapolated) {
+            (UpdatePolicy::Extrapolated { width: None, .. }, Some(ex)) => for_each_extrapolated(self.extrapolation_weights(), &self.rest, &ex.previous, &ex.older, f),
             (_, Some(ex)) => {
                 let mf = &self.mf;
                 for_each_extrapolated(self.extrapolation_weights(), &self.rest, &ex.previous, &ex.older, |k, v| f(k, [v[0], v[1], v[2] + mf[k]]));
@@ -896,6 +893,14 @@ enum Weights {
     Hold,
     Linear(f64),
     Quadratic(f64, f64, f64),
+}
+
+/// An extrapolation order the policy supports (1 or 2).
+fn check_order(order: u8) -> Result<()> {
+    match order {
+        1 | 2 => Ok(()),
+        _ => Err(Error::invalid("electrostatics.extrapolation_order", order as f64, "must be 1 (linear) or 2 (quadratic)")),
+    }
 }
 
 /// The Lagrange basis through the nodes t0 < t1 < t2, evaluated at t: (w2, w1, w0), the

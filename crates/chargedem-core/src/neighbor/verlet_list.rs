@@ -264,24 +264,17 @@ impl VerletList {
     /// The pairs from the half stencils, particle by particle ([`plain_rows`]); on the pool
     /// in runs of [`BUILD_CHUNK`] particles, joined in order: the same list.
     fn build_plain(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], pool: Option<&rayon::ThreadPool>) {
-        use rayon::prelude::*;
         let n = positions.len();
         let (grid, skin) = (&self.grid, self.skin);
         match pool {
             Some(pool) if n > BUILD_CHUNK => {
-                let runs = n.div_ceil(BUILD_CHUNK);
-                if self.runs.len() < runs {
-                    self.runs.resize_with(runs, Default::default);
-                }
-                pool.install(|| {
-                    self.runs[..runs].par_iter_mut().enumerate().for_each(|(c, run)| {
-                        run.0.clear();
-                        run.1.clear();
-                        run.2.clear();
-                        plain_rows(grid, positions, radius, kind, skin, c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n), &mut run.0, &mut run.1, &mut run.2);
-                    });
+                let runs = fill_runs(pool, n, &mut self.runs, |rows, run| {
+                    run.0.clear();
+                    run.1.clear();
+                    run.2.clear();
+                    plain_rows(grid, positions, radius, kind, skin, rows, &mut run.0, &mut run.1, &mut run.2);
                 });
-                for run in &self.runs[..runs] {
+                for run in runs {
                     self.first.extend_from_slice(&run.0);
                     self.second.extend_from_slice(&run.1);
                     self.shift.extend_from_slice(&run.2);
@@ -332,25 +325,16 @@ impl VerletList {
     /// # Panics
     /// As [`VerletList::build_near`].
     pub fn build_near_on(&mut self, positions: &[[f64; 3]], radius: &[f64], delta_max: &[f64], pool: Option<&rayon::ThreadPool>) {
-        use rayon::prelude::*;
         let n = self.first.len();
         assert!(delta_max.len() == n && self.max_index <= positions.len() && self.max_index <= radius.len(), "near list: arrays do not match the pairs");
         let pairs = NearPairs { first: &self.first, second: &self.second, shift: &self.shift, positions, radius, delta_max, s_near: NEAR_FRACTION * self.skin };
         self.near.clear();
         match pool {
             Some(pool) if n > BUILD_CHUNK => {
-                let runs = n.div_ceil(BUILD_CHUNK);
-                if self.near_runs.len() < runs {
-                    self.near_runs.resize_with(runs, Vec::new);
-                }
-                pool.install(|| {
-                    self.near_runs[..runs].par_iter_mut().enumerate().for_each(|(c, run)| {
-                        // SAFETY: the pair arrays and delta_max hold n pairs and every particle index is below max_index (asserted above).
-                        unsafe { pairs.select(c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n), run) };
-                    });
-                });
+                // SAFETY: the pair arrays and delta_max hold n pairs and every particle index is below max_index (asserted above).
+                let runs = fill_runs(pool, n, &mut self.near_runs, |ks, run| unsafe { pairs.select(ks, run) });
                 self.near.reserve(n);
-                for run in &self.near_runs[..runs] {
+                for run in runs {
                     self.near.extend_from_slice(run);
                 }
             }
@@ -380,6 +364,19 @@ impl VerletList {
 /// Particles per task of the threaded [`VerletList::build`] (fixed, so that nothing depends on
 /// the thread count).
 pub const BUILD_CHUNK: usize = 2048;
+
+/// Runs `fill(range, buffer)` on `pool` for the consecutive ranges of [`BUILD_CHUNK`] items
+/// of 0..n, each into its own buffer of `runs` (grown as needed, then reused), and returns
+/// those buffers in order, for the caller to join: the result does not depend on the threads.
+fn fill_runs<'r, R: Default + Send>(pool: &rayon::ThreadPool, n: usize, runs: &'r mut Vec<R>, fill: impl Fn(std::ops::Range<usize>, &mut R) + Sync) -> &'r [R] {
+    use rayon::prelude::*;
+    let count = n.div_ceil(BUILD_CHUNK);
+    if runs.len() < count {
+        runs.resize_with(count, R::default);
+    }
+    pool.install(|| runs[..count].par_iter_mut().enumerate().for_each(|(c, run)| fill(c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n), run)));
+    &runs[..count]
+}
 
 /// Appends the pairs of the particles `rows` found in their half stencils: (i, j) with
 /// |x_i − x_j + s| < R_i + R_j + skin, stored with first < second.
