@@ -13,7 +13,8 @@
 //! mechanics steps of a run); with `P3M_REBUILD=1` each evaluation rebuilds the real-space pair
 //! list (a rigid x shift beyond half its skin). In every mode `P3M_SHUFFLE=1` puts the charges
 //! in a random order (as the ids of a long-sheared bed are, not sorted by space), and
-//! `P3M_TILE=K` tiles the bed K × K times in x and y (N = 1000 K²).
+//! `P3M_TILE=K` tiles the bed K × K times in x and y (N = 1000 K²); `P3M_THREADS=T` runs the
+//! profiled solver on a pool of T threads.
 //! `-- [ACCURACY] ad`: the tuned setting with the other differentiation, then ik against
 //! analytical differentiation on four meshes and orders 4–7 at the tuned α and r_c, each with
 //! the net force, the closed-form (ik) and aliasing-sum k-space estimates and the measured error.
@@ -149,6 +150,10 @@ fn main() {
         // A profile target: 3000 evaluations of the tuned setting, timed in wall-clock and in
         // CPU time of this process (steadier on a shared machine).
         let mut p = P3m::new(rep.params, rep.geometry).expect("p3m");
+        // P3M_THREADS=T: the solver on a pool of T threads.
+        if let Some(t) = std::env::var("P3M_THREADS").ok().and_then(|v| v.parse::<usize>().ok()) {
+            p.set_pool(Some(std::sync::Arc::new(rayon::ThreadPoolBuilder::new().num_threads(t).build().expect("pool"))));
+        }
         let mut f = vec![[0.0; 3]; pos.len()];
         p.compute(&pos, &q, &mut f);
         // P3M_FLUSH_KB=K: stream through K KiB of other memory before each evaluation, as

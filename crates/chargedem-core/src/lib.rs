@@ -14,6 +14,7 @@ pub mod error;
 pub mod integrate;
 pub mod neighbor;
 pub mod observe;
+pub mod parallel;
 pub mod state;
 pub mod system;
 pub mod units;

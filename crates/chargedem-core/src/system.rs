@@ -168,7 +168,9 @@ impl System {
         sys.history.restore(&sys.list, &sys.state.id, &snapshot.contacts);
         sys.list.build_near(&sys.state.position, &sys.state.radius, &sys.history.delta_max);
         if let Some(c) = snapshot.coulomb {
-            sys.coulomb = Some(CoulombTerm::restore(c, &sys.state, &sys.domain)?);
+            let mut term = CoulombTerm::restore(c, &sys.state, &sys.domain)?;
+            term.set_pool(sys.coulomb_pool());
+            sys.coulomb = Some(term);
         }
         Ok(sys)
     }
@@ -325,6 +327,11 @@ impl System {
         Ok(())
     }
 
+    /// The pool for the Coulomb evaluation: the system's, when the particles are enough to use it.
+    fn coulomb_pool(&self) -> Option<std::sync::Arc<rayon::ThreadPool>> {
+        self.pool.clone().filter(|_| active(&self.pool, self.state.len()).is_some())
+    }
+
     fn check_inside(&self) -> Result<()> {
         for i in 0..self.state.len() {
             let p = self.state.position[i];
@@ -355,7 +362,8 @@ impl System {
     /// No charges, a method that does not fit the domain, or a tuning failure.
     pub fn enable_coulomb(&mut self, method: Method, accuracy: Accuracy, policy: UpdatePolicy) -> Result<()> {
         self.coulomb = None;
-        let term = CoulombTerm::new(method, accuracy, policy, &self.state, &self.domain)?;
+        let mut term = CoulombTerm::new(method, accuracy, policy, &self.state, &self.domain)?;
+        term.set_pool(self.coulomb_pool());
         self.coulomb = Some(term);
         self.compute_forces()
     }

@@ -84,6 +84,35 @@ fn large_bed_same_trajectory_with_one_and_two_threads() {
     assert_same(&one, &two);
 }
 
+/// The same with charges and the slab P3M term under the extrapolated update: the threaded
+/// Coulomb evaluation (assignment, FFTs, interpolation) and the threaded per-step force sum
+/// give the serial bits, including across the evaluations and the extrapolated steps between.
+#[test]
+fn large_charged_bed_same_trajectory_with_one_and_two_threads() {
+    use chargedem_core::electrostatics::term::{Method, UpdatePolicy};
+    use chargedem_core::electrostatics::tune::Accuracy;
+    let bed = |threads: usize| {
+        let p = BedParams { n_free: 10_000, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: 50.0 * RBAR, ly: 50.0 * RBAR, wall_nx: 25, wall_ny: 25, phi_insert: 0.3, dimension: 3 };
+        let (mut s, d) = build_walled_bed(&p, 7).unwrap();
+        for i in 0..s.len() {
+            if s.kind[i] == Kind::Free {
+                s.charge[i] = if i % 3 == 0 { 1e-13 } else { 5e-14 };
+            }
+        }
+        let mut sys = System::new(s, d, params(threads)).unwrap();
+        sys.set_wall_velocity(1, [0.01, 0.0, 0.0]);
+        let policy = UpdatePolicy::Extrapolated { budget: 2e-5, width: None, max_interval: 8, order: 2 };
+        sys.enable_coulomb(Method::P3m, Accuracy::Relative(1e-3), policy).unwrap();
+        sys
+    };
+    let (mut one, mut two) = (bed(1), bed(2));
+    one.step(40).unwrap();
+    two.step(40).unwrap();
+    let evaluations = one.coulomb().unwrap().state().evaluations;
+    assert!(evaluations >= 4, "{evaluations} evaluations");
+    assert_same(&one, &two);
+}
+
 #[test]
 fn time_step_above_tc_over_20_is_refused() {
     let r = RBAR;

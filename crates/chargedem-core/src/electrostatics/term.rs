@@ -306,7 +306,12 @@ pub struct CoulombTerm {
     /// Seconds inside evaluations (gathering the charges, the solver, the mean-field split
     /// and the extrapolation bookkeeping), summed over evaluations.
     evaluation_seconds: f64,
+    /// Workers for the solver and the per-step force sum ([`CoulombTerm::set_pool`]).
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
 }
+
+/// Charges per task of the threaded force sum ([`CoulombTerm::add_forces`]).
+const ADD_CHUNK: usize = 4096;
 
 const EWALD_TOLERANCE: f64 = 1e-12;
 
@@ -455,6 +460,7 @@ impl CoulombTerm {
             pred: Vec::new(),
             solver_seconds: (0.0, 0.0),
             evaluation_seconds: 0.0,
+            pool: None,
         }
     }
 
@@ -575,6 +581,16 @@ impl CoulombTerm {
             ex.interval = ((ex.interval as f64 * factor).floor() as u64).clamp(1, max_interval);
         }
         Ok(())
+    }
+
+    /// Runs the solver's threaded passes (P3M: assignment, FFTs, interpolation) and the
+    /// per-step force sum on `pool`; the forces are the same bit for bit. The other solvers
+    /// run on the calling thread.
+    pub fn set_pool(&mut self, pool: Option<std::sync::Arc<rayon::ThreadPool>>) {
+        if let Solver::P3m(p) = &mut self.solver {
+            p.set_pool(pool.clone());
+        }
+        self.pool = pool;
     }
 
     /// The weights of the extrapolation to the current step (see [`Weights`]).
@@ -774,12 +790,26 @@ impl CoulombTerm {
     /// `Relative` policy the cached forces less their mean field plus the current mean field.
     pub fn add_forces(&self, force: &mut [[f64; 3]]) {
         let charged = &self.charged;
-        self.for_each_in_use(|k, v| {
-            let t = &mut force[charged[k] as usize];
+        let add = |t: &mut [f64; 3], v: [f64; 3]| {
             t[0] += v[0];
             t[1] += v[1];
             t[2] += v[2];
-        });
+        };
+        match self.pool.as_deref() {
+            Some(pool) if charged.len() > ADD_CHUNK => {
+                use rayon::prelude::*;
+                assert!(charged.last().map_or(true, |&i| (i as usize) < force.len()), "forces for every charged particle");
+                let out = crate::parallel::SharedMut::new(force);
+                pool.install(|| {
+                    (0..charged.len().div_ceil(ADD_CHUNK)).into_par_iter().for_each(|c| {
+                        let range = c * ADD_CHUNK..((c + 1) * ADD_CHUNK).min(charged.len());
+                        // SAFETY: `charged` is strictly increasing, so each particle once.
+                        self.for_each_in_use_in(range, |k, v| add(unsafe { out.get(charged[k] as usize) }, v));
+                    });
+                });
+            }
+            _ => self.for_each_in_use(|k, v| add(&mut force[charged[k] as usize], v)),
+        }
     }
 
     /// The Coulomb forces in use on the charged particles [N] (see [`CoulombTerm::add_forces`]).
@@ -794,25 +824,41 @@ impl CoulombTerm {
     /// (`Relative`), or the rest extrapolated from the last two evaluations plus the mean
     /// field (`Extrapolated`; held until there are two). One loop per policy, no branch inside.
     #[inline(always)]
-    fn for_each_in_use(&self, mut f: impl FnMut(usize, [f64; 3])) {
+    fn for_each_in_use(&self, f: impl FnMut(usize, [f64; 3])) {
+        self.for_each_in_use_in(0..self.charged.len(), f);
+    }
+
+    /// [`CoulombTerm::for_each_in_use`] for the charges k in `range` only.
+    #[inline(always)]
+    fn for_each_in_use_in(&self, range: std::ops::Range<usize>, mut f: impl FnMut(usize, [f64; 3])) {
+        let lo = range.start;
+        // Arrays that the policy does not use are empty.
+        fn sub<'a, T>(v: &'a [T], r: &std::ops::Range<usize>) -> &'a [T] {
+            if v.is_empty() {
+                v
+            } else {
+                &v[r.clone()]
+            }
+        }
         let extrapolated = match (self.state.policy, &self.state.extrapolation) {
             (UpdatePolicy::Extrapolated { .. }, Some(ex)) if !ex.previous.is_empty() => Some(ex),
             _ => None,
         };
+        let (rest, forces) = (sub(&self.rest, &range), sub(&self.state.forces, &range));
+        let mf = sub(&self.mf, &range);
         match (self.state.policy, extrapolated) {
-            (UpdatePolicy::Extrapolated { width: None, .. }, Some(ex)) => for_each_extrapolated(self.extrapolation_weights(), &self.rest, &ex.previous, &ex.older, f),
+            (UpdatePolicy::Extrapolated { width: None, .. }, Some(ex)) => for_each_extrapolated(self.extrapolation_weights(), rest, sub(&ex.previous, &range), sub(&ex.older, &range), |k, v| f(lo + k, v)),
             (_, Some(ex)) => {
-                let mf = &self.mf;
-                for_each_extrapolated(self.extrapolation_weights(), &self.rest, &ex.previous, &ex.older, |k, v| f(k, [v[0], v[1], v[2] + mf[k]]));
+                for_each_extrapolated(self.extrapolation_weights(), rest, sub(&ex.previous, &range), sub(&ex.older, &range), |k, v| f(lo + k, [v[0], v[1], v[2] + mf[k]]));
             }
             (UpdatePolicy::Relative { .. } | UpdatePolicy::Extrapolated { .. }, None) => {
-                for (k, (r, m)) in self.rest.iter().zip(&self.mf).enumerate() {
-                    f(k, [r[0], r[1], r[2] + m]);
+                for (k, (r, m)) in rest.iter().zip(mf).enumerate() {
+                    f(lo + k, [r[0], r[1], r[2] + m]);
                 }
             }
             _ => {
-                for (k, v) in self.state.forces.iter().enumerate() {
-                    f(k, *v);
+                for (k, v) in forces.iter().enumerate() {
+                    f(lo + k, *v);
                 }
             }
         }

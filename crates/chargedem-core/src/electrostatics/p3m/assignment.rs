@@ -195,6 +195,13 @@ pub fn mesh_order(u: &[[f64; 3]], m: [usize; 3], counts: &mut Vec<u32>, keys: &m
     }
 }
 
+/// Start and end (in the visiting order) of the charges of mesh row `r` (z M_y + y), from
+/// the counts that [`mesh_order`] leaves (each row's end).
+#[inline]
+pub fn row_bounds(counts: &[u32], r: usize) -> (usize, usize) {
+    (if r == 0 { 0 } else { counts[r - 1] as usize }, counts[r] as usize)
+}
+
 /// Computes the stencil of every charge from its mesh coordinates `u` (fractional
 /// coordinate × mesh size) and assigns q W_p onto the real mesh `rho` ([z][y][x], added to);
 /// marks the z-planes touched in `planes`. `wrap` are the tables of [`wrap_table`] for
@@ -209,74 +216,203 @@ pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[
     // then its stencils onto the mesh while they are in cache. (Whole arrays at a time, the
     // stencils of 10⁵ charges, 42 MB, went three times through memory before the mesh pass:
     // the assignment took 5× as long per charge as at 10³ charges.)
+    for start in (0..n).step_by(ASSIGN_BLOCK) {
+        let nb = ASSIGN_BLOCK.min(n - start);
+        let (ord, sts) = (&order[start..start + nb], &mut st[start..start + nb]);
+        stencils::<P>(u, ord, wrap, ws, sts, derivatives);
+        deposit::<P, false>(ord, sts, q, rho, planes, plane_len, 0..0);
+    }
+}
+
+/// [`assign`] split between the workers of `pool`, the same bits: each worker owns a range
+/// of mesh rows along y (in every plane) and adds, in the visiting order, the terms of every
+/// charge whose stencil reaches them — its own rows' charges and a halo of neighbouring rows'
+/// (their stencils computed again, not stored) — so that each mesh value is the serial sum
+/// term by term. `counts` are those that [`mesh_order`] left; `mesh` the mesh size;
+/// `scratch` one entry per worker (grown here).
+#[allow(clippy::too_many_arguments)]
+pub fn assign_on<const P: usize>(pool: &rayon::ThreadPool, u: &[[f64; 3]], q: &[f64], order: &[u32], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], derivatives: bool) {
+    use rayon::prelude::*;
+    let n = order.len();
+    let [mx, my, mz] = mesh;
+    let plane_len = mx * my;
+    assert!(st.len() >= n && rho.len() == plane_len * mz && rho.len() < u32::MAX as usize, "stencils for every charge, a mesh of M_x M_y M_z < 2^32 points");
+    assert!(counts.len() > my * mz && counts[my * mz - 1] as usize == n, "counts of mesh_order for this mesh");
+    let workers = pool.current_num_threads().clamp(1, my);
+    if scratch.len() < workers {
+        scratch.resize_with(workers, AssignScratch::default);
+    }
+    // Rows that reach row Y: charges in rows y ∈ [Y − ⌈P/2⌉, Y + ⌊P/2⌋] (module docs: a charge
+    // in row y covers j0 … j0 + P − 1 with j0 = ⌈u − P/2⌉, u ∈ [y, y + 1)), one more each
+    // side for rounding at the row edges.
+    let (halo_lo, halo_hi) = (P.div_ceil(2) + 1, P / 2 + 1);
+    let (st_all, rho_all) = (crate::parallel::SharedMut::new(&mut st[..n]), crate::parallel::SharedMut::new(rho));
+    pool.install(|| {
+        scratch[..workers].par_iter_mut().enumerate().for_each(|(t, sc)| {
+            let (ya, yb) = (my * t / workers, my * (t + 1) / workers);
+            sc.planes.clear();
+            sc.planes.resize(mz, false);
+            sc.block.resize(ASSIGN_BLOCK, Stencil::default());
+            let (lo, hi) = (ya as i64 - halo_lo as i64, (yb + halo_hi) as i64);
+            // The rows walked in each plane, in increasing order (so in visiting order).
+            let spans: [(usize, usize); 2] = if hi - lo >= my as i64 {
+                [(0, my), (0, 0)]
+            } else if lo < 0 {
+                [(0, hi as usize), ((lo + my as i64) as usize, my)]
+            } else if hi > my as i64 {
+                [(0, (hi - my as i64) as usize), (lo as usize, my)]
+            } else {
+                [(lo as usize, hi as usize), (0, 0)]
+            };
+            let own = (ya * mx) as u32..(yb * mx) as u32;
+            for z in 0..mz {
+                for &(y0, y1) in spans.iter().filter(|s| s.0 < s.1) {
+                    // The halo rows below, the own rows, the halo rows above.
+                    let (o0, o1) = (y0.max(ya).min(y1), y1.min(yb).max(y0.max(ya).min(y1)));
+                    for (r0, r1, mine) in [(y0, o0, false), (o0, o1, true), (o1, y1, false)] {
+                        if r0 >= r1 {
+                            continue;
+                        }
+                        let (c0, _) = row_bounds(counts, z * my + r0);
+                        let (_, c1) = row_bounds(counts, z * my + r1 - 1);
+                        for start in (c0..c1).step_by(ASSIGN_BLOCK) {
+                            let nb = ASSIGN_BLOCK.min(c1 - start);
+                            let ord = &order[start..start + nb];
+                            let sts = if mine {
+                                // SAFETY: these charges lie in rows this worker owns, and each
+                                // row has one owner: no other worker touches their stencils.
+                                unsafe { st_all.range(start..start + nb) }
+                            } else {
+                                &mut sc.block[..nb]
+                            };
+                            stencils::<P>(u, ord, wrap, &mut sc.weights, sts, derivatives);
+                            // SAFETY (inside): the deposit writes only rows `own`, which no
+                            // other worker writes.
+                            deposit_shared::<P>(ord, sts, q, &rho_all, &mut sc.planes, plane_len, own.clone());
+                        }
+                    }
+                }
+            }
+        });
+    });
+    for sc in &scratch[..workers] {
+        for (p, &s) in planes.iter_mut().zip(&sc.planes) {
+            *p |= s;
+        }
+    }
+}
+
+/// Per-worker scratch of [`assign_on`].
+#[derive(Clone, Debug, Default)]
+pub struct AssignScratch {
+    weights: WeightScratch,
+    block: Vec<Stencil>,
+    planes: Vec<bool>,
+}
+
+/// The stencils `sts` of the charges `ord` (one block, at most [`ASSIGN_BLOCK`]): weights
+/// axis by axis, vectorised across the block.
+#[inline(always)]
+fn stencils<const P: usize>(u: &[[f64; 3]], ord: &[u32], wrap: &[Vec<usize>; 3], ws: &mut WeightScratch, sts: &mut [Stencil], derivatives: bool) {
+    let nb = ord.len();
     let half = 0.5 * P as f64;
     ws.t.resize(ASSIGN_BLOCK, 0.0);
     ws.w.resize(P * ASSIGN_BLOCK, 0.0);
     ws.dw.resize(P * ASSIGN_BLOCK, 0.0);
-    for start in (0..n).step_by(ASSIGN_BLOCK) {
-        let nb = ASSIGN_BLOCK.min(n - start);
-        let (ord, sts) = (&order[start..start + nb], &mut st[start..start + nb]);
-        for d in 0..3 {
-            let tab = &wrap[d];
-            for ((t, s), &i) in ws.t[..nb].iter_mut().zip(sts.iter_mut()).zip(ord) {
-                let ud = u[i as usize][d];
-                let j = (ud - half).ceil();
-                *t = j - ud + half;
-                let j0 = j as i64;
-                let at = j0 + WRAP_OFFSET as i64;
-                // Positions are wrapped (x, y) or inside the box (z), so `at` is always in the
-                // table; the slow path only guards against misuse.
-                if at >= 0 && (at as usize) + P <= tab.len() {
-                    for k in 0..P {
-                        s.idx[d][k] = tab[at as usize + k] as u32;
-                    }
-                } else {
-                    let m = (tab.len() - 3 * MAX_ORDER) as i64;
-                    let stride = if m > 1 { tab[WRAP_OFFSET + 1] } else { 1 };
-                    for k in 0..P {
-                        s.idx[d][k] = ((j0 + k as i64).rem_euclid(m) as usize * stride) as u32;
-                    }
-                }
-            }
-            let (w, dw) = (&mut ws.w[..P * nb], &mut ws.dw[..P * nb]);
-            bspline_weights_and_derivatives::<P>(&ws.t[..nb], w, if derivatives { Some(&mut *dw) } else { None });
-            for (c, s) in sts.iter_mut().enumerate() {
+    for d in 0..3 {
+        let tab = &wrap[d];
+        for ((t, s), &i) in ws.t[..nb].iter_mut().zip(sts.iter_mut()).zip(ord) {
+            let ud = u[i as usize][d];
+            let j = (ud - half).ceil();
+            *t = j - ud + half;
+            let j0 = j as i64;
+            let at = j0 + WRAP_OFFSET as i64;
+            // Positions are wrapped (x, y) or inside the box (z), so `at` is always in the
+            // table; the slow path only guards against misuse.
+            if at >= 0 && (at as usize) + P <= tab.len() {
                 for k in 0..P {
-                    s.w[d][k] = w[k * nb + c];
+                    s.idx[d][k] = tab[at as usize + k] as u32;
                 }
-                if derivatives {
-                    for k in 0..P {
-                        s.dw[d][k] = dw[k * nb + c];
-                    }
+            } else {
+                let m = (tab.len() - 3 * MAX_ORDER) as i64;
+                let stride = if m > 1 { tab[WRAP_OFFSET + 1] } else { 1 };
+                for k in 0..P {
+                    s.idx[d][k] = ((j0 + k as i64).rem_euclid(m) as usize * stride) as u32;
                 }
             }
         }
-        for (&i, s) in ord.iter().zip(sts.iter()) {
-            let qi = q[i as usize];
-            // Local copies: the stores into rho would otherwise force reloads of the stencil.
-            let (w, idx) = (s.w, s.idx);
-            let wx: [f64; P] = std::array::from_fn(|a| w[0][a]);
-            // An x run that does not wrap is a contiguous slice (one bounds check, vector code).
-            let x0 = idx[0][0] as usize;
-            let contiguous = idx[0][P - 1] as usize == x0 + P - 1;
-            for c in 0..P {
-                let oz = idx[2][c] as usize;
-                planes[oz / plane_len] = true;
-                let wz = qi * w[2][c];
-                for b in 0..P {
-                    let base = oz + idx[1][b] as usize;
-                    let wyz = wz * w[1][b];
-                    if contiguous {
-                        let row = &mut rho[base + x0..base + x0 + P];
-                        for a in 0..P {
-                            row[a] += wyz * wx[a];
-                        }
-                    } else {
-                        for a in 0..P {
-                            rho[base + idx[0][a] as usize] += wyz * wx[a];
-                        }
+        let (w, dw) = (&mut ws.w[..P * nb], &mut ws.dw[..P * nb]);
+        bspline_weights_and_derivatives::<P>(&ws.t[..nb], w, if derivatives { Some(&mut *dw) } else { None });
+        for (c, s) in sts.iter_mut().enumerate() {
+            for k in 0..P {
+                s.w[d][k] = w[k * nb + c];
+            }
+            if derivatives {
+                for k in 0..P {
+                    s.dw[d][k] = dw[k * nb + c];
+                }
+            }
+        }
+    }
+}
+
+/// Adds q W_p of the charges `ord` (stencils `sts`) onto `rho` and marks their planes; with
+/// `OWNED`, only the terms whose y row offset lies in `own` (flat offsets y M_x).
+#[inline(always)]
+fn deposit<const P: usize, const OWNED: bool>(ord: &[u32], sts: &[Stencil], q: &[f64], rho: &mut [f64], planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
+    // SAFETY: `rho` is borrowed exclusively here.
+    unsafe { deposit_raw::<P, OWNED>(ord, sts, q, rho.as_mut_ptr(), rho.len(), planes, plane_len, own) }
+}
+
+/// [`deposit`] with the terms in `own` only, into a mesh that other workers write at other
+/// rows.
+#[inline(always)]
+fn deposit_shared<const P: usize>(ord: &[u32], sts: &[Stencil], q: &[f64], rho: &crate::parallel::SharedMut<f64>, planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
+    // SAFETY: only rows in `own` are written, and the caller gives each worker its own rows.
+    unsafe { deposit_raw::<P, true>(ord, sts, q, rho.as_ptr(), rho.len(), planes, plane_len, own) }
+}
+
+/// # Safety
+/// `rho` points to `len` values that no one else touches during the call (with `OWNED`: at
+/// the rows `own` of every plane).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn deposit_raw<const P: usize, const OWNED: bool>(ord: &[u32], sts: &[Stencil], q: &[f64], rho: *mut f64, len: usize, planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
+    for (&i, s) in ord.iter().zip(sts.iter()) {
+        let qi = q[i as usize];
+        // Local copies: the stores into rho would otherwise force reloads of the stencil.
+        let (w, idx) = (s.w, s.idx);
+        let wx: [f64; P] = std::array::from_fn(|a| w[0][a]);
+        // An x run that does not wrap is contiguous (one bounds check, vector code).
+        let x0 = idx[0][0] as usize;
+        let contiguous = idx[0][P - 1] as usize == x0 + P - 1;
+        for c in 0..P {
+            let oz = idx[2][c] as usize;
+            let wz = qi * w[2][c];
+            let mut touched = !OWNED;
+            for b in 0..P {
+                if OWNED && !own.contains(&idx[1][b]) {
+                    continue;
+                }
+                touched = true;
+                let base = oz + idx[1][b] as usize;
+                let wyz = wz * w[1][b];
+                if contiguous {
+                    assert!(base + x0 + P <= len, "stencil outside the mesh");
+                    let row = std::slice::from_raw_parts_mut(rho.add(base + x0), P);
+                    for a in 0..P {
+                        row[a] += wyz * wx[a];
+                    }
+                } else {
+                    for a in 0..P {
+                        let k = base + idx[0][a] as usize;
+                        assert!(k < len, "stencil outside the mesh");
+                        *rho.add(k) += wyz * wx[a];
                     }
                 }
+            }
+            if touched {
+                planes[oz / plane_len] = true;
             }
         }
     }
@@ -289,6 +425,34 @@ const ASSIGN_BLOCK: usize = 256;
 /// components stored together per mesh point (one pass for all three). `st[k]` is the
 /// stencil of charge `order[k]`, as [`assign`] left them.
 pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, field: &[[f64; 3]], forces: &mut [[f64; 3]]) {
+    interpolate_with::<P>(st, order, q, scale, field, |i, v| add3(&mut forces[i], v));
+}
+
+/// [`interpolate`] on the workers of `pool` (charges in chunks; the same bits).
+pub fn interpolate_on<const P: usize>(pool: &rayon::ThreadPool, st: &[Stencil], order: &[u32], q: &[f64], scale: f64, field: &[[f64; 3]], forces: &mut [[f64; 3]]) {
+    use rayon::prelude::*;
+    let out = crate::parallel::SharedMut::new(forces);
+    let n = order.len();
+    pool.install(|| {
+        st[..n].par_chunks(INTERPOLATE_CHUNK).zip(order.par_chunks(INTERPOLATE_CHUNK)).for_each(|(s, o)| {
+            // SAFETY: `order` is a permutation of the charges: each force row once.
+            interpolate_with::<P>(s, o, q, scale, field, |i, v| add3(unsafe { out.get(i) }, v));
+        });
+    });
+}
+
+/// Charges per task of the threaded interpolation.
+const INTERPOLATE_CHUNK: usize = 2048;
+
+#[inline(always)]
+fn add3(f: &mut [f64; 3], v: [f64; 3]) {
+    f[0] += v[0];
+    f[1] += v[1];
+    f[2] += v[2];
+}
+
+#[inline(always)]
+fn interpolate_with<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, field: &[[f64; 3]], mut add: impl FnMut(usize, [f64; 3])) {
     for (s, &i) in st.iter().zip(order) {
         let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
         let x0 = s.idx[0][0] as usize;
@@ -311,10 +475,7 @@ pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], sca
             }
         }
         let k = q[i as usize] * scale;
-        let f = &mut forces[i as usize];
-        f[0] += k * fx;
-        f[1] += k * fy;
-        f[2] += k * fz;
+        add(i as usize, [k * fx, k * fy, k * fz]);
     }
 }
 
@@ -324,6 +485,26 @@ pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], sca
 /// M_d b_d [1/m]. Uses the stencils' weights and derivative weights ([`assign`] with
 /// `derivatives`).
 pub fn interpolate_gradient<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], forces: &mut [[f64; 3]]) {
+    interpolate_gradient_with::<P>(st, order, q, scale, grad_map, pot, |i, v| add3(&mut forces[i], v));
+}
+
+/// [`interpolate_gradient`] on the workers of `pool` (charges in chunks; the same bits).
+#[allow(clippy::too_many_arguments)]
+pub fn interpolate_gradient_on<const P: usize>(pool: &rayon::ThreadPool, st: &[Stencil], order: &[u32], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], forces: &mut [[f64; 3]]) {
+    use rayon::prelude::*;
+    let out = crate::parallel::SharedMut::new(forces);
+    let n = order.len();
+    pool.install(|| {
+        st[..n].par_chunks(INTERPOLATE_CHUNK).zip(order.par_chunks(INTERPOLATE_CHUNK)).for_each(|(s, o)| {
+            // SAFETY: `order` is a permutation of the charges: each force row once.
+            interpolate_gradient_with::<P>(s, o, q, scale, grad_map, pot, |i, v| add3(unsafe { out.get(i) }, v));
+        });
+    });
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn interpolate_gradient_with<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], mut add: impl FnMut(usize, [f64; 3])) {
     for (s, &i) in st.iter().zip(order) {
         let (mut gx, mut gy, mut gz) = (0.0, 0.0, 0.0);
         let x0 = s.idx[0][0] as usize;
@@ -354,10 +535,7 @@ pub fn interpolate_gradient<const P: usize>(st: &[Stencil], order: &[u32], q: &[
             }
         }
         let k = -q[i as usize] * scale;
-        let f = &mut forces[i as usize];
-        for e in 0..3 {
-            f[e] += k * (grad_map[0][e] * gx + grad_map[1][e] * gy + grad_map[2][e] * gz);
-        }
+        add(i as usize, std::array::from_fn(|e| k * (grad_map[0][e] * gx + grad_map[1][e] * gy + grad_map[2][e] * gz)));
     }
 }
 

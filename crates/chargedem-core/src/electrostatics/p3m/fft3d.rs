@@ -19,13 +19,27 @@
 //! inverse can skip the y and x passes of planes whose values are not needed.
 //! Conventions: forward X_k = Σ_n x_n e^{−2πi k·n/M}, inverse unnormalised (no 1/M).
 //! Odd M_x works (realfft then uses a length-M_x complex transform; even is faster).
+//!
+//! Threads ([`Fft3d::set_pool`]): the plane passes split the z-planes, the z pass the
+//! columns (in whole blocks of [`BLOCK`]), between the pool's workers, each with its own line
+//! buffer and scratch. Every line is transformed by the same plan in the same block as on one
+//! thread, so the result is the same bit for bit whatever the thread count.
 
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex64;
 use rustfft::{Fft, FftPlanner};
 use std::sync::Arc;
 
+/// Columns gathered into one batch of the strided passes.
 const BLOCK: usize = 16;
+
+/// One worker's buffers: a block of gathered lines, one real x row (inverse output) and the
+/// FFT scratch.
+struct Work {
+    line: Vec<Complex64>,
+    row: Vec<f64>,
+    scratch: Vec<Complex64>,
+}
 
 /// A planned 3D real-to-complex FFT of fixed shape `[m_x, m_y, m_z]`.
 pub struct Fft3d {
@@ -37,10 +51,9 @@ pub struct Fft3d {
     /// Complex plans along y and z: forward, inverse.
     fwd: [Arc<dyn Fft<f64>>; 2],
     inv: [Arc<dyn Fft<f64>>; 2],
-    line: Vec<Complex64>,
-    /// One real x row (inverse output).
-    row: Vec<f64>,
-    scratch: Vec<Complex64>,
+    /// One set of buffers per worker of `pool` (one without a pool).
+    work: Vec<Work>,
+    pool: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl std::fmt::Debug for Fft3d {
@@ -65,9 +78,27 @@ impl Fft3d {
             .chain([r2c.get_scratch_len(), c2r.get_scratch_len()])
             .max()
             .unwrap_or(0);
-        let line_len = BLOCK * m[1].max(m[2]).max(1);
+        let mut f = Fft3d { m, h: m[0] / 2 + 1, r2c, c2r, fwd, inv, work: Vec::new(), pool: None };
+        f.work.push(f.new_work(scratch_len));
+        f
+    }
+
+    fn new_work(&self, scratch_len: usize) -> Work {
         let zero = Complex64::new(0.0, 0.0);
-        Fft3d { m, h: m[0] / 2 + 1, r2c, c2r, fwd, inv, line: vec![zero; line_len], row: vec![0.0; m[0]], scratch: vec![zero; scratch_len] }
+        Work { line: vec![zero; BLOCK * self.m[1].max(self.m[2]).max(1)], row: vec![0.0; self.m[0]], scratch: vec![zero; scratch_len] }
+    }
+
+    /// Runs the transforms on the workers of `pool` (`None`: on the calling thread). The
+    /// result is the same bit for bit (module docs); the buffers for each worker are made here.
+    pub fn set_pool(&mut self, pool: Option<Arc<rayon::ThreadPool>>) {
+        let workers = pool.as_ref().map_or(1, |p| p.current_num_threads().max(1));
+        let scratch_len = self.work[0].scratch.len();
+        while self.work.len() < workers {
+            let w = self.new_work(scratch_len);
+            self.work.push(w);
+        }
+        self.work.truncate(workers);
+        self.pool = pool;
     }
 
     /// Mesh shape.
@@ -101,19 +132,28 @@ impl Fft3d {
         assert_eq!(data.len(), mx * my * mz);
         assert_eq!(spec.len(), h * my * mz);
         assert_eq!(planes.len(), mz);
-        let (plane, hplane) = (mx * my, h * my);
-        for z in 0..mz {
-            let sp = &mut spec[z * hplane..(z + 1) * hplane];
-            if planes[z] {
-                let rp = &mut data[z * plane..(z + 1) * plane];
-                for (r, s) in rp.chunks_exact_mut(mx).zip(sp.chunks_exact_mut(h)) {
-                    // Lengths match by construction, so this cannot fail.
-                    self.r2c.process_with_scratch(r, s, &mut self.scratch).expect("r2c lengths");
+        let (r2c, fwd) = (&*self.r2c, &*self.fwd[0]);
+        let pass = |data: &mut [f64], spec: &mut [Complex64], planes: &[bool], w: &mut Work| {
+            let (plane, hplane) = (mx * my, h * my);
+            for (z, &full) in planes.iter().enumerate() {
+                let sp = &mut spec[z * hplane..(z + 1) * hplane];
+                if full {
+                    let rp = &mut data[z * plane..(z + 1) * plane];
+                    for (r, s) in rp.chunks_exact_mut(mx).zip(sp.chunks_exact_mut(h)) {
+                        // Lengths match by construction, so this cannot fail.
+                        r2c.process_with_scratch(r, s, &mut w.scratch).expect("r2c lengths");
+                    }
+                    columns(sp, my, h, fwd, &mut w.line, &mut w.scratch);
+                } else {
+                    sp.fill(Complex64::new(0.0, 0.0));
                 }
-                columns(sp, my, h, &*self.fwd[0], &mut self.line, &mut self.scratch);
-            } else {
-                sp.fill(Complex64::new(0.0, 0.0));
             }
+        };
+        match self.pool.as_deref() {
+            Some(pool) if self.work.len() > 1 => {
+                pool.install(|| split_planes(data, mx * my, spec, h * my, planes, &mut self.work, &pass));
+            }
+            _ => pass(data, spec, planes, &mut self.work[0]),
         }
     }
 
@@ -122,7 +162,7 @@ impl Fft3d {
     pub fn forward_z(&mut self, spec: &mut [Complex64]) {
         let hplane = self.h * self.m[1];
         assert_eq!(spec.len(), hplane * self.m[2]);
-        columns(spec, self.m[2], hplane, &*self.fwd[1], &mut self.line, &mut self.scratch);
+        self.columns_on_pool(spec, self.m[2], hplane, Direction::Forward);
     }
 
     /// The first half of [`Fft3d::inverse_rows`]: the z pass (unnormalised), from the half
@@ -130,7 +170,37 @@ impl Fft3d {
     pub fn inverse_z(&mut self, spec: &mut [Complex64]) {
         let hplane = self.h * self.m[1];
         assert_eq!(spec.len(), hplane * self.m[2]);
-        columns(spec, self.m[2], hplane, &*self.inv[1], &mut self.line, &mut self.scratch);
+        self.columns_on_pool(spec, self.m[2], hplane, Direction::Inverse);
+    }
+
+    /// The z pass: [`columns`] of the rows × cols matrix `data`, the columns split in whole
+    /// blocks between the workers of the pool.
+    fn columns_on_pool(&mut self, data: &mut [Complex64], rows: usize, cols: usize, dir: Direction) {
+        let fft = match dir {
+            Direction::Forward => &*self.fwd[1],
+            Direction::Inverse => &*self.inv[1],
+        };
+        match self.pool.as_deref() {
+            Some(pool) if self.work.len() > 1 => {
+                assert_eq!(data.len(), rows * cols);
+                let at = SharedColumns(data.as_mut_ptr());
+                let blocks = cols.div_ceil(BLOCK);
+                let workers = self.work.len();
+                pool.install(|| {
+                    use rayon::prelude::*;
+                    self.work.par_iter_mut().enumerate().for_each(|(t, w)| {
+                        let (b0, b1) = (blocks * t / workers, blocks * (t + 1) / workers);
+                        // SAFETY: the workers get disjoint column ranges of `data`, which
+                        // outlives the pass; each touches only its own columns.
+                        unsafe { columns_raw(at.ptr(), rows, cols, b0 * BLOCK..(b1 * BLOCK).min(cols), fft, &mut w.line, &mut w.scratch) };
+                    });
+                });
+            }
+            _ => {
+                let w = &mut self.work[0];
+                columns(data, rows, cols, fft, &mut w.line, &mut w.scratch);
+            }
+        }
     }
 
     /// Inverse transform (unnormalised) of the half spectrum `spec` (used as scratch: its
@@ -143,27 +213,48 @@ impl Fft3d {
 
     /// The second half of [`Fft3d::inverse_rows`]: the y and x passes of the planes z with
     /// `planes[z]`, from the mixed representation of [`Fft3d::inverse_z`], each row to `sink`.
+    /// On the calling thread.
     pub fn inverse_planes_rows(&mut self, spec: &mut [Complex64], planes: &[bool], mut sink: impl FnMut(usize, &[f64])) {
         let [mx, my, mz] = self.m;
-        let h = self.h;
-        assert_eq!(spec.len(), h * my * mz);
+        assert_eq!(spec.len(), self.h * my * mz);
         assert_eq!(planes.len(), mz);
-        let hplane = h * my;
-        let nyquist = mx % 2 == 0;
+        let hplane = self.h * my;
+        let (c2r, inv) = (&*self.c2r, &*self.inv[0]);
+        let w = &mut self.work[0];
         for z in 0..mz {
             if planes[z] {
-                let sp = &mut spec[z * hplane..(z + 1) * hplane];
-                columns(sp, my, h, &*self.inv[0], &mut self.line, &mut self.scratch);
-                for (y, s) in sp.chunks_exact_mut(h).enumerate() {
-                    // Real for a Hermitian spectrum; c2r would ignore them anyway (module docs).
-                    s[0].im = 0.0;
-                    if nyquist {
-                        s[h - 1].im = 0.0;
-                    }
-                    self.c2r.process_with_scratch(s, &mut self.row, &mut self.scratch).expect("c2r lengths");
-                    sink(z * my + y, &self.row);
+                inverse_plane(&mut spec[z * hplane..(z + 1) * hplane], my, mx, c2r, inv, w, |y, row| sink(z * my + y, row));
+            }
+        }
+    }
+
+    /// As [`Fft3d::inverse_planes_rows`], on the pool's workers: the rows of the real mesh
+    /// `out` (m_x values of `T` per row, [z][y] order) of the planes with `planes[z]` receive
+    /// `write(out_row, row)`; the others are left as they were.
+    pub fn inverse_planes_into<T: Send>(&mut self, spec: &mut [Complex64], planes: &[bool], out: &mut [T], write: impl Fn(&mut [T], &[f64]) + Sync) {
+        let [mx, my, mz] = self.m;
+        assert_eq!(spec.len(), self.h * my * mz);
+        assert_eq!(out.len(), mx * my * mz);
+        assert_eq!(planes.len(), mz);
+        let (c2r, inv) = (&*self.c2r, &*self.inv[0]);
+        let pass = |out: &mut [T], spec: &mut [Complex64], planes: &[bool], w: &mut Work| {
+            let (plane, hplane) = (mx * my, self.h * my);
+            for (z, &need) in planes.iter().enumerate() {
+                if need {
+                    let o = &mut out[z * plane..(z + 1) * plane];
+                    inverse_plane(&mut spec[z * hplane..(z + 1) * hplane], my, mx, c2r, inv, w, |y, row| write(&mut o[y * mx..(y + 1) * mx], row));
                 }
             }
+        };
+        let pool = self.pool.clone();
+        match pool.as_deref() {
+            Some(pool) if self.work.len() > 1 => {
+                let plane = mx * my;
+                let hplane = self.h * my;
+                let work = &mut self.work;
+                pool.install(|| split_planes(out, plane, spec, hplane, planes, work, &pass));
+            }
+            _ => pass(out, spec, planes, &mut self.work[0]),
         }
     }
 
@@ -173,6 +264,89 @@ impl Fft3d {
         let mx = self.m[0];
         assert_eq!(out.len(), mx * self.m[1] * self.m[2]);
         self.inverse_rows(spec, planes, |r, row| out[r * mx..(r + 1) * mx].copy_from_slice(row));
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Direction {
+    Forward,
+    Inverse,
+}
+
+/// The inverse y pass of one plane (`sp`, h values per row, `my` rows) and the c2r x pass
+/// of each row, row y to `sink(y, row)`.
+fn inverse_plane(sp: &mut [Complex64], my: usize, mx: usize, c2r: &dyn ComplexToReal<f64>, inv: &dyn Fft<f64>, w: &mut Work, mut sink: impl FnMut(usize, &[f64])) {
+    let h = sp.len() / my;
+    let nyquist = mx % 2 == 0;
+    columns(sp, my, h, inv, &mut w.line, &mut w.scratch);
+    for (y, s) in sp.chunks_exact_mut(h).enumerate() {
+        // Real for a Hermitian spectrum; c2r would ignore them anyway (module docs).
+        s[0].im = 0.0;
+        if nyquist {
+            s[h - 1].im = 0.0;
+        }
+        c2r.process_with_scratch(s, &mut w.row, &mut w.scratch).expect("c2r lengths");
+        sink(y, &w.row);
+    }
+}
+
+/// Runs `pass(a, b, planes, work)` on consecutive groups of z-planes, one group per worker
+/// (`work.len()` of them, by recursive halving on the current pool): `a` holds `a_plane`
+/// values per plane, `b` `b_plane`. The groups hold equal numbers of planes with
+/// `planes[z]` (the others cost next to nothing).
+fn split_planes<A: Send, B: Send>(a: &mut [A], a_plane: usize, b: &mut [B], b_plane: usize, planes: &[bool], work: &mut [Work], pass: &(impl Fn(&mut [A], &mut [B], &[bool], &mut Work) + Sync)) {
+    if work.len() == 1 || planes.len() < 2 {
+        return pass(a, b, planes, &mut work[0]);
+    }
+    let left_workers = work.len() / 2;
+    let busy = planes.iter().filter(|&&p| p).count();
+    let want = busy * left_workers / work.len();
+    // The first plane after `want` busy ones (at least one plane on each side).
+    let mut seen = 0;
+    let mut cut = planes.len() - 1;
+    for (z, &p) in planes.iter().enumerate() {
+        if seen >= want && z > 0 {
+            cut = z;
+            break;
+        }
+        seen += p as usize;
+    }
+    let (a0, a1) = a.split_at_mut(cut * a_plane);
+    let (b0, b1) = b.split_at_mut(cut * b_plane);
+    let (p0, p1) = planes.split_at(cut);
+    let (w0, w1) = work.split_at_mut(left_workers);
+    rayon::join(|| split_planes(a0, a_plane, b0, b_plane, p0, w0, pass), || split_planes(a1, a_plane, b1, b_plane, p1, w1, pass));
+}
+
+/// The base of a matrix whose column ranges the workers of [`Fft3d::columns_on_pool`] share.
+#[derive(Clone, Copy)]
+struct SharedColumns(*mut Complex64);
+
+// SAFETY: the workers touch disjoint columns (see `columns_on_pool`).
+unsafe impl Send for SharedColumns {}
+unsafe impl Sync for SharedColumns {}
+
+impl SharedColumns {
+    fn ptr(self) -> *mut Complex64 {
+        self.0
+    }
+}
+
+/// [`columns`] on the columns `range` of the rows × cols matrix at `data`, in blocks of
+/// [`BLOCK`] from `range.start`.
+///
+/// # Safety
+/// `data` points to rows × cols values that no one else touches in the columns `range`
+/// during the call.
+unsafe fn columns_raw(data: *mut Complex64, rows: usize, cols: usize, range: std::ops::Range<usize>, fft: &dyn Fft<f64>, line: &mut [Complex64], scratch: &mut [Complex64]) {
+    let mut c0 = range.start;
+    while c0 < range.end {
+        let bw = BLOCK.min(range.end - c0);
+        let buf = &mut line[..bw * rows];
+        transpose_raw(data.add(c0), cols, buf.as_mut_ptr(), rows, rows, bw);
+        fft.process_with_scratch(buf, scratch);
+        transpose_raw(buf.as_ptr(), rows, data.add(c0), cols, bw, rows);
+        c0 += bw;
     }
 }
 
@@ -201,28 +375,36 @@ fn transpose(src: &[Complex64], ss: usize, dst: &mut [Complex64], ds: usize, nr:
         return;
     }
     assert!(src.len() >= (nr - 1) * ss + nc && dst.len() >= (nc - 1) * ds + nr);
-    let (r2, c2) = (nr & !1, nc & !1);
     // SAFETY: every index read is (r, c) with r < nr, c < nc, i.e. ≤ (nr−1) ss + nc − 1 <
     // src.len(); every index written ≤ (nc−1) ds + nr − 1 < dst.len() (asserted above).
-    unsafe {
-        for r in (0..r2).step_by(2) {
-            for c in (0..c2).step_by(2) {
-                let (a0, a1) = (*src.get_unchecked(r * ss + c), *src.get_unchecked(r * ss + c + 1));
-                let (b0, b1) = (*src.get_unchecked((r + 1) * ss + c), *src.get_unchecked((r + 1) * ss + c + 1));
-                *dst.get_unchecked_mut(c * ds + r) = a0;
-                *dst.get_unchecked_mut(c * ds + r + 1) = b0;
-                *dst.get_unchecked_mut((c + 1) * ds + r) = a1;
-                *dst.get_unchecked_mut((c + 1) * ds + r + 1) = b1;
-            }
-            for c in c2..nc {
-                *dst.get_unchecked_mut(c * ds + r) = *src.get_unchecked(r * ss + c);
-                *dst.get_unchecked_mut(c * ds + r + 1) = *src.get_unchecked((r + 1) * ss + c);
-            }
+    unsafe { transpose_raw(src.as_ptr(), ss, dst.as_mut_ptr(), ds, nr, nc) }
+}
+
+/// [`transpose`] on raw pointers.
+///
+/// # Safety
+/// `src` is readable at r·ss + c and `dst` writable at c·ds + r for r < nr, c < nc, and
+/// nothing else touches those values during the call.
+#[inline]
+unsafe fn transpose_raw(src: *const Complex64, ss: usize, dst: *mut Complex64, ds: usize, nr: usize, nc: usize) {
+    let (r2, c2) = (nr & !1, nc & !1);
+    for r in (0..r2).step_by(2) {
+        for c in (0..c2).step_by(2) {
+            let (a0, a1) = (*src.add(r * ss + c), *src.add(r * ss + c + 1));
+            let (b0, b1) = (*src.add((r + 1) * ss + c), *src.add((r + 1) * ss + c + 1));
+            *dst.add(c * ds + r) = a0;
+            *dst.add(c * ds + r + 1) = b0;
+            *dst.add((c + 1) * ds + r) = a1;
+            *dst.add((c + 1) * ds + r + 1) = b1;
         }
-        for r in r2..nr {
-            for c in 0..nc {
-                *dst.get_unchecked_mut(c * ds + r) = *src.get_unchecked(r * ss + c);
-            }
+        for c in c2..nc {
+            *dst.add(c * ds + r) = *src.add(r * ss + c);
+            *dst.add(c * ds + r + 1) = *src.add((r + 1) * ss + c);
+        }
+    }
+    for r in r2..nr {
+        for c in 0..nc {
+            *dst.add(c * ds + r) = *src.add(r * ss + c);
         }
     }
 }

@@ -249,6 +249,10 @@ pub struct P3m {
     order_counts: Vec<u32>,
     order_keys: Vec<u32>,
     weights: assignment::WeightScratch,
+    /// Per-worker scratch of the threaded assignment.
+    assign_scratch: Vec<assignment::AssignScratch>,
+    /// Workers for the mesh passes and the per-charge loops ([`P3m::set_pool`]).
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     /// Analytical differentiation: the mesh forces before the net-force removal [N].
     mesh_forces: Vec<[f64; 3]>,
     parts: EnergyParts,
@@ -344,6 +348,8 @@ impl P3m {
             order_counts: Vec::new(),
             order_keys: Vec::new(),
             weights: assignment::WeightScratch::default(),
+            assign_scratch: Vec::new(),
+            pool: None,
             mesh_forces: Vec::new(),
             parts: EnergyParts::default(),
             timings: Timings::default(),
@@ -377,7 +383,8 @@ impl P3m {
             }
             Geometry::Periodic { .. } => None,
         };
-        let fft = Fft3d::new(mesh);
+        let mut fft = Fft3d::new(mesh);
+        fft.set_pool(self.pool.clone());
         let half = fft.spectrum_len();
         let zero = Complex64::new(0.0, 0.0);
         if self.first.is_none() {
@@ -448,6 +455,16 @@ impl P3m {
             self.geometry = Geometry::Periodic { cell };
         }
         Ok(())
+    }
+
+    /// Runs the charge assignment, the FFTs and the force interpolation on the workers of
+    /// `pool` (`None`: on the calling thread). The forces are the same bit for bit: every
+    /// mesh value and every force is summed in the order of the serial passes.
+    pub fn set_pool(&mut self, pool: Option<std::sync::Arc<rayon::ThreadPool>>) {
+        if let Some(s) = &mut self.setup {
+            s.fft.set_pool(pool.clone());
+        }
+        self.pool = pool;
     }
 
     /// The parameters in use (the mesh of the current setup, which may have grown in z).
@@ -618,7 +635,11 @@ impl P3m {
         }
         let plane_len = m[0] * m[1];
         assignment::mesh_order(&self.umesh, m, &mut self.order_counts, &mut self.order_keys, &mut self.order);
-        with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &self.order, &st.wrap, &mut self.weights, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len, ad));
+        let pool = self.pool.as_deref();
+        match pool {
+            Some(pool) => with_order!(p, P => assignment::assign_on::<P>(pool, &self.umesh, q, &self.order, &self.order_counts, m, &st.wrap, &mut self.assign_scratch, &mut self.stencil, &mut st.rho_r, &mut st.planes, ad)),
+            None => with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &self.order, &st.wrap, &mut self.weights, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len, ad)),
+        }
 
         let t2 = std::time::Instant::now();
         // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w); for ad the potential
@@ -638,7 +659,6 @@ impl P3m {
             ek += im.energy_sum();
         }
         let e_kspace = ek / (2.0 * v);
-        let mx = m[0];
         let inv_v = 1.0 / v;
         let q2: f64 = q.iter().map(|x| x * x).sum();
         let t3;
@@ -652,14 +672,17 @@ impl P3m {
             if let Some(im) = &mut st.images {
                 im.add(spec, &st.planes, None);
             }
-            st.fft.inverse_planes_rows(spec, &st.planes, |r, row| pot[r * mx..(r + 1) * mx].copy_from_slice(row));
+            st.fft.inverse_planes_into(spec, &st.planes, pot, |out, row| out.copy_from_slice(row));
             let b = st.cell.b;
             let grad_map: [[f64; 3]; 3] = std::array::from_fn(|d| b[d].map(|x| x * m[d] as f64));
             t3 = std::time::Instant::now();
             // The mesh forces apart, so that their net part can be removed.
             self.mesh_forces.clear();
             self.mesh_forces.resize(n, [0.0; 3]);
-            with_order!(p, P => assignment::interpolate_gradient::<P>(&self.stencil, &self.order, q, inv_v, grad_map, &st.pot, &mut self.mesh_forces));
+            match pool {
+                Some(pool) => with_order!(p, P => assignment::interpolate_gradient_on::<P>(pool, &self.stencil, &self.order, q, inv_v, grad_map, &st.pot, &mut self.mesh_forces)),
+                None => with_order!(p, P => assignment::interpolate_gradient::<P>(&self.stencil, &self.order, q, inv_v, grad_map, &st.pot, &mut self.mesh_forces)),
+            }
             let net: [f64; 3] = std::array::from_fn(|d| self.mesh_forces.iter().map(|f| f[d]).sum::<f64>());
             let share = if q2 > 0.0 { net.map(|x| x / q2) } else { [0.0; 3] };
             for ((f, m), &qi) in forces.iter_mut().zip(&self.mesh_forces).zip(q) {
@@ -679,14 +702,17 @@ impl P3m {
                 if let Some(im) = &mut st.images {
                     im.add(spec, &st.planes, Some(d));
                 }
-                st.fft.inverse_planes_rows(spec, &st.planes, |r, row| {
-                    for (f, &e) in field[r * mx..(r + 1) * mx].iter_mut().zip(row) {
+                st.fft.inverse_planes_into(spec, &st.planes, field, |out, row| {
+                    for (f, &e) in out.iter_mut().zip(row) {
                         f[d] = e;
                     }
                 });
             }
             t3 = std::time::Instant::now();
-            with_order!(p, P => assignment::interpolate::<P>(&self.stencil, &self.order, q, inv_v, &st.field, forces));
+            match pool {
+                Some(pool) => with_order!(p, P => assignment::interpolate_on::<P>(pool, &self.stencil, &self.order, q, inv_v, &st.field, forces)),
+                None => with_order!(p, P => assignment::interpolate::<P>(&self.stencil, &self.order, q, inv_v, &st.field, forces)),
+            }
         }
 
         // Self, background and slab terms.

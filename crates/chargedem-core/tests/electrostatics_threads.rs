@@ -1,0 +1,107 @@
+//! The threaded P3M passes (assignment, FFTs, interpolation) give the serial forces and
+//! energies bit for bit, whatever the thread count: slab (ik and ad) and periodic cells,
+//! orders 1–7, meshes with odd sizes and with so few rows along y that every worker's halo
+//! wraps round the mesh.
+
+use chargedem_core::electrostatics::p3m::fft3d::Fft3d;
+use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rustfft::num_complex::Complex64;
+use std::sync::Arc;
+
+fn pool(threads: usize) -> Arc<rayon::ThreadPool> {
+    Arc::new(rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap())
+}
+
+/// `n` charges +q/+2q at random in [0, l)² × [0, h) (no minimum distance: only the bits count).
+fn charges(n: usize, l: f64, h: f64, seed: u64) -> (Vec<[f64; 3]>, Vec<f64>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let pos = (0..n).map(|_| [rng.gen::<f64>() * l, rng.gen::<f64>() * l, rng.gen::<f64>() * h]).collect();
+    let q = (0..n).map(|_| if rng.gen::<bool>() { 1e-13 } else { 5e-14 }).collect();
+    (pos, q)
+}
+
+fn forces_and_energy(params: P3mParams, geometry: Geometry, pos: &[[f64; 3]], q: &[f64], threads: Option<usize>) -> (Vec<[f64; 3]>, f64) {
+    let mut p = P3m::new(params, geometry).unwrap();
+    p.set_pool(threads.map(pool));
+    let mut f = vec![[0.0; 3]; pos.len()];
+    // Twice: the second call reuses the mesh, the pair list and every buffer.
+    p.compute(pos, q, &mut f);
+    let e = p.compute(pos, q, &mut f);
+    (f, e)
+}
+
+#[test]
+fn threaded_p3m_gives_the_serial_bits() {
+    let l = 0.01;
+    let cases: [(usize, [usize; 3], Differentiation, bool); 6] = [
+        (5, [24, 26, 48], Differentiation::Analytical, true),
+        (4, [21, 30, 40], Differentiation::Ik, true),
+        (7, [16, 8, 36], Differentiation::Analytical, true),
+        (1, [12, 9, 20], Differentiation::Ik, true),
+        (3, [18, 15, 17], Differentiation::Ik, false),
+        (6, [20, 7, 24], Differentiation::Ik, false),
+    ];
+    for (k, &(order, mesh, differentiation, slab)) in cases.iter().enumerate() {
+        let (pos, q) = charges(2500, l, if slab { 0.6 * l } else { l }, 11 + k as u64);
+        let params = P3mParams { alpha: 900.0, r_cut: 2.5e-3, mesh, order, differentiation };
+        let geometry = if slab { Geometry::slab(l, l) } else { Geometry::cubic(l) };
+        let (f1, e1) = forces_and_energy(params, geometry, &pos, &q, None);
+        assert!(f1.iter().all(|f| f.iter().all(|x| x.is_finite())) && e1.is_finite());
+        for threads in [1, 2, 3] {
+            let (ft, et) = forces_and_energy(params, geometry, &pos, &q, Some(threads));
+            assert_eq!(et.to_bits(), e1.to_bits(), "case {k}, {threads} threads: energy {et} vs {e1}");
+            for (i, (a, b)) in ft.iter().zip(&f1).enumerate() {
+                assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "case {k}, {threads} threads, charge {i}: {a:?} vs {b:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn threaded_fft_gives_the_serial_bits() {
+    for m in [[16usize, 12, 20], [9, 10, 7], [24, 5, 33]] {
+        let n = m[0] * m[1] * m[2];
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let data: Vec<f64> = (0..n).map(|_| rng.gen::<f64>() - 0.5).collect();
+        // Some planes empty: they are skipped on the way in.
+        let mut planes = vec![true; m[2]];
+        let plane = m[0] * m[1];
+        let mut data = data;
+        for z in [0, m[2] / 2, m[2] - 1] {
+            planes[z] = false;
+            data[z * plane..(z + 1) * plane].fill(0.0);
+        }
+        let run = |threads: Option<usize>| {
+            let mut f = Fft3d::new(m);
+            f.set_pool(threads.map(pool));
+            let mut d = data.clone();
+            let mut spec = vec![Complex64::new(0.0, 0.0); f.spectrum_len()];
+            f.forward_planes(&mut d, &mut spec, &planes);
+            f.forward_z(&mut spec);
+            let forward = spec.clone();
+            f.inverse_z(&mut spec);
+            let mut out = vec![[0.0f64; 2]; n];
+            f.inverse_planes_into(&mut spec, &planes, &mut out, |o, row| {
+                for (v, &r) in o.iter_mut().zip(row) {
+                    v[1] = r;
+                }
+            });
+            (forward, out)
+        };
+        let (s1, o1) = run(None);
+        for threads in [2, 3, 4] {
+            let (st, ot) = run(Some(threads));
+            assert!(st.iter().zip(&s1).all(|(a, b)| a.re.to_bits() == b.re.to_bits() && a.im.to_bits() == b.im.to_bits()), "{m:?} {threads} threads: spectrum");
+            assert!(ot.iter().zip(&o1).all(|(a, b)| a[0] == 0.0 && a[1].to_bits() == b[1].to_bits()), "{m:?} {threads} threads: inverse");
+        }
+        // The inverse is the input again (times the mesh size) on the planes asked for.
+        for z in 0..m[2] {
+            for i in z * plane..(z + 1) * plane {
+                let want = if planes[z] { data[i] } else { 0.0 };
+                assert!((o1[i][1] / n as f64 - want).abs() < 1e-12, "{m:?} at {i}");
+            }
+        }
+    }
+}
