@@ -457,13 +457,14 @@ impl P3m {
         Ok(())
     }
 
-    /// Runs the charge assignment, the FFTs and the force interpolation on the workers of
-    /// `pool` (`None`: on the calling thread). The forces are the same bit for bit: every
+    /// Runs the real-space pair-list build, the charge assignment, the FFTs and the force
+    /// interpolation on the workers of `pool` (`None`: on the calling thread). The forces are the same bit for bit: every
     /// mesh value and every force is summed in the order of the serial passes.
     pub fn set_pool(&mut self, pool: Option<std::sync::Arc<rayon::ThreadPool>>) {
         if let Some(s) = &mut self.setup {
             s.fft.set_pool(pool.clone());
         }
+        self.real.set_pool(pool.clone());
         self.pool = pool;
     }
 

@@ -277,6 +277,8 @@ pub struct RealSpace {
     list: PairList,
     kernel: KernelScratch,
     batch: PairBatch,
+    /// Workers for the pair-list build ([`RealSpace::set_pool`]).
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
 }
 
 /// The slab pair list: partners j > i within r_c (1 + SKIN) of each i at the last build
@@ -296,18 +298,34 @@ struct PairList {
     cell_of: Vec<usize>,
     cell_start: Vec<usize>,
     by_cell: Vec<u32>,
-    scratch: Vec<u32>,
-    found: Vec<u32>,
-    span: Vec<(usize, usize)>,
+    /// Per worker of the build: its candidates and the lists it found.
+    workers: Vec<BuildScratch>,
+    /// Per charge: (worker, offset, count) of its list in that worker's `found`.
+    span: Vec<(u32, u32, u32)>,
     /// Coordinates x, y, z in the order of `by_cell`.
     sorted: [Vec<f64>; 3],
+}
+
+/// One worker's scratch of [`PairList::build`].
+#[derive(Clone, Debug, Default)]
+struct BuildScratch {
+    scratch: Vec<u32>,
+    found: Vec<u32>,
+    rows: Vec<usize>,
+    runs: Vec<(usize, usize)>,
 }
 
 impl RealSpace {
     /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` [m].
     pub fn new(alpha: f64, r_cut: f64) -> RealSpace {
         let table = ScreenTable::new(alpha * alpha * r_cut * r_cut);
-        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default(), kernel: KernelScratch::default(), batch: PairBatch::default() }
+        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default(), kernel: KernelScratch::default(), batch: PairBatch::default(), pool: None }
+    }
+
+    /// Builds the slab pair list on the workers of `pool` (the same list whatever the
+    /// thread count).
+    pub fn set_pool(&mut self, pool: Option<std::sync::Arc<rayon::ThreadPool>>) {
+        self.pool = pool;
     }
 
     /// Cells per axis and stencil reach for extent `w` (perpendicular width for periodic
@@ -523,7 +541,7 @@ impl RealSpace {
             d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > half_skin2
         };
         if !list.built || list.reference.len() != n || list.lengths != l || cart.iter().zip(&list.reference).any(moved) {
-            list.build(cart, l, self.r_cut * (1.0 + SKIN));
+            list.build(cart, l, self.r_cut * (1.0 + SKIN), self.pool.as_deref());
         }
         let rc2 = self.r_cut * self.r_cut;
         let a = [self.alpha, self.alpha * self.alpha, self.alpha.powi(3)];
@@ -793,12 +811,57 @@ impl PairBatch {
     }
 }
 
+/// Charges per task when the pair lists are put in charge order.
+const COPY_CHUNK: usize = 4096;
+
+/// The 5 × 5 × 5 cell stencil of cell (cx, cy, cz) as runs of charges in `by_cell` order
+/// (`cell_start` the cells' first charges; cells `nc`, x and y periodic, z open): the cells
+/// of a row (fixed y, z) are contiguous in x, so the five x cells of each of the ≤ 25 rows
+/// are one or two ranges.
+fn stencil_runs(cell_start: &[usize], nc: [usize; 3], cx: i64, cy: usize, cz: usize, rows: &mut Vec<usize>, runs: &mut Vec<(usize, usize)>) {
+    // Distinct rows (fewer than five cells on an axis would visit one twice).
+    rows.clear();
+    for oz in -2i64..=2 {
+        let z = cz as i64 + oz;
+        if z < 0 || z >= nc[2] as i64 {
+            continue;
+        }
+        for oy in -2i64..=2 {
+            let y = (cy as i64 + oy).rem_euclid(nc[1] as i64) as usize;
+            rows.push(z as usize * nc[1] + y);
+        }
+    }
+    rows.sort_unstable();
+    rows.dedup();
+    let nx = nc[0] as i64;
+    // The x cells [cx − 2, cx + 2], wrapped: the whole row, or one or two ranges.
+    let xs: [(i64, i64); 2] = if nx <= 5 {
+        [(0, nx - 1), (0, -1)]
+    } else if cx < 2 {
+        [(0, cx + 2), (nx + cx - 2, nx - 1)]
+    } else if cx + 2 >= nx {
+        [(cx - 2, nx - 1), (0, cx + 2 - nx)]
+    } else {
+        [(cx - 2, cx + 2), (0, -1)]
+    };
+    runs.clear();
+    for &r in rows.iter() {
+        for &(lo, hi) in &xs {
+            if lo <= hi {
+                runs.push((cell_start[r * nc[0] + lo as usize], cell_start[r * nc[0] + hi as usize + 1]));
+            }
+        }
+    }
+}
+
 impl PairList {
     /// Partners j > i within `reach` [m] (minimum image in x, y; `reach` < min(L)/2), each
     /// i's ascending, from a cell list with cells at least `reach`/2 wide (a 5 × 5 × 5
     /// stencil: ~2.6× fewer candidates than 3 × 3 × 3 cells `reach` wide). Charges are taken
     /// cell by cell (their candidates stay in cache), and the lists are then put in i order.
-    fn build(&mut self, cart: &[[f64; 3]], l: [f64; 2], reach: f64) {
+    /// Cells are split between the workers of `pool` in runs of about equal charge counts;
+    /// each charge's list does not depend on who found it.
+    fn build(&mut self, cart: &[[f64; 3]], l: [f64; 2], reach: f64, pool: Option<&rayon::ThreadPool>) {
         let n = cart.len();
         let zmin = cart.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
         let zmax = cart.iter().map(|p| p[2]).fold(f64::NEG_INFINITY, f64::max);
@@ -835,79 +898,87 @@ impl PairList {
             v.clear();
             v.extend(self.by_cell.iter().map(|&i| cart[i as usize][d]));
         }
+        assert!(n < u32::MAX as usize, "fewer than 2^32 charges");
         let r2max = reach * reach;
         let inv = [1.0 / l[0], 1.0 / l[1]];
-        // Each i's partners, in cell order: (offset, count) into `found`.
-        self.found.clear();
         self.span.clear();
-        self.span.resize(n, (0, 0));
-        // The stencil as runs of charges: the cells of a row (fixed y, z) are contiguous in x
-        // in `by_cell`, so the five x cells of each of the ≤ 25 rows are one or two ranges.
-        let mut rows: Vec<usize> = Vec::with_capacity(25);
-        let mut runs: Vec<(usize, usize)> = Vec::with_capacity(50);
-        let nx = nc[0] as i64;
-        for c in 0..ncells {
-            let (c0, c1) = (self.cell_start[c], self.cell_start[c + 1]);
-            if c0 == c1 {
-                continue;
-            }
-            let (cx, cy, cz) = ((c % nc[0]) as i64, (c / nc[0]) % nc[1], c / (nc[0] * nc[1]));
-            // Distinct rows (fewer than five cells on an axis would visit one twice).
-            rows.clear();
-            for oz in -2i64..=2 {
-                let z = cz as i64 + oz;
-                if z < 0 || z >= nc[2] as i64 {
+        self.span.resize(n, (0, 0, 0));
+        let workers = pool.map_or(1, |p| p.current_num_threads().max(1));
+        if self.workers.len() < workers {
+            self.workers.resize_with(workers, BuildScratch::default);
+        }
+        let (cell_start, by_cell, sorted) = (&self.cell_start[..], &self.by_cell[..], &self.sorted);
+        let span = crate::parallel::SharedMut::new(&mut self.span[..]);
+        // Worker t takes the cells from the first one holding charge n t / T on.
+        let first_cell = |t: usize| cell_start.partition_point(|&s| s < n * t / workers).min(ncells);
+        let run = |t: usize, ws: &mut BuildScratch| {
+            ws.found.clear();
+            let cells = if t == 0 { 0 } else { first_cell(t) }..if t + 1 == workers { ncells } else { first_cell(t + 1) };
+            for c in cells {
+                let (c0, c1) = (cell_start[c], cell_start[c + 1]);
+                if c0 == c1 {
                     continue;
                 }
-                for oy in -2i64..=2 {
-                    let y = (cy as i64 + oy).rem_euclid(nc[1] as i64) as usize;
-                    rows.push(z as usize * nc[1] + y);
+                let (cx, cy, cz) = ((c % nc[0]) as i64, (c / nc[0]) % nc[1], c / (nc[0] * nc[1]));
+                stencil_runs(cell_start, nc, cx, cy, cz, &mut ws.rows, &mut ws.runs);
+                let room: usize = ws.runs.iter().map(|r| r.1 - r.0).sum::<usize>() + LANES;
+                if ws.scratch.len() < room {
+                    ws.scratch.resize(room, 0);
                 }
-            }
-            rows.sort_unstable();
-            rows.dedup();
-            // The x cells [cx − 2, cx + 2], wrapped: the whole row, or one or two ranges.
-            let xs: [(i64, i64); 2] = if nx <= 5 {
-                [(0, nx - 1), (0, -1)]
-            } else if cx < 2 {
-                [(0, cx + 2), (nx + cx - 2, nx - 1)]
-            } else if cx + 2 >= nx {
-                [(cx - 2, nx - 1), (0, cx + 2 - nx)]
-            } else {
-                [(cx - 2, cx + 2), (0, -1)]
-            };
-            runs.clear();
-            for &r in &rows {
-                for &(lo, hi) in &xs {
-                    if lo <= hi {
-                        runs.push((self.cell_start[r * nc[0] + lo as usize], self.cell_start[r * nc[0] + hi as usize + 1]));
+                for &i in &by_cell[c0..c1] {
+                    let mut k = 0;
+                    for &(j0, j1) in &ws.runs {
+                        // SAFETY: the charges by cell are < n; k + this run's candidates + LANES ≤ room ≤ scratch.len().
+                        k = unsafe { near_partners(&mut ws.scratch, k, i, cart[i as usize], &by_cell[j0..j1], &sorted[0][j0..j1], &sorted[1][j0..j1], &sorted[2][j0..j1], l, inv, r2max) };
                     }
+                    let list = &mut ws.scratch[..k];
+                    list.sort_unstable();
+                    // SAFETY: each charge is in one cell, and each cell has one worker.
+                    *unsafe { span.get(i as usize) } = (t as u32, ws.found.len() as u32, k as u32);
+                    ws.found.extend_from_slice(list);
                 }
             }
-            let room: usize = runs.iter().map(|r| r.1 - r.0).sum::<usize>() + LANES;
-            if self.scratch.len() < room {
-                self.scratch.resize(room, 0);
+        };
+        match pool {
+            Some(pool) if workers > 1 => {
+                use rayon::prelude::*;
+                pool.install(|| self.workers[..workers].par_iter_mut().enumerate().for_each(|(t, ws)| run(t, ws)));
             }
-            for &i in &self.by_cell[c0..c1] {
-                let mut k = 0;
-                for &(j0, j1) in &runs {
-                    // SAFETY: the charges by cell are < n; k + this run's candidates + LANES ≤ room ≤ scratch.len().
-                    k = unsafe { near_partners(&mut self.scratch, k, i, cart[i as usize], &self.by_cell[j0..j1], &self.sorted[0][j0..j1], &self.sorted[1][j0..j1], &self.sorted[2][j0..j1], l, inv, r2max) };
-                }
-                let list = &mut self.scratch[..k];
-                list.sort_unstable();
-                self.span[i as usize] = (self.found.len(), k);
-                self.found.extend_from_slice(list);
-            }
+            _ => run(0, &mut self.workers[0]),
         }
         self.start.clear();
         self.start.push(0);
-        self.partner.clear();
         self.max_partners = 0;
-        for &(o, k) in &self.span {
-            self.partner.extend_from_slice(&self.found[o..o + k]);
-            self.start.push(self.partner.len());
-            self.max_partners = self.max_partners.max(k);
+        let mut total = 0;
+        for &(_, _, k) in &self.span {
+            total += k as usize;
+            self.start.push(total);
+            self.max_partners = self.max_partners.max(k as usize);
+        }
+        self.partner.clear();
+        self.partner.resize(total, 0);
+        let (start, spans, found) = (&self.start[..], &self.span[..], &self.workers[..workers]);
+        let copy = |range: std::ops::Range<usize>, out: &mut [u32]| {
+            let base = start[range.start];
+            for i in range {
+                let (t, o, k) = spans[i];
+                let (o, k) = (o as usize, k as usize);
+                out[start[i] - base..start[i] - base + k].copy_from_slice(&found[t as usize].found[o..o + k]);
+            }
+        };
+        match pool {
+            Some(pool) if workers > 1 => {
+                use rayon::prelude::*;
+                let partner = crate::parallel::SharedMut::new(&mut self.partner[..]);
+                pool.install(|| {
+                    (0..n.div_ceil(COPY_CHUNK)).into_par_iter().for_each(|c| {
+                        let range = c * COPY_CHUNK..((c + 1) * COPY_CHUNK).min(n);
+                        // SAFETY: the chunks' lists are disjoint ranges of `partner`.
+                        copy(range.clone(), unsafe { partner.range(start[range.start]..start[range.end]) });
+                    })
+                });
+            }
+            _ => copy(0..n, &mut self.partner[..]),
         }
         self.reference.clear();
         self.reference.extend_from_slice(cart);
