@@ -460,9 +460,12 @@ impl System {
                 }
             }
             Some(pool) => {
-                let buffer = &mut self.pair_buffer;
-                buffer.clear();
-                buffer.resize(touching.len(), None);
+                // Every slot is written below: grow the buffer, but do not clear it each step
+                // (5 MB of stores at N = 10⁵, on one thread).
+                if self.pair_buffer.len() < touching.len() {
+                    self.pair_buffer.resize(touching.len(), None);
+                }
+                let buffer = &mut self.pair_buffer[..touching.len()];
                 let shared: &ParticleState = state;
                 let hist = SharedHistory::new(history, list.len());
                 pool.install(|| {
