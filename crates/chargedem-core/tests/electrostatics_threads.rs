@@ -22,39 +22,51 @@ fn charges(n: usize, l: f64, h: f64, seed: u64) -> (Vec<[f64; 3]>, Vec<f64>) {
     (pos, q)
 }
 
-fn forces_and_energy(params: P3mParams, geometry: Geometry, pos: &[[f64; 3]], q: &[f64], threads: Option<usize>) -> (Vec<[f64; 3]>, f64) {
+/// The forces and energy of `compute`, then the forces of `try_compute_forces` (the path of
+/// a run, which skips the energy sums).
+fn forces_and_energy(params: P3mParams, geometry: Geometry, pos: &[[f64; 3]], q: &[f64], threads: Option<usize>) -> (Vec<[f64; 3]>, f64, Vec<[f64; 3]>) {
     let mut p = P3m::new(params, geometry).unwrap();
     p.set_pool(threads.map(pool));
     let mut f = vec![[0.0; 3]; pos.len()];
     // Twice: the second call reuses the mesh, the pair list and every buffer.
     p.compute(pos, q, &mut f);
     let e = p.compute(pos, q, &mut f);
-    (f, e)
+    let mut fo = vec![[0.0; 3]; pos.len()];
+    p.try_compute_forces(pos, q, &mut fo).unwrap();
+    (f, e, fo)
 }
 
 #[test]
 fn threaded_p3m_gives_the_serial_bits() {
-    let l = 0.01;
-    let cases: [(usize, [usize; 3], Differentiation, bool); 6] = [
-        (5, [24, 26, 48], Differentiation::Analytical, true),
-        (4, [21, 30, 40], Differentiation::Ik, true),
-        (7, [16, 8, 36], Differentiation::Analytical, true),
-        (1, [12, 9, 20], Differentiation::Ik, true),
-        (3, [18, 15, 17], Differentiation::Ik, false),
-        (6, [20, 7, 24], Differentiation::Ik, false),
+    // (box side [m], order, mesh, differentiation, slab)
+    let cases: [(f64, usize, [usize; 3], Differentiation, bool); 7] = [
+        (0.01, 5, [24, 26, 48], Differentiation::Analytical, true),
+        (0.01, 4, [21, 30, 40], Differentiation::Ik, true),
+        (0.01, 7, [16, 8, 36], Differentiation::Analytical, true),
+        (0.01, 1, [12, 9, 20], Differentiation::Ik, true),
+        (0.01, 3, [18, 15, 17], Differentiation::Ik, false),
+        (0.01, 6, [20, 7, 24], Differentiation::Ik, false),
+        // A wide slab: hundreds of lateral modes carry images (the threaded image sweeps).
+        (0.04, 5, [48, 48, 40], Differentiation::Analytical, true),
     ];
-    for (k, &(order, mesh, differentiation, slab)) in cases.iter().enumerate() {
+    for (k, &(l, order, mesh, differentiation, slab)) in cases.iter().enumerate() {
         let (pos, q) = charges(2500, l, if slab { 0.6 * l } else { l }, 11 + k as u64);
         let params = P3mParams { alpha: 900.0, r_cut: 2.5e-3, mesh, order, differentiation };
         let geometry = if slab { Geometry::slab(l, l) } else { Geometry::cubic(l) };
-        let (f1, e1) = forces_and_energy(params, geometry, &pos, &q, None);
+        let (f1, e1, fo1) = forces_and_energy(params, geometry, &pos, &q, None);
         assert!(f1.iter().all(|f| f.iter().all(|x| x.is_finite())) && e1.is_finite());
-        for threads in [1, 2, 3] {
-            let (ft, et) = forces_and_energy(params, geometry, &pos, &q, Some(threads));
-            assert_eq!(et.to_bits(), e1.to_bits(), "case {k}, {threads} threads: energy {et} vs {e1}");
-            for (i, (a, b)) in ft.iter().zip(&f1).enumerate() {
-                assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "case {k}, {threads} threads, charge {i}: {a:?} vs {b:?}");
+        let same = |a: &[[f64; 3]], b: &[[f64; 3]], what: &str| {
+            for (i, (a, b)) in a.iter().zip(b).enumerate() {
+                assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "case {k}, {what}, charge {i}: {a:?} vs {b:?}");
             }
+        };
+        // The forces-only path gives the forces of the full call.
+        same(&fo1, &f1, "forces only, serial");
+        for threads in [1, 2, 3] {
+            let (ft, et, fot) = forces_and_energy(params, geometry, &pos, &q, Some(threads));
+            assert_eq!(et.to_bits(), e1.to_bits(), "case {k}, {threads} threads: energy {et} vs {e1}");
+            same(&ft, &f1, &format!("{threads} threads"));
+            same(&fot, &f1, &format!("{threads} threads, forces only"));
         }
     }
 }

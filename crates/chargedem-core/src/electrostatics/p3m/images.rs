@@ -53,6 +53,9 @@ pub fn slab_gap(alpha: f64, order: usize, hz: f64) -> f64 {
 /// 1e-12 of F_rms, far below any accuracy the tuner reaches.
 const NEGLIGIBLE: f64 = 1e-12;
 
+/// Modes per task of the threaded sweeps.
+const MODE_CHUNK: usize = 256;
+
 /// One lateral mode of the half spectrum that carries images (its plane index and e^{−k h_z},
 /// which the sweeps read, are kept apart in [`ImageCorrection`]).
 #[derive(Clone, Copy, Debug)]
@@ -168,19 +171,32 @@ impl ImageCorrection {
 
     /// The image sums A, B of every mode from the mixed representation `mixed` of the mesh
     /// charge ([z][k_y][k_x], after the x and y passes); planes with `!planes[a]` are zero.
-    pub fn gather(&mut self, mixed: &[Complex64], planes: &[bool]) {
+    /// With `pool`, the modes are split between its workers (each mode's sums are formed as
+    /// on one thread: the same bits).
+    pub fn gather(&mut self, mixed: &[Complex64], planes: &[bool], pool: Option<&rayon::ThreadPool>) {
         let plane = self.plane;
         assert_eq!(mixed.len(), self.mz * plane);
         assert_eq!(planes.len(), self.mz);
         let Self { at, step, a, b, run, .. } = self;
-        for (acc, up) in [(&mut *a, false), (&mut *b, true)] {
-            acc.fill(Complex64::new(0.0, 0.0));
-            Self::sweep(step, run, planes, up, |z, e| {
-                let row = &mixed[z * plane..(z + 1) * plane];
-                for ((s, &j), &x) in acc.iter_mut().zip(at.iter()).zip(e) {
-                    *s += row[j] * x;
-                }
-            });
+        let sums = |at: &[usize], step: &[f64], a: &mut [Complex64], b: &mut [Complex64], run: &mut [f64]| {
+            for (acc, up) in [(a, false), (b, true)] {
+                acc.fill(Complex64::new(0.0, 0.0));
+                Self::sweep(step, run, planes, up, |z, e| {
+                    let row = &mixed[z * plane..(z + 1) * plane];
+                    for ((s, &j), &x) in acc.iter_mut().zip(at.iter()).zip(e) {
+                        *s += row[j] * x;
+                    }
+                });
+            }
+        };
+        match pool {
+            Some(pool) if at.len() > MODE_CHUNK => {
+                use rayon::prelude::*;
+                pool.install(|| {
+                    at.par_chunks(MODE_CHUNK).zip(step.par_chunks(MODE_CHUNK)).zip(a.par_chunks_mut(MODE_CHUNK)).zip(b.par_chunks_mut(MODE_CHUNK)).zip(run.par_chunks_mut(MODE_CHUNK)).for_each(|((((at, step), a), b), run)| sums(at, step, a, b, run))
+                });
+            }
+            _ => sums(at, step, a, b, run),
         }
     }
 
@@ -192,8 +208,9 @@ impl ImageCorrection {
 
     /// Adds the image potential φ_c (component `None`) or its field E_c along x, y, z
     /// (`Some(0 | 1 | 2)`) to `mixed`, the mixed representation after the inverse z pass,
-    /// on the planes with `planes[a]`.
-    pub fn add(&mut self, mixed: &mut [Complex64], planes: &[bool], component: Option<usize>) {
+    /// on the planes with `planes[a]`. With `pool`, the modes are split between its workers
+    /// (each writes its own modes' values: the same bits).
+    pub fn add(&mut self, mixed: &mut [Complex64], planes: &[bool], component: Option<usize>, pool: Option<&rayon::ThreadPool>) {
         let plane = self.plane;
         assert_eq!(mixed.len(), self.mz * plane);
         assert_eq!(planes.len(), self.mz);
@@ -210,13 +227,26 @@ impl ImageCorrection {
             *fb = kb * b;
         }
         let Self { at, step, fa, fb, run, .. } = self;
-        for (f, up) in [(&*fb, false), (&*fa, true)] {
-            Self::sweep(step, run, planes, up, |z, e| {
-                let row = &mut mixed[z * plane..(z + 1) * plane];
-                for ((&c, &j), &x) in f.iter().zip(at.iter()).zip(e) {
-                    row[j] += c * x;
-                }
-            });
+        let out = crate::parallel::SharedMut::new(mixed);
+        let terms = |at: &[usize], step: &[f64], fa: &[Complex64], fb: &[Complex64], run: &mut [f64]| {
+            for (f, up) in [(fb, false), (fa, true)] {
+                Self::sweep(step, run, planes, up, |z, e| {
+                    for ((&c, &j), &x) in f.iter().zip(at.iter()).zip(e) {
+                        // SAFETY: each mode has its own place j in a plane (distinct over the
+                        // modes), and each mode one worker.
+                        *unsafe { out.get(z * plane + j) } += c * x;
+                    }
+                });
+            }
+        };
+        match pool {
+            Some(pool) if at.len() > MODE_CHUNK => {
+                use rayon::prelude::*;
+                pool.install(|| {
+                    at.par_chunks(MODE_CHUNK).zip(step.par_chunks(MODE_CHUNK)).zip(fa.par_chunks(MODE_CHUNK)).zip(fb.par_chunks(MODE_CHUNK)).zip(run.par_chunks_mut(MODE_CHUNK)).for_each(|((((at, step), fa), fb), run)| terms(at, step, fa, fb, run))
+                });
+            }
+            _ => terms(at, step, fa, fb, run),
         }
     }
 }
@@ -236,7 +266,7 @@ mod tests {
         let plane = (m[0] / 2 + 1) * m[1];
         let planes: Vec<bool> = (0..m[2]).map(|z| (2..8).contains(&z)).collect();
         let rho: Vec<Complex64> = (0..plane * m[2]).map(|i| if planes[i / plane] { Complex64::new((0.7 * i as f64).sin(), (1.3 * i as f64).cos()) } else { Complex64::new(0.0, 0.0) }).collect();
-        im.gather(&rho, &planes);
+        im.gather(&rho, &planes, None);
         let hz = l[2] / m[2] as f64;
         let direct = |mode: &Mode, at: usize, za: usize, deriv: bool| -> Complex64 {
             let mut s = Complex64::new(0.0, 0.0);
@@ -251,7 +281,7 @@ mod tests {
         let mut energy = 0.0;
         for component in [None, Some(0), Some(1), Some(2)] {
             let mut out = vec![Complex64::new(0.0, 0.0); plane * m[2]];
-            im.add(&mut out, &planes, component);
+            im.add(&mut out, &planes, component, None);
             for (mode, &at) in im.modes.iter().zip(&im.at) {
                 for za in 0..m[2] {
                     let phi = direct(mode, at, za, false);

@@ -59,6 +59,12 @@ use influence::Influence;
 use real_space::{PairGeometry, RealSpace};
 use rustfft::num_complex::Complex64;
 
+/// Charges per task of the threaded per-charge loops.
+const ROW_CHUNK: usize = 4096;
+
+/// Spectrum values per task of the threaded influence-function products.
+const SPECTRUM_CHUNK: usize = 1 << 14;
+
 /// Relative growth of the slab height tolerated before the mesh box is set up again.
 pub const REFIT_TOLERANCE: f64 = 0.05;
 
@@ -587,13 +593,26 @@ impl P3m {
         let pg = match self.geometry {
             Geometry::Slab { lx, ly, .. } => {
                 let h = zmax - zmin;
-                for i in 0..n {
-                    let sx = wrap_unit(pos[i][0] / lx);
-                    let sy = wrap_unit(pos[i][1] / ly);
-                    let zr = pos[i][2] - zc;
-                    self.cart[i] = [sx * lx, sy * ly, zr];
-                    self.frac[i] = [sx, sy, zr / st.lz + 0.5];
-                    self.cellc[i] = [sx, sy, if h > 0.0 { (pos[i][2] - zmin) / h } else { 0.0 }];
+                let lz = st.lz;
+                let rows = |lo: usize, cart: &mut [[f64; 3]], frac: &mut [[f64; 3]], cellc: &mut [[f64; 3]]| {
+                    for (k, ((c, f), b)) in cart.iter_mut().zip(frac.iter_mut()).zip(cellc.iter_mut()).enumerate() {
+                        let p = pos[lo + k];
+                        let sx = wrap_unit(p[0] / lx);
+                        let sy = wrap_unit(p[1] / ly);
+                        let zr = p[2] - zc;
+                        *c = [sx * lx, sy * ly, zr];
+                        *f = [sx, sy, zr / lz + 0.5];
+                        *b = [sx, sy, if h > 0.0 { (p[2] - zmin) / h } else { 0.0 }];
+                    }
+                };
+                match self.pool.as_deref() {
+                    Some(pool) => {
+                        use rayon::prelude::*;
+                        pool.install(|| {
+                            self.cart.par_chunks_mut(ROW_CHUNK).zip(self.frac.par_chunks_mut(ROW_CHUNK)).zip(self.cellc.par_chunks_mut(ROW_CHUNK)).enumerate().for_each(|(c, ((a, f), b))| rows(c * ROW_CHUNK, a, f, b))
+                        });
+                    }
+                    None => rows(0, &mut self.cart, &mut self.frac, &mut self.cellc),
                 }
                 let (ncell, reach) = self.real.layout([lx, ly, h], [true, true, false]);
                 PairGeometry { periodic: [true, true, false], a: [[lx, 0.0, 0.0], [0.0, ly, 0.0], [0.0; 3]], ncell, reach }
@@ -623,8 +642,12 @@ impl P3m {
 
         let t1 = std::time::Instant::now();
         // Charge assignment (the stencils are kept for the interpolation).
-        for x in st.rho_r.iter_mut() {
-            *x = 0.0;
+        match self.pool.as_deref() {
+            Some(pool) => {
+                use rayon::prelude::*;
+                pool.install(|| st.rho_r.par_chunks_mut(1 << 16).for_each(|c| c.fill(0.0)));
+            }
+            None => st.rho_r.fill(0.0),
         }
         for b in st.planes.iter_mut() {
             *b = false;
@@ -650,7 +673,7 @@ impl P3m {
         // between the z and the y passes.
         st.fft.forward_planes(&mut st.rho_r, &mut st.rho, &st.planes);
         if let Some(im) = &mut st.images {
-            im.gather(&st.rho, &st.planes);
+            im.gather(&st.rho, &st.planes, pool);
         }
         st.fft.forward_z(&mut st.rho);
         let len = st.rho.len();
@@ -665,13 +688,23 @@ impl P3m {
         let t3;
         if ad {
             let spec = &mut st.spec_e[..len];
-            for ((s, r), &g) in spec.iter_mut().zip(rho).zip(&st.infl.g_ad[..len]) {
-                *s = r * g;
+            let g_ad = &st.infl.g_ad[..len];
+            let scale = |lo: usize, s: &mut [Complex64]| {
+                for ((s, r), &g) in s.iter_mut().zip(&rho[lo..]).zip(&g_ad[lo..]) {
+                    *s = r * g;
+                }
+            };
+            match pool {
+                Some(pool) => {
+                    use rayon::prelude::*;
+                    pool.install(|| spec.par_chunks_mut(SPECTRUM_CHUNK).enumerate().for_each(|(c, s)| scale(c * SPECTRUM_CHUNK, s)));
+                }
+                None => scale(0, spec),
             }
             let pot = &mut st.pot;
             st.fft.inverse_z(spec);
             if let Some(im) = &mut st.images {
-                im.add(spec, &st.planes, None);
+                im.add(spec, &st.planes, None, pool);
             }
             st.fft.inverse_planes_into(spec, &st.planes, pot, |out, row| out.copy_from_slice(row));
             let b = st.cell.b;
@@ -695,13 +728,23 @@ impl P3m {
         } else {
             for d in 0..3 {
                 let spec = &mut st.spec_e[..len];
-                for ((s, r), c) in spec.iter_mut().zip(rho).zip(&st.infl.coef[..len]) {
-                    *s = Complex64::new(c[d] * r.im, -c[d] * r.re);
+                let coef = &st.infl.coef[..len];
+                let field_of = |lo: usize, s: &mut [Complex64]| {
+                    for ((s, r), c) in s.iter_mut().zip(&rho[lo..]).zip(&coef[lo..]) {
+                        *s = Complex64::new(c[d] * r.im, -c[d] * r.re);
+                    }
+                };
+                match pool {
+                    Some(pool) => {
+                        use rayon::prelude::*;
+                        pool.install(|| spec.par_chunks_mut(SPECTRUM_CHUNK).enumerate().for_each(|(c, s)| field_of(c * SPECTRUM_CHUNK, s)));
+                    }
+                    None => field_of(0, spec),
                 }
                 let field = &mut st.field;
                 st.fft.inverse_z(spec);
                 if let Some(im) = &mut st.images {
-                    im.add(spec, &st.planes, Some(d));
+                    im.add(spec, &st.planes, Some(d), pool);
                 }
                 st.fft.inverse_planes_into(spec, &st.planes, field, |out, row| {
                     for (f, &e) in out.iter_mut().zip(row) {

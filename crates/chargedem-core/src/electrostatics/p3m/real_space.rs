@@ -1069,7 +1069,14 @@ mod tests {
             let n = 500;
             let cart: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen::<f64>() * lx, rng.gen::<f64>() * ly, (rng.gen::<f64>() - 0.5) * h]).collect();
             let mut list = PairList::default();
-            list.build(&cart, [lx, ly], reach);
+            list.build(&cart, [lx, ly], reach, None);
+            // Built on 2 and 3 threads, the same list.
+            for threads in [2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let mut threaded = PairList::default();
+                threaded.build(&cart, [lx, ly], reach, Some(&pool));
+                assert_eq!((&threaded.start, &threaded.partner, threaded.max_partners), (&list.start, &list.partner, list.max_partners), "box {lx}×{ly}×{h}, {threads} threads");
+            }
             let (l, inv) = ([lx, ly], [1.0 / lx, 1.0 / ly]);
             let mut pairs = 0;
             for i in 0..n {
