@@ -907,7 +907,8 @@ impl PairList {
         if self.workers.len() < workers {
             self.workers.resize_with(workers, BuildScratch::default);
         }
-        let (cell_start, by_cell, sorted) = (&self.cell_start[..], &self.by_cell[..], &self.sorted);
+        let (cell_start, by_cell) = (&self.cell_start[..], &self.by_cell[..]);
+        let (sx, sy, sz) = (&self.sorted[0][..], &self.sorted[1][..], &self.sorted[2][..]);
         let span = crate::parallel::SharedMut::new(&mut self.span[..]);
         // Worker t takes the cells from the first one holding charge n t / T on.
         let first_cell = |t: usize| cell_start.partition_point(|&s| s < n * t / workers).min(ncells);
@@ -925,17 +926,18 @@ impl PairList {
                 if ws.scratch.len() < room {
                     ws.scratch.resize(room, 0);
                 }
+                let BuildScratch { scratch, found, runs, .. } = &mut *ws;
                 for &i in &by_cell[c0..c1] {
                     let mut k = 0;
-                    for &(j0, j1) in &ws.runs {
+                    for &(j0, j1) in runs.iter() {
                         // SAFETY: the charges by cell are < n; k + this run's candidates + LANES ≤ room ≤ scratch.len().
-                        k = unsafe { near_partners(&mut ws.scratch, k, i, cart[i as usize], &by_cell[j0..j1], &sorted[0][j0..j1], &sorted[1][j0..j1], &sorted[2][j0..j1], l, inv, r2max) };
+                        k = unsafe { near_partners(scratch, k, i, cart[i as usize], &by_cell[j0..j1], &sx[j0..j1], &sy[j0..j1], &sz[j0..j1], l, inv, r2max) };
                     }
-                    let list = &mut ws.scratch[..k];
+                    let list = &mut scratch[..k];
                     list.sort_unstable();
                     // SAFETY: each charge is in one cell, and each cell has one worker.
-                    *unsafe { span.get(i as usize) } = (t as u32, ws.found.len() as u32, k as u32);
-                    ws.found.extend_from_slice(list);
+                    *unsafe { span.get(i as usize) } = (t as u32, found.len() as u32, k as u32);
+                    found.extend_from_slice(list);
                 }
             }
         };
