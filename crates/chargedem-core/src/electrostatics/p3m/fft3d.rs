@@ -183,7 +183,7 @@ impl Fft3d {
         match self.pool.as_deref() {
             Some(pool) if self.work.len() > 1 => {
                 assert_eq!(data.len(), rows * cols);
-                let at = SharedColumns(data.as_mut_ptr());
+                let at = crate::parallel::SharedMut::new(data);
                 let blocks = cols.div_ceil(BLOCK);
                 let workers = self.work.len();
                 pool.install(|| {
@@ -192,7 +192,7 @@ impl Fft3d {
                         let (b0, b1) = (blocks * t / workers, blocks * (t + 1) / workers);
                         // SAFETY: the workers get disjoint column ranges of `data`, which
                         // outlives the pass; each touches only its own columns.
-                        unsafe { columns_raw(at.ptr(), rows, cols, b0 * BLOCK..(b1 * BLOCK).min(cols), fft, &mut w.line, &mut w.scratch) };
+                        unsafe { columns_raw(at.as_ptr(), rows, cols, b0 * BLOCK..(b1 * BLOCK).min(cols), fft, &mut w.line, &mut w.scratch) };
                     });
                 });
             }
@@ -316,20 +316,6 @@ fn split_planes<A: Send, B: Send>(a: &mut [A], a_plane: usize, b: &mut [B], b_pl
     let (p0, p1) = planes.split_at(cut);
     let (w0, w1) = work.split_at_mut(left_workers);
     rayon::join(|| split_planes(a0, a_plane, b0, b_plane, p0, w0, pass), || split_planes(a1, a_plane, b1, b_plane, p1, w1, pass));
-}
-
-/// The base of a matrix whose column ranges the workers of [`Fft3d::columns_on_pool`] share.
-#[derive(Clone, Copy)]
-struct SharedColumns(*mut Complex64);
-
-// SAFETY: the workers touch disjoint columns (see `columns_on_pool`).
-unsafe impl Send for SharedColumns {}
-unsafe impl Sync for SharedColumns {}
-
-impl SharedColumns {
-    fn ptr(self) -> *mut Complex64 {
-        self.0
-    }
 }
 
 /// [`columns`] on the columns `range` of the rows × cols matrix at `data`, in blocks of
