@@ -317,12 +317,12 @@ impl System {
     /// Wrap positions, check that every grain is inside, rebuild the list, carry history over.
     fn rebuild(&mut self) -> Result<()> {
         self.check_inside()?;
-        self.history.stash(&self.list, &self.state.id);
+        let pool = active(&self.pool, self.state.len());
+        self.history.stash_on(&self.list, &self.state.id, pool);
         // Lees–Edwards: also wraps Δ and moves grains across top/bottom by a3 (v_x −= n γ̇ L_z).
         self.domain.wrap_lees_edwards(&mut self.state.position, &mut self.state.velocity);
-        let pool = active(&self.pool, self.state.len());
         self.list.build_on(&self.state.position, &self.state.radius, &self.state.kind, &self.domain, pool)?;
-        self.history.carry_over(&self.list, &self.state.id);
+        self.history.carry_over_on(&self.list, &self.state.id, pool);
         self.list.build_near_on(&self.state.position, &self.state.radius, &self.history.delta_max, pool);
         Ok(())
     }

@@ -77,6 +77,13 @@ pub fn pair_key(a: u32, b: u32) -> u64 {
 impl ContactHistory {
     /// Remember the active contacts of `list` (by stable `ids`) before the list is rebuilt.
     pub fn stash(&mut self, list: &VerletList, ids: &[u32]) {
+        self.stash_on(list, ids, None);
+    }
+
+    /// [`stash`](Self::stash), sorting on `pool` (the keys are distinct, so the order is the
+    /// same).
+    pub fn stash_on(&mut self, list: &VerletList, ids: &[u32], pool: Option<&rayon::ThreadPool>) {
+        use rayon::prelude::*;
         self.carried.clear();
         for k in 0..list.len() {
             if self.delta_max[k] > 0.0 {
@@ -84,11 +91,21 @@ impl ContactHistory {
                 self.carried.push((key, self.delta_max[k], self.xi[k]));
             }
         }
-        self.carried.sort_unstable_by_key(|c| c.0);
+        match pool {
+            Some(pool) => pool.install(|| self.carried.par_sort_unstable_by_key(|c| c.0)),
+            None => self.carried.sort_unstable_by_key(|c| c.0),
+        }
     }
 
     /// Align the state with the rebuilt `list`, restoring the contacts saved by [`stash`](Self::stash).
     pub fn carry_over(&mut self, list: &VerletList, ids: &[u32]) {
+        self.carry_over_on(list, ids, None);
+    }
+
+    /// [`carry_over`](Self::carry_over), the pairs in fixed chunks on `pool` (each pair's
+    /// state is looked up on its own: the same result).
+    pub fn carry_over_on(&mut self, list: &VerletList, ids: &[u32], pool: Option<&rayon::ThreadPool>) {
+        use rayon::prelude::*;
         self.delta_max.clear();
         self.delta_max.resize(list.len(), 0.0);
         self.xi.clear();
@@ -96,12 +113,19 @@ impl ContactHistory {
         if self.carried.is_empty() {
             return;
         }
-        for k in 0..list.len() {
-            let key = pair_key(ids[list.first()[k] as usize], ids[list.second()[k] as usize]);
-            if let Ok(p) = self.carried.binary_search_by_key(&key, |c| c.0) {
-                self.delta_max[k] = self.carried[p].1;
-                self.xi[k] = self.carried[p].2;
+        let (first, second, carried) = (list.first(), list.second(), &self.carried[..]);
+        let look_up = |lo: usize, dm: &mut [f64], xi: &mut [[f64; 3]]| {
+            for (k, (d, x)) in dm.iter_mut().zip(xi.iter_mut()).enumerate() {
+                let key = pair_key(ids[first[lo + k] as usize], ids[second[lo + k] as usize]);
+                if let Ok(p) = carried.binary_search_by_key(&key, |c| c.0) {
+                    *d = carried[p].1;
+                    *x = carried[p].2;
+                }
             }
+        };
+        match pool {
+            Some(pool) => pool.install(|| self.delta_max.par_chunks_mut(CARRY_CHUNK).zip(self.xi.par_chunks_mut(CARRY_CHUNK)).enumerate().for_each(|(c, (d, x))| look_up(c * CARRY_CHUNK, d, x))),
+            None => look_up(0, &mut self.delta_max, &mut self.xi),
         }
     }
 
@@ -181,6 +205,9 @@ pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut Con
         _ => unsafe { touching_run(&pairs, near, history, out) },
     }
 }
+
+/// Pairs per task of the threaded [`ContactHistory::carry_over_on`].
+const CARRY_CHUNK: usize = 8192;
 
 /// Near pairs per task of the threaded [`find_touching`] (fixed, so that the split does not
 /// depend on the thread count).
