@@ -66,6 +66,16 @@ impl<'a, T> SharedMut<'a, T> {
     }
 }
 
+/// Runs `f(offset, chunk)` over `data` in chunks of `chunk` elements on `pool`, or once on the
+/// whole of it without one: for per-element passes, whose result does not depend on the split.
+pub fn for_chunks_mut<T: Send>(pool: Option<&rayon::ThreadPool>, data: &mut [T], chunk: usize, f: impl Fn(usize, &mut [T]) + Sync) {
+    use rayon::prelude::*;
+    match pool {
+        Some(pool) => pool.install(|| data.par_chunks_mut(chunk).enumerate().for_each(|(c, part)| f(c * chunk, part))),
+        None => f(0, data),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -430,15 +430,28 @@ pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], sca
 
 /// [`interpolate`] on the workers of `pool` (charges in chunks; the same bits).
 pub fn interpolate_on<const P: usize>(pool: &rayon::ThreadPool, st: &[Stencil], order: &[u32], q: &[f64], scale: f64, field: &[[f64; 3]], forces: &mut [[f64; 3]]) {
+    add_in_chunks(pool, st, order, forces, |s, o, out| interpolate_with::<P>(s, o, q, scale, field, |i, v| out.add(i, v)));
+}
+
+/// The force rows that the chunks of [`add_in_chunks`] add to, each row from one chunk.
+struct ForceRows<'a>(crate::parallel::SharedMut<'a, [f64; 3]>);
+
+impl ForceRows<'_> {
+    #[inline(always)]
+    fn add(&self, i: usize, v: [f64; 3]) {
+        // SAFETY: `add_in_chunks` hands each chunk the charges of a part of `order`, a
+        // permutation: no two chunks add to the same row.
+        add3(unsafe { self.0.get(i) }, v);
+    }
+}
+
+/// Runs `run(stencils, order, rows)` on chunks of the charges on `pool`; `rows.add(i, v)` adds
+/// v to `forces[i]`. `order` must be a permutation of the charges (as [`mesh_order`] makes).
+fn add_in_chunks(pool: &rayon::ThreadPool, st: &[Stencil], order: &[u32], forces: &mut [[f64; 3]], run: impl Fn(&[Stencil], &[u32], &ForceRows) + Sync) {
     use rayon::prelude::*;
-    let out = crate::parallel::SharedMut::new(forces);
+    let rows = ForceRows(crate::parallel::SharedMut::new(forces));
     let n = order.len();
-    pool.install(|| {
-        st[..n].par_chunks(INTERPOLATE_CHUNK).zip(order.par_chunks(INTERPOLATE_CHUNK)).for_each(|(s, o)| {
-            // SAFETY: `order` is a permutation of the charges: each force row once.
-            interpolate_with::<P>(s, o, q, scale, field, |i, v| add3(unsafe { out.get(i) }, v));
-        });
-    });
+    pool.install(|| st[..n].par_chunks(INTERPOLATE_CHUNK).zip(order.par_chunks(INTERPOLATE_CHUNK)).for_each(|(s, o)| run(s, o, &rows)));
 }
 
 /// Charges per task of the threaded interpolation.
@@ -491,15 +504,7 @@ pub fn interpolate_gradient<const P: usize>(st: &[Stencil], order: &[u32], q: &[
 /// [`interpolate_gradient`] on the workers of `pool` (charges in chunks; the same bits).
 #[allow(clippy::too_many_arguments)]
 pub fn interpolate_gradient_on<const P: usize>(pool: &rayon::ThreadPool, st: &[Stencil], order: &[u32], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], forces: &mut [[f64; 3]]) {
-    use rayon::prelude::*;
-    let out = crate::parallel::SharedMut::new(forces);
-    let n = order.len();
-    pool.install(|| {
-        st[..n].par_chunks(INTERPOLATE_CHUNK).zip(order.par_chunks(INTERPOLATE_CHUNK)).for_each(|(s, o)| {
-            // SAFETY: `order` is a permutation of the charges: each force row once.
-            interpolate_gradient_with::<P>(s, o, q, scale, grad_map, pot, |i, v| add3(unsafe { out.get(i) }, v));
-        });
-    });
+    add_in_chunks(pool, st, order, forces, |s, o, out| interpolate_gradient_with::<P>(s, o, q, scale, grad_map, pot, |i, v| out.add(i, v)));
 }
 
 #[inline(always)]

@@ -51,6 +51,7 @@ pub mod real_space;
 
 use super::cell::{wrap_unit, Cell};
 use super::special::FRAC_1_SQRT_PI;
+use crate::parallel::for_chunks_mut;
 use crate::units::{EPSILON_0, K_E};
 use assignment::{with_order, wrap_table, Stencil, MAX_ORDER};
 use fft3d::Fft3d;
@@ -464,8 +465,9 @@ impl P3m {
     }
 
     /// Runs the real-space pair-list build, the charge assignment, the FFTs and the force
-    /// interpolation on the workers of `pool` (`None`: on the calling thread). The forces are the same bit for bit: every
-    /// mesh value and every force is summed in the order of the serial passes.
+    /// interpolation on the workers of `pool` (`None`: on the calling thread). The forces are
+    /// the same bit for bit: every mesh value and every force is summed in the order of the
+    /// serial passes.
     pub fn set_pool(&mut self, pool: Option<std::sync::Arc<rayon::ThreadPool>>) {
         if let Some(s) = &mut self.setup {
             s.fft.set_pool(pool.clone());
@@ -642,13 +644,7 @@ impl P3m {
 
         let t1 = std::time::Instant::now();
         // Charge assignment (the stencils are kept for the interpolation).
-        match self.pool.as_deref() {
-            Some(pool) => {
-                use rayon::prelude::*;
-                pool.install(|| st.rho_r.par_chunks_mut(1 << 16).for_each(|c| c.fill(0.0)));
-            }
-            None => st.rho_r.fill(0.0),
-        }
+        for_chunks_mut(self.pool.as_deref(), &mut st.rho_r, 1 << 16, |_, c| c.fill(0.0));
         for b in st.planes.iter_mut() {
             *b = false;
         }
@@ -689,18 +685,11 @@ impl P3m {
         if ad {
             let spec = &mut st.spec_e[..len];
             let g_ad = &st.infl.g_ad[..len];
-            let scale = |lo: usize, s: &mut [Complex64]| {
+            for_chunks_mut(pool, spec, SPECTRUM_CHUNK, |lo, s| {
                 for ((s, r), &g) in s.iter_mut().zip(&rho[lo..]).zip(&g_ad[lo..]) {
                     *s = r * g;
                 }
-            };
-            match pool {
-                Some(pool) => {
-                    use rayon::prelude::*;
-                    pool.install(|| spec.par_chunks_mut(SPECTRUM_CHUNK).enumerate().for_each(|(c, s)| scale(c * SPECTRUM_CHUNK, s)));
-                }
-                None => scale(0, spec),
-            }
+            });
             let pot = &mut st.pot;
             st.fft.inverse_z(spec);
             if let Some(im) = &mut st.images {
@@ -729,18 +718,11 @@ impl P3m {
             for d in 0..3 {
                 let spec = &mut st.spec_e[..len];
                 let coef = &st.infl.coef[..len];
-                let field_of = |lo: usize, s: &mut [Complex64]| {
+                for_chunks_mut(pool, spec, SPECTRUM_CHUNK, |lo, s| {
                     for ((s, r), c) in s.iter_mut().zip(&rho[lo..]).zip(&coef[lo..]) {
                         *s = Complex64::new(c[d] * r.im, -c[d] * r.re);
                     }
-                };
-                match pool {
-                    Some(pool) => {
-                        use rayon::prelude::*;
-                        pool.install(|| spec.par_chunks_mut(SPECTRUM_CHUNK).enumerate().for_each(|(c, s)| field_of(c * SPECTRUM_CHUNK, s)));
-                    }
-                    None => field_of(0, spec),
-                }
+                });
                 let field = &mut st.field;
                 st.fft.inverse_z(spec);
                 if let Some(im) = &mut st.images {
