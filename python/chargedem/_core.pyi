@@ -19,7 +19,8 @@ lees_edwards {rate: γ̇ [1/s], offset: Δ [m]} or None (needs lz)."""
 
 ParamsDict = dict[str, Any]
 """Keys: dt [s], skin [m], k_load, k_unload [N/m], friction ('haff-werner' | 'cundall-strack'),
-mu, gamma_grain, gamma_wall [kg/s], k_tangential [N/m], gravity (3,) [m/s²], drag_time [s] or None, threads."""
+mu, gamma_grain, gamma_wall [kg/s], k_tangential [N/m], gravity (3,) [m/s²], drag_time [s] or None, threads,
+sort_interval [steps] (optional; 0: never sort, default 1000)."""
 
 def build_walled_bed(*, n_free: int, radius_mean: float, radius_rel_sd: float, density: float, lx: float, ly: float,
                      wall_nx: int, wall_ny: int, phi_insert: float, seed: int) -> tuple[ParticleDict, DomainDict]: ...
@@ -46,6 +47,7 @@ class System:
     def snapshot(self) -> dict[str, Any]: ...
     def step(self, n: int) -> None: ...
     def compute_forces(self) -> None: ...
+    def sort_particles(self) -> None: ...
     time: float
     step_count: int
     n: int

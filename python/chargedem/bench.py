@@ -69,6 +69,9 @@ def prepared_state(cfg: Config, pre_shear: float = 1.0, quiet: bool = True) -> S
     return _cached(cfg.to_toml() + f"pre_shear={pre_shear}", make, f"preparing the reference bed (N = {cfg.particles.n})", quiet)
 
 
+#: Fewest particles that the core sorts by cell (`chargedem_core::system::SORT_MIN_PARTICLES`).
+SORT_MIN_PARTICLES = 10_000
+
 #: Steps run after charging and before timing (`--model full`).
 COULOMB_WARMUP_STEPS = 200
 
@@ -142,6 +145,10 @@ def run_bench(
     try:
         for _ in range(repeats):
             sim = Simulation.load_checkpoint(snapshot_path, threads=threads)
+            if len(sim.ids) >= SORT_MIN_PARTICLES and sim.config.integrator.sort_interval > 0:
+                # Time the order a long run keeps (sorted every sort_interval steps), not the
+                # order the bed happened to be saved in.
+                sim.sort_particles()
             if model == "full":
                 # One step untimed: a restored term sets its mesh up (influence functions) at
                 # its first evaluation, once per run; at N = 10^5 that setup alone is ~1 s.

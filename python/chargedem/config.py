@@ -86,7 +86,8 @@ class IntegratorConfig(_Section):
 
     dt: float = Field(5e-5, gt=0, description="time step [s]; refused above t_c/20")
     skin: Optional[float] = Field(None, gt=0, description="Verlet skin [m]; none: 0.2 R̄")
-    threads: int = Field(1, ge=1, le=512, description="threads of a step (mechanics; used from 10 000 particles on, below which one thread is faster; results are identical for any count)")
+    threads: int = Field(1, ge=1, le=512, description="threads of a step (contacts and Coulomb; used from 10 000 particles on, below which one thread is faster; results are identical for any count)")
+    sort_interval: int = Field(1000, ge=0, description="steps between spatial sorts of the particles by neighbor cell, from 10 000 particles on (0: never); a sheared bed left unsorted loses its memory locality and slows ~1.8x at 10^5 grains")
 
 
 class PreparationConfig(_Section):
@@ -360,6 +361,7 @@ class Config(_Section):
             "gravity": [0.0, 0.0, 0.0],
             "drag_time": None,
             "threads": self.integrator.threads,
+            "sort_interval": self.integrator.sort_interval,
         }
 
 

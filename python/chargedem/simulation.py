@@ -272,6 +272,13 @@ class Simulation:
             raise ValueError(f"n = {n} is not allowed: the number of steps must be >= 0")
         self._system.step(int(n))
 
+    def sort_particles(self) -> None:
+        """Reorder the particles by neighbor cell now, for memory locality (a run does this every
+        ``integrator.sort_interval`` steps from 10 000 particles on). The per-particle arrays
+        change order; :attr:`ids` goes with them, and :func:`chargedem.observables.frame` and
+        the files written are in id order whatever the order here."""
+        self._system.sort_particles()
+
     def run_for(self, duration: float, chunk: int = 1000, progress: Optional[ProgressFn] = None, phase: str = "run") -> None:
         """Advance by ``duration`` [s] (rounded to whole steps)."""
         total = int(round(duration / self.dt))

@@ -109,3 +109,13 @@ def test_every_preset_resolves_for_the_pipeline():
         cfg = resolve(make())
         assert cfg.protocol.production_time > 0, name
     assert resolve(PRESETS["demo"]()).electrostatics.update == "extrapolated"
+
+
+def test_sort_interval_reaches_the_core_and_is_checked():
+    assert Config().core_params()["sort_interval"] == 1000
+    cfg = Config.from_dict({"integrator": {"sort_interval": 0}})
+    assert cfg.core_params()["sort_interval"] == 0
+    with pytest.raises(ConfigError) as e:
+        Config.from_dict({"integrator": {"sort_interval": -5}})
+    msg = str(e.value)
+    assert "integrator.sort_interval = -5" in msg and "greater than or equal to 0" in msg and "\n" not in msg

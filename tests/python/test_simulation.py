@@ -72,6 +72,34 @@ def test_checkpoint_gives_bit_identical_continuation_with_any_thread_count(prepa
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
+def test_sort_reorders_the_arrays_and_the_frames_stay_in_id_order(prepared, tmp_path):
+    from chargedem.observables import frame
+
+    _, path = prepared
+    sim = Simulation.load_checkpoint(path)
+    before, contacts_before = frame(sim), sim.contact_count()
+    ids_before = sim.ids.copy()
+    sim.sort_particles()
+    assert not np.array_equal(sim.ids, ids_before), "the prepared bed is not in cell order already"
+    after = frame(sim)
+    assert np.array_equal(after.ids, before.ids)
+    # Positions move only where the sort's rebuild wraps them into the periodic box.
+    lx, ly = sim.box
+    d = after.positions - before.positions
+    d[:, 0] -= lx * np.round(d[:, 0] / lx)
+    d[:, 1] -= ly * np.round(d[:, 1] / ly)
+    assert np.all(d == 0.0)
+    for name in ("velocities", "radii", "masses", "charges", "kinds"):
+        assert np.array_equal(getattr(after, name), getattr(before, name)), name
+    assert sim.contact_count() == contacts_before
+    # A sorted simulation checkpoints and continues bit for bit like any other.
+    sim.save_checkpoint(tmp_path / "sorted.h5")
+    again = Simulation.load_checkpoint(tmp_path / "sorted.h5")
+    sim.step(300)
+    again.step(300)
+    assert np.array_equal(sim.ids, again.ids) and np.array_equal(sim.positions, again.positions)
+
+
 def test_checkpoint_keeps_the_coulomb_solver_and_continues_bit_identically(tmp_path):
     """With Coulomb forces on (the small bed tunes to analytical differentiation at 1e-4), the
     checkpoint carries the solver's setting, and the continuation has the same bits."""

@@ -99,3 +99,35 @@ impl ParticleState {
         self.charge.push(0.0);
     }
 }
+
+impl ParticleState {
+    /// Reorder the particles: particle k of the result is particle `order[k]` of `self`
+    /// (`order` a permutation of 0..len(); panics otherwise). Ids go with their particles.
+    pub fn permute(&mut self, order: &[u32]) {
+        let n = self.len();
+        assert_eq!(order.len(), n, "a permutation of {n} particles needs {n} indices");
+        let mut seen = vec![false; n];
+        for &o in order {
+            let o = o as usize;
+            assert!(o < n && !seen[o], "order is not a permutation of 0..{n}");
+            seen[o] = true;
+        }
+        fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
+            let permuted: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
+            *v = permuted;
+        }
+        apply(&mut self.id, order);
+        apply(&mut self.kind, order);
+        apply(&mut self.position, order);
+        apply(&mut self.velocity, order);
+        apply(&mut self.omega, order);
+        apply(&mut self.force, order);
+        apply(&mut self.torque, order);
+        apply(&mut self.external_force, order);
+        apply(&mut self.radius, order);
+        apply(&mut self.mass, order);
+        apply(&mut self.inv_mass, order);
+        apply(&mut self.inv_inertia, order);
+        apply(&mut self.charge, order);
+    }
+}

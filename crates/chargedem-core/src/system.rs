@@ -51,7 +51,23 @@ pub struct SystemParams {
     pub drag_time: Option<f64>,
     /// Worker threads for the pair loop (1 = serial).
     pub threads: usize,
+    /// Steps between spatial sorts of the particles (0: never). Every `sort_interval` steps
+    /// a system of at least [`SORT_MIN_PARTICLES`] particles is reordered cell by cell at a
+    /// neighbor-list rebuild ([`System::sort_particles`]); the schedule depends on the step
+    /// count alone, so a restored system sorts at the same steps.
+    pub sort_interval: u64,
 }
+
+/// Steps between spatial sorts by default (LAMMPS `atom_modify sort` sorts every 1000 steps,
+/// HOOMD-blue's sorter every 300). A sheared bed of 10⁵ grains tiled from one of 10³, so in
+/// good order at the start, slowed from 62 to 115 ns per particle-step within 10 000 steps
+/// unsorted (docs/performance.md).
+pub const DEFAULT_SORT_INTERVAL: u64 = 1000;
+
+/// Fewest particles for which the periodic sort runs: below, the whole state fits in the
+/// cache and the order does not matter (N = 1000: random order as fast as the prepared one),
+/// and the small systems of the paper keep their trajectories.
+pub const SORT_MIN_PARTICLES: usize = PARALLEL_MIN_PARTICLES;
 
 /// Seconds spent per stage of the step since the last reset.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -291,11 +307,12 @@ impl System {
                 integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, pool)
             };
             let t1 = Instant::now();
-            if self.domain.lees_edwards.is_some() && !stale.list {
+            let sort = self.sort_due();
+            if self.domain.lees_edwards.is_some() && !(stale.list || sort) {
                 self.list.set_offset(self.domain.shear_offset());
             }
-            if stale.list {
-                self.rebuild()?;
+            if stale.list || sort {
+                self.rebuild(sort)?;
             } else if stale.near {
                 self.list.build_near_on(&self.state.position, &self.state.radius, &self.history.delta_max, pool);
             }
@@ -314,16 +331,52 @@ impl System {
         Ok(())
     }
 
-    /// Wrap positions, check that every grain is inside, rebuild the list, carry history over.
-    fn rebuild(&mut self) -> Result<()> {
+    /// Whether the step about to be taken sorts the particles (see [`SystemParams::sort_interval`]).
+    fn sort_due(&self) -> bool {
+        let every = self.params.sort_interval;
+        every > 0 && self.state.len() >= SORT_MIN_PARTICLES && (self.step_count + 1) % every == 0
+    }
+
+    /// Wrap positions, check that every grain is inside, sort the particles if `sort`,
+    /// rebuild the list, carry history over.
+    fn rebuild(&mut self, sort: bool) -> Result<()> {
         self.check_inside()?;
-        let pool = active(&self.pool, self.state.len());
+        let workers = self.pool.clone();
+        let pool = active(&workers, self.state.len());
         self.history.stash_on(&self.list, &self.state.id, pool);
         // Lees–Edwards: also wraps Δ and moves grains across top/bottom by a3 (v_x −= n γ̇ L_z).
         self.domain.wrap_lees_edwards(&mut self.state.position, &mut self.state.velocity);
+        if sort {
+            self.reorder()?;
+        }
         self.list.build_on(&self.state.position, &self.state.radius, &self.state.kind, &self.domain, pool)?;
         self.history.carry_over_on(&self.list, &self.state.id, pool);
         self.list.build_near_on(&self.state.position, &self.state.radius, &self.history.delta_max, pool);
+        Ok(())
+    }
+
+    /// Puts the particles in the order of the neighbor-list cells (x, then y, then z fastest),
+    /// so that the grains a pair loop visits together sit together in memory, and rebuilds
+    /// the list. A sheared bed loses its order: without sorting, a bed of 10⁵ grains slows by
+    /// ~1.8× within 10 000 steps. The contact history follows by id pair and the Coulomb term
+    /// reorders its state ([`CoulombTerm::permute`]); the forces are those of the same
+    /// positions, summed in the new pair order. Steps at multiples of
+    /// [`SystemParams::sort_interval`] call this on their own.
+    ///
+    /// # Errors
+    /// As a rebuild: a grain outside the domain.
+    pub fn sort_particles(&mut self) -> Result<()> {
+        self.rebuild(true)
+    }
+
+    /// Reorders every per-particle array (wrapped positions) by cell; the list is rebuilt
+    /// after.
+    fn reorder(&mut self) -> Result<()> {
+        let order = self.list.cell_order(&self.state.position, &self.state.radius, &self.domain)?.to_vec();
+        self.state.permute(&order);
+        if let Some(c) = &mut self.coulomb {
+            c.permute(&order, &self.state);
+        }
         Ok(())
     }
 

@@ -48,6 +48,7 @@ impl CaseParams {
             gravity: [0.0; 3],
             drag_time: None,
             threads,
+            sort_interval: crate::system::DEFAULT_SORT_INTERVAL,
         }
     }
 

@@ -180,5 +180,9 @@ pub fn params_from_dict(d: &Bound<'_, PyDict>) -> PyResult<SystemParams> {
         gravity: [g[0], g[1], g[2]],
         drag_time: get_opt_f64(d, "drag_time")?,
         threads,
+        sort_interval: match d.get_item("sort_interval")? {
+            Some(v) if !v.is_none() => v.extract().map_err(|_| PyValueError::new_err(format!("sort_interval = {v} is not allowed: a whole number of steps >= 0 (0: never sort)")))?,
+            _ => chargedem_core::system::DEFAULT_SORT_INTERVAL,
+        },
     })
 }

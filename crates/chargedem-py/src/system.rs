@@ -306,6 +306,13 @@ impl PySystem {
         self.inner.compute_forces().map_err(to_py)
     }
 
+    /// Reorder the particles by neighbor cell now (ids go with them; see the core's
+    /// `System::sort_particles`).
+    fn sort_particles(&mut self, py: Python<'_>) -> PyResult<()> {
+        let inner = &mut self.inner;
+        py.allow_threads(|| inner.sort_particles()).map_err(to_py)
+    }
+
     /// Switch Coulomb forces on for the charges now set; returns what the tuner chose.
     #[pyo3(signature = (method, accuracy, update, threshold=None))]
     fn enable_coulomb<'py>(&mut self, py: Python<'py>, method: &str, accuracy: f64, update: &str, threshold: Option<f64>) -> PyResult<Bound<'py, PyDict>> {

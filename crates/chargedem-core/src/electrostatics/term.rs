@@ -522,6 +522,49 @@ impl CoulombTerm {
         Ok(term)
     }
 
+    /// Follows a reordering of the particles: `order[k]` is the former index of particle k of
+    /// `particles` (already reordered, see [`ParticleState::permute`]). The charges stay in
+    /// increasing particle index, so the saved forces, reference positions and extrapolation
+    /// rows are reordered with them, and the rest is split again as [`CoulombTerm::restore`]
+    /// does: the term then continues exactly as one restored from a snapshot of the
+    /// reordered particles.
+    ///
+    /// # Panics
+    /// If the charged particles are not the same set as before.
+    pub fn permute(&mut self, order: &[u32], particles: &ParticleState) {
+        let mut slot_of = vec![u32::MAX; order.len()];
+        for (k, &i) in self.charged.iter().enumerate() {
+            slot_of[i as usize] = k as u32;
+        }
+        let charged = charged_indices(particles);
+        assert_eq!(charged.len(), self.charged.len(), "the reordered particles carry {} charges, the term {}", charged.len(), self.charged.len());
+        let slots: Vec<usize> = charged
+            .iter()
+            .map(|&i| {
+                let s = slot_of[order[i as usize] as usize];
+                assert!(s != u32::MAX, "particle {i} is charged now but was not before the reordering");
+                s as usize
+            })
+            .collect();
+        let take = |v: &[[f64; 3]]| -> Vec<[f64; 3]> { slots.iter().map(|&s| v[s]).collect() };
+        self.state.forces = take(&self.state.forces);
+        self.state.reference = take(&self.state.reference);
+        if let Some(ex) = &mut self.state.extrapolation {
+            for rows in [&mut ex.previous, &mut ex.older] {
+                if !rows.is_empty() {
+                    *rows = take(rows);
+                }
+            }
+        }
+        self.q = charged.iter().map(|&i| particles.charge[i as usize]).collect();
+        self.pos.clone_from(&self.state.reference);
+        self.charged = charged;
+        self.split_mean_field();
+        if let Solver::P3m(p) = &mut self.solver {
+            p.forget_pairs();
+        }
+    }
+
     fn gather(&mut self, particles: &ParticleState) {
         for (k, &i) in self.charged.iter().enumerate() {
             self.pos[k] = particles.position[i as usize];

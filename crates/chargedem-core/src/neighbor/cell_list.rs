@@ -110,6 +110,13 @@ impl CellGrid {
         self.n[1] * self.n[2] * c[0] + self.n[2] * c[1] + c[2]
     }
 
+    /// The particles cell by cell (cells in the order x, y, z with z fastest; each cell's
+    /// particles by increasing index): a permutation of 0..n that puts spatial neighbours
+    /// close in memory.
+    pub fn particles_by_cell(&self) -> &[u32] {
+        &self.cell_particles
+    }
+
     /// Number of cells along each axis.
     pub fn shape(&self) -> [usize; 3] {
         self.n

@@ -93,7 +93,7 @@ impl NearPairs<'_> {
     }
 }
 
-/// Near-list skin as a fraction of the Verlet skin (s_near = 0.2 skin; measured on the
+/// Near-list skin as a fraction of the Verlet skin (s_near = 0.1 skin; measured on the
 /// reference bed, see [`VerletList::build_near`]).
 pub const NEAR_FRACTION: f64 = 0.1;
 
@@ -206,9 +206,7 @@ impl VerletList {
     /// # Errors
     /// When the interaction range reaches half of a period.
     pub fn build_on(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], domain: &Domain, pool: Option<&rayon::ThreadPool>) -> Result<()> {
-        let r_max = radius.iter().cloned().fold(0.0, f64::max);
-        let cutoff = 2.0 * r_max + self.skin;
-        self.grid.build(positions, [Some(domain.lx), Some(domain.ly), domain.lz], cutoff)?;
+        self.bin(positions, radius, domain)?;
         self.first.clear();
         self.second.clear();
         self.shift.clear();
@@ -228,6 +226,25 @@ impl VerletList {
         self.reference.extend_from_slice(positions);
         self.builds += 1;
         Ok(())
+    }
+
+    /// The particles in the order of the list's cells (see [`CellGrid::particles_by_cell`]),
+    /// binned from `positions` (n, 3) [m], wrapped into the domain: the order that
+    /// [`crate::system::System`] sorts the particles into. Leaves the list itself as it was
+    /// until the next build.
+    ///
+    /// # Errors
+    /// As [`VerletList::build`].
+    pub fn cell_order(&mut self, positions: &[[f64; 3]], radius: &[f64], domain: &Domain) -> Result<&[u32]> {
+        self.bin(positions, radius, domain)?;
+        Ok(self.grid.particles_by_cell())
+    }
+
+    /// Bins `positions` into the grid of cells of edge ≥ 2 R_max + skin.
+    fn bin(&mut self, positions: &[[f64; 3]], radius: &[f64], domain: &Domain) -> Result<()> {
+        let r_max = radius.iter().cloned().fold(0.0, f64::max);
+        let cutoff = 2.0 * r_max + self.skin;
+        self.grid.build(positions, [Some(domain.lx), Some(domain.ly), domain.lz], cutoff)
     }
 
     fn build_sheared(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], delta: f64) {

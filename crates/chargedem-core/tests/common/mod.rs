@@ -32,6 +32,7 @@ pub fn params(threads: usize) -> SystemParams {
         gravity: [0.0; 3],
         drag_time: None,
         threads,
+        sort_interval: chargedem_core::system::DEFAULT_SORT_INTERVAL,
     }
 }
 

@@ -504,6 +504,12 @@ impl P3m {
         self.timings
     }
 
+    /// Forgets the real-space pair list (see [`RealSpace::forget_pairs`]); call it when the
+    /// charges passed to the next evaluation are in a new order.
+    pub fn forget_pairs(&mut self) {
+        self.real.forget_pairs();
+    }
+
     /// Number of builds of the real-space pair list so far (slab geometry; 0 otherwise).
     pub fn pair_list_builds(&self) -> usize {
         self.real.list_builds()

@@ -525,6 +525,13 @@ impl RealSpace {
         energy
     }
 
+    /// Drops the pair list, so that the next evaluation builds it afresh: for charges that
+    /// were reordered (the list holds their indices, and its displacement test alone could
+    /// miss a swap of two close charges).
+    pub fn forget_pairs(&mut self) {
+        self.list.built = false;
+    }
+
     /// Number of pair-list builds so far (slab path).
     pub fn list_builds(&self) -> usize {
         self.list.builds
