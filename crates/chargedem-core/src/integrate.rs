@@ -82,6 +82,12 @@ pub const CHUNK: usize = 2048;
 /// squared displacement limits [m²]; a reference array of the wrong length counts as stale.
 /// With a `pool`, runs of [`CHUNK`] particles go to its threads (the same bits: nothing is
 /// summed across particles, and the stale flags are ORed).
+///
+/// With `body = Some(g)` the same pass then sets, once a particle's kicks have used them, its
+/// force to the body force of the next evaluation, F = m g + F_ext for free grains and 0 for
+/// wall grains (gravity g (3,) [m/s²]), and its torque to 0: the bits of the separate pass that
+/// `System` otherwise runs before the contacts, without a second trip through the force
+/// arrays. Only for loads that do not depend on the velocity (no drag).
 #[allow(clippy::too_many_arguments)]
 pub fn kick_drift_check<const KICKS: usize>(
     state: &mut ParticleState,
@@ -92,6 +98,26 @@ pub fn kick_drift_check<const KICKS: usize>(
     list_limit2: f64,
     near_ref: &[[f64; 3]],
     near_limit2: f64,
+    body: Option<[f64; 3]>,
+    pool: Option<&rayon::ThreadPool>,
+) -> Stale {
+    match body {
+        Some(g) => kick_drift_pass::<KICKS, true>(state, domain, half_dt, dt, list_ref, list_limit2, near_ref, near_limit2, g, pool),
+        None => kick_drift_pass::<KICKS, false>(state, domain, half_dt, dt, list_ref, list_limit2, near_ref, near_limit2, [0.0; 3], pool),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn kick_drift_pass<const KICKS: usize, const BODY: bool>(
+    state: &mut ParticleState,
+    domain: &mut Domain,
+    half_dt: f64,
+    dt: f64,
+    list_ref: &[[f64; 3]],
+    list_limit2: f64,
+    near_ref: &[[f64; 3]],
+    near_limit2: f64,
+    gravity: [f64; 3],
     pool: Option<&rayon::ThreadPool>,
 ) -> Stale {
     use rayon::prelude::*;
@@ -101,27 +127,29 @@ pub fn kick_drift_check<const KICKS: usize>(
     let wv = domain.wall_velocity;
     let s = &mut *state;
     let (kind, inv_mass, inv_inertia) = (&s.kind[..n], &s.inv_mass[..n], &s.inv_inertia[..n]);
-    let (force, torque) = (&s.force[..n], &s.torque[..n]);
+    let (mass, external) = (&s.mass[..n], &s.external_force[..n]);
+    let (force, torque) = (&mut s.force[..n], &mut s.torque[..n]);
     let (velocity, omega, position) = (&mut s.velocity[..n], &mut s.omega[..n], &mut s.position[..n]);
-    let consts = KickDrift { half_dt, dt, wv };
+    let consts = KickDrift { half_dt, dt, wv, gravity };
     let (far_list, far_near) = match pool {
         Some(pool) if n > CHUNK => pool.install(|| {
             velocity
                 .par_chunks_mut(CHUNK)
                 .zip(omega.par_chunks_mut(CHUNK))
                 .zip(position.par_chunks_mut(CHUNK))
+                .zip(force.par_chunks_mut(CHUNK).zip(torque.par_chunks_mut(CHUNK)))
                 .enumerate()
-                .map(|(c, ((v, w), x))| {
+                .map(|(c, (((v, w), x), (f, t)))| {
                     let lo = c * CHUNK;
                     let hi = lo + v.len();
-                    let inputs = Inputs { kind: &kind[lo..hi], inv_mass: &inv_mass[lo..hi], inv_inertia: &inv_inertia[lo..hi], force: &force[lo..hi], torque: &torque[lo..hi] };
-                    kick_drift_rows::<KICKS>(&consts, &inputs, v, w, x, &limits, lo)
+                    let inputs = Inputs { kind: &kind[lo..hi], inv_mass: &inv_mass[lo..hi], inv_inertia: &inv_inertia[lo..hi], mass: &mass[lo..hi], external: &external[lo..hi] };
+                    kick_drift_rows::<KICKS, BODY>(&consts, &inputs, f, t, v, w, x, &limits, lo)
                 })
                 .reduce(|| (false, false), |a, b| (a.0 | b.0, a.1 | b.1))
         }),
         _ => {
-            let inputs = Inputs { kind, inv_mass, inv_inertia, force, torque };
-            kick_drift_rows::<KICKS>(&consts, &inputs, velocity, omega, position, &limits, 0)
+            let inputs = Inputs { kind, inv_mass, inv_inertia, mass, external };
+            kick_drift_rows::<KICKS, BODY>(&consts, &inputs, force, torque, velocity, omega, position, &limits, 0)
         }
     };
     for w in 0..2 {
@@ -134,18 +162,31 @@ pub fn kick_drift_check<const KICKS: usize>(
     stale
 }
 
+/// The load that does not depend on the motion: m g + F_ext [N] on a free grain of mass `mass`
+/// [kg] (gravity `g` (3,) [m/s²], constant external force `external` (3,) [N]), 0 on a wall
+/// grain. Added to zero, as the force sums start from zero: the one expression both the
+/// kick–drift pass and `System`'s body-force pass use, so that they give the same bits.
+#[inline(always)]
+pub fn body_force(kind: Kind, mass: f64, g: [f64; 3], external: [f64; 3]) -> [f64; 3] {
+    match kind {
+        Kind::Free => [0.0 + (mass * g[0] + external[0]), 0.0 + (mass * g[1] + external[1]), 0.0 + (mass * g[2] + external[2])],
+        _ => [0.0; 3],
+    }
+}
+
 struct KickDrift {
     half_dt: f64,
     dt: f64,
     wv: [[f64; 3]; 2],
+    gravity: [f64; 3],
 }
 
 struct Inputs<'a> {
     kind: &'a [Kind],
     inv_mass: &'a [f64],
     inv_inertia: &'a [f64],
-    force: &'a [[f64; 3]],
-    torque: &'a [[f64; 3]],
+    mass: &'a [f64],
+    external: &'a [[f64; 3]],
 }
 
 /// Reference positions (whole arrays) and squared limits [m²] of the lists still to check.
@@ -155,11 +196,15 @@ struct Limits<'a> {
 }
 
 /// The pass of [`kick_drift_check`] over one run of particles, `lo` the index of its first;
-/// returns whether some particle is past the list and the near-list limits.
+/// returns whether some particle is past the list and the near-list limits. `BODY`: then set
+/// the body forces and clear the torques.
 #[inline(always)]
-fn kick_drift_rows<const KICKS: usize>(
+#[allow(clippy::too_many_arguments)]
+fn kick_drift_rows<const KICKS: usize, const BODY: bool>(
     c: &KickDrift,
     inp: &Inputs,
+    force: &mut [[f64; 3]],
+    torque: &mut [[f64; 3]],
     velocity: &mut [[f64; 3]],
     omega: &mut [[f64; 3]],
     position: &mut [[f64; 3]],
@@ -167,8 +212,8 @@ fn kick_drift_rows<const KICKS: usize>(
     lo: usize,
 ) -> (bool, bool) {
     let m = velocity.len();
-    let (kind, inv_mass, inv_inertia, force, torque) = (&inp.kind[..m], &inp.inv_mass[..m], &inp.inv_inertia[..m], &inp.force[..m], &inp.torque[..m]);
-    let (omega, position) = (&mut omega[..m], &mut position[..m]);
+    let (kind, inv_mass, inv_inertia, mass, external) = (&inp.kind[..m], &inp.inv_mass[..m], &inp.inv_inertia[..m], &inp.mass[..m], &inp.external[..m]);
+    let (force, torque, omega, position) = (&mut force[..m], &mut torque[..m], &mut omega[..m], &mut position[..m]);
     let list = limits.list.map(|(r, l)| (&r[lo..lo + m], l));
     let near = limits.near.map(|(r, l)| (&r[lo..lo + m], l));
     let (mut far_list, mut far_near) = (false, false);
@@ -188,6 +233,10 @@ fn kick_drift_rows<const KICKS: usize>(
             w[2] += b * t[2];
         }
         omega[i] = w;
+        if BODY {
+            force[i] = body_force(kind[i], mass[i], c.gravity, external[i]);
+            torque[i] = [0.0; 3];
+        }
         match kind[i] {
             Kind::Free => {}
             Kind::WallBottom => v = c.wv[0],
@@ -251,7 +300,7 @@ mod tests {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         for p in [None, Some(&pool)] {
             let (mut st, mut dm) = (s.clone(), d.clone());
-            let stale = kick_drift_check::<2>(&mut st, &mut dm, half, dt, &reference, l_list, &reference, l_near, p);
+            let stale = kick_drift_check::<2>(&mut st, &mut dm, half, dt, &reference, l_list, &reference, l_near, None, p);
             assert_eq!(st.position, serial.0.position);
             assert_eq!(st.velocity, serial.0.velocity);
             assert_eq!(st.omega, serial.0.omega);
@@ -260,5 +309,27 @@ mod tests {
             assert_eq!(stale, Stale { list: moved(l_list), near: moved(l_near) });
             assert!(stale.list && !stale.near, "the limits must split the particles: {stale:?}");
         }
+        // With the body forces set in the pass: the same motion, and every force the body
+        // force of its grain, every torque zero.
+        let g = [0.3, -0.2, -9.81];
+        for (i, f) in s.external_force.iter_mut().enumerate() {
+            *f = [1e-3 * rnd_fixed(i, 0), 1e-3 * rnd_fixed(i, 1), 1e-3 * rnd_fixed(i, 2)];
+        }
+        for p in [None, Some(&pool)] {
+            let (mut st, mut dm) = (s.clone(), d.clone());
+            kick_drift_check::<2>(&mut st, &mut dm, half, dt, &reference, l_list, &reference, l_near, Some(g), p);
+            assert_eq!(st.position, serial.0.position);
+            assert_eq!(st.velocity, serial.0.velocity);
+            assert_eq!(st.omega, serial.0.omega);
+            for i in 0..n {
+                assert_eq!(st.force[i], body_force(s.kind[i], s.mass[i], g, s.external_force[i]), "force {i}");
+                assert_eq!(st.torque[i], [0.0; 3]);
+            }
+            assert!(st.force.iter().zip(&s.kind).all(|(f, k)| (*k == Kind::Free) == (f[2] != 0.0)));
+        }
+    }
+
+    fn rnd_fixed(i: usize, c: usize) -> f64 {
+        ((i * 7 + c * 13) % 17) as f64 - 8.0
     }
 }

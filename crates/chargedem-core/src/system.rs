@@ -301,10 +301,13 @@ impl System {
                 }
             };
             let pool = active(&self.pool, self.state.len());
+            // Without drag the body forces do not depend on the velocities: the kick–drift
+            // pass sets them once its kicks have used the old forces.
+            let body = self.params.drag_time.is_none().then_some(self.params.gravity);
             let stale = if s == 0 {
-                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, pool)
+                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, body, pool)
             } else {
-                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, pool)
+                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, body, pool)
             };
             let t1 = Instant::now();
             let sort = self.sort_due();
@@ -317,7 +320,7 @@ impl System {
                 self.list.build_near_on(&self.state.position, &self.state.radius, &self.history.delta_max, pool);
             }
             let t2 = Instant::now();
-            self.compute_forces()?;
+            self.forces_from(body.is_some())?;
             let t3 = Instant::now();
             if s + 1 == n {
                 integrate::kick(&mut self.state, half);
@@ -458,10 +461,18 @@ impl System {
     /// # Errors
     /// The electrostatics solver failed.
     pub fn compute_forces(&mut self) -> Result<()> {
+        self.forces_from(false)
+    }
+
+    /// [`System::compute_forces`]; `body_set`: the forces already hold the body forces and
+    /// the torques are zero (set by the kick–drift pass of this step).
+    fn forces_from(&mut self, body_set: bool) -> Result<()> {
         let t0 = Instant::now();
         // Body forces first, in the pass that clears the forces and torques: the contacts
         // then add to them.
-        self.body_forces();
+        if !body_set {
+            self.body_forces();
+        }
         let tb = Instant::now();
         let u = self.domain.image_velocity();
         match (self.params.contact.friction, self.domain.lees_edwards.is_some()) {
@@ -553,15 +564,11 @@ impl System {
             torque.fill([0.0; 3]);
             for (k, f) in force.iter_mut().enumerate() {
                 let i = lo + k;
-                *f = [0.0; 3];
+                *f = integrate::body_force(kind[i], mass[i], g, external[i]);
                 if kind[i] != Kind::Free {
                     continue;
                 }
                 let m = mass[i];
-                let e = external[i];
-                for a in 0..3 {
-                    f[a] += m * g[a] + e[a];
-                }
                 if let Some(r) = inv_tau {
                     let v = velocity[i];
                     for a in 0..3 {
