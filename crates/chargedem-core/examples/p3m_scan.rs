@@ -14,7 +14,9 @@
 //! list (a rigid x shift beyond half its skin). In every mode `P3M_SHUFFLE=1` puts the charges
 //! in a random order (as the ids of a long-sheared bed are, not sorted by space), and
 //! `P3M_TILE=K` tiles the bed K × K times in x and y (N = 1000 K²); `P3M_THREADS=T` runs the
-//! profiled solver on a pool of T threads.
+//! profiled solver on a pool of T threads; `P3M_SET=ORDER,RC_MM,MX,MY,MZ` profiles that
+//! setting instead of the tuned one (α scaled as 1/r_c), with both predicted errors (no
+//! Ewald reference, so it works on tiled beds too).
 //! `-- [ACCURACY] ad`: the tuned setting with the other differentiation, then ik against
 //! analytical differentiation on four meshes and orders 4–7 at the tuned α and r_c, each with
 //! the net force, the closed-form (ik) and aliasing-sum k-space estimates and the measured error.
@@ -149,7 +151,25 @@ fn main() {
     if args.iter().any(|a| a == "profile") {
         // A profile target: 3000 evaluations of the tuned setting, timed in wall-clock and in
         // CPU time of this process (steadier on a shared machine).
-        let mut p = P3m::new(rep.params, rep.geometry).expect("p3m");
+        // P3M_SET=ORDER,RC_MM,MX,MY,MZ: profile that setting instead (α scaled as 1/r_c from
+        // the tuned α, the tuned box height), with its predicted error.
+        let (params, geometry) = match std::env::var("P3M_SET") {
+            Ok(v) => {
+                let v: Vec<f64> = v.split(',').map(|x| x.parse().expect("a number")).collect();
+                assert_eq!(v.len(), 5, "P3M_SET=ORDER,RC_MM,MX,MY,MZ");
+                let rc = v[1] * 1e-3;
+                let set = P3mParams { alpha: rep.params.alpha * rep.params.r_cut / rc, r_cut: rc, mesh: [v[2] as usize, v[3] as usize, v[4] as usize], order: v[0] as usize, differentiation: rep.params.differentiation };
+                let f_rms = rms(&{
+                    let mut f = vec![[0.0; 3]; pos.len()];
+                    P3m::new(rep.params, rep.geometry).expect("p3m").compute(&pos, &q, &mut f);
+                    f
+                });
+                println!("set: {set:?}, predicted relative error {:.3e} (tuned {:.3e})", predicted_error(&set, &pos, &q, &rep.geometry).unwrap() / f_rms, predicted_error(&rep.params, &pos, &q, &rep.geometry).unwrap() / f_rms);
+                (set, rep.geometry)
+            }
+            Err(_) => (rep.params, rep.geometry),
+        };
+        let mut p = P3m::new(params, geometry).expect("p3m");
         // P3M_THREADS=T: the solver on a pool of T threads.
         if let Some(t) = std::env::var("P3M_THREADS").ok().and_then(|v| v.parse::<usize>().ok()) {
             p.set_pool(Some(std::sync::Arc::new(rayon::ThreadPoolBuilder::new().num_threads(t).build().expect("pool"))));
