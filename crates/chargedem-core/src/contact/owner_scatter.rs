@@ -34,10 +34,16 @@ pub fn scatter_by_owner(list: &VerletList, touching: &[u32], results: &[Option<P
             let lo = c * per;
             let len = f.len();
             for (&k, r) in touching.iter().zip(results) {
-                let Some(p) = r else { continue };
                 let (i, j) = (first[k as usize] as usize, second[k as usize] as usize);
                 // Wrapping offsets: one compare per grain for lo ≤ i < lo + len.
                 let (oi, oj) = (i.wrapping_sub(lo), j.wrapping_sub(lo));
+                // The grains first, the result only for a pair of this task's: with the
+                // particles sorted in space most pairs of the other tasks are skipped without
+                // reading their 80-byte results.
+                if oi >= len && oj >= len {
+                    continue;
+                }
+                let Some(p) = r else { continue };
                 if oi < len {
                     for a in 0..3 {
                         f[oi][a] += p.force[a];
