@@ -14,7 +14,8 @@
 //! list (a rigid x shift beyond half its skin). In every mode `P3M_SHUFFLE=1` puts the charges
 //! in a random order (as the ids of a long-sheared bed are, not sorted by space), and
 //! `P3M_TILE=K` tiles the bed K × K times in x and y (N = 1000 K²); `P3M_THREADS=T` runs the
-//! profiled solver on a pool of T threads; `P3M_SET=ORDER,RC_MM,MX,MY,MZ` profiles that
+//! profiled solver on a pool of T threads; `P3M_SORT=1` puts the charges in neighbor-cell
+//! order, as a run's periodic sort does; `P3M_SET=ORDER,RC_MM,MX,MY,MZ` profiles that
 //! setting instead of the tuned one (α scaled as 1/r_c), with both predicted errors (no
 //! Ewald reference, so it works on tiled beds too).
 //! `-- [ACCURACY] ad`: the tuned setting with the other differentiation, then ik against
@@ -97,6 +98,16 @@ fn main() {
             }
         }
         (lx, ly) = (tiles as f64 * lx, tiles as f64 * ly);
+    }
+    if std::env::var("P3M_SORT").is_ok_and(|v| v == "1") {
+        // P3M_SORT=1: the charges in the order a run keeps them in, sorted by neighbor cell
+        // (x, then y, then z fastest; cells of 2 R_max + skin, as `System::sort_particles`).
+        let edge = 2.0 * sys.state.radius.iter().cloned().fold(0.0, f64::max) + sys.params().skin;
+        let zmin = pos.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+        let key = |p: &[f64; 3]| (((p[0] / edge) as u64) << 40) | (((p[1] / edge) as u64) << 20) | ((p[2] - zmin) / edge) as u64;
+        let mut idx: Vec<usize> = (0..pos.len()).collect();
+        idx.sort_by_key(|&i| key(&pos[i]));
+        (pos, q) = (idx.iter().map(|&i| pos[i]).collect(), idx.iter().map(|&i| q[i]).collect());
     }
     let rep = tune(Accuracy::Relative(acc), &pos, &q, &Geometry::slab(lx, ly)).expect("tune");
     println!("tuned: {:?}\n  geometry {:?}\n  predicted {:.2e} (real {:.2e} k {:.2e} gap {:.2e} N), model cost {:.3} ms", rep.params, rep.geometry, rep.predicted_relative, rep.predicted_real_space_newton, rep.predicted_kspace_newton, rep.predicted_gap_newton, rep.estimated_cost_seconds * 1e3);
