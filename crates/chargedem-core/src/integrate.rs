@@ -313,7 +313,7 @@ mod tests {
         // force of its grain, every torque zero.
         let g = [0.3, -0.2, -9.81];
         for (i, f) in s.external_force.iter_mut().enumerate() {
-            *f = [1e-3 * rnd_fixed(i, 0), 1e-3 * rnd_fixed(i, 1), 1e-3 * rnd_fixed(i, 2)];
+            *f = [1e-3 * fixed_pattern(i, 0), 1e-3 * fixed_pattern(i, 1), 1e-3 * fixed_pattern(i, 2)];
         }
         for p in [None, Some(&pool)] {
             let (mut st, mut dm) = (s.clone(), d.clone());
@@ -329,7 +329,7 @@ mod tests {
         }
     }
 
-    fn rnd_fixed(i: usize, c: usize) -> f64 {
+    fn fixed_pattern(i: usize, c: usize) -> f64 {
         ((i * 7 + c * 13) % 17) as f64 - 8.0
     }
 }

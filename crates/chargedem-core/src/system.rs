@@ -3,9 +3,11 @@
 //! One step (velocity Verlet, see [`crate::integrate`]):
 //! 1. half kick; 2. drift (walls move with their prescribed velocity);
 //! 3. rebuild the Verlet list if some particle moved more than skin/2 (wrapping positions and
-//!    carrying contact history over by id pair); 4. forces: body forces (gravity,
-//!    preparation drag, constant external forces), then contacts, then any cached long-range
-//!    forces;
+//!    carrying contact history over by id pair), and every `sort_interval` steps from
+//!    [`SORT_MIN_PARTICLES`] on, first sorting the particles by cell
+//!    ([`System::sort_particles`]); 4. forces: body forces (gravity, preparation drag,
+//!    constant external forces; without drag already set by the pass of steps 1–2), then
+//!    contacts, then any cached long-range forces;
 //! 5. half kick.
 //!
 //! Lees–Edwards (physics.md §5, no walls, z periodic): the drift also advances the image
