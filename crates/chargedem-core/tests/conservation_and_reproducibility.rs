@@ -92,13 +92,7 @@ fn large_charged_bed_same_trajectory_with_one_and_two_threads() {
     use chargedem_core::electrostatics::term::{Method, UpdatePolicy};
     use chargedem_core::electrostatics::tune::Accuracy;
     let bed = |threads: usize| {
-        let p = BedParams { n_free: 10_000, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: 50.0 * RBAR, ly: 50.0 * RBAR, wall_nx: 25, wall_ny: 25, phi_insert: 0.3, dimension: 3 };
-        let (mut s, d) = build_walled_bed(&p, 7).unwrap();
-        for i in 0..s.len() {
-            if s.kind[i] == Kind::Free {
-                s.charge[i] = if i % 3 == 0 { 1e-13 } else { 5e-14 };
-            }
-        }
+        let (s, d) = charged_walled_bed(10_000, 50.0, 25, 0.3, 7, 3, 1e-13, 5e-14);
         let mut sys = System::new(s, d, params(threads)).unwrap();
         sys.set_wall_velocity(1, [0.01, 0.0, 0.0]);
         let policy = UpdatePolicy::Extrapolated { budget: 2e-5, width: None, max_interval: 8, order: 2 };

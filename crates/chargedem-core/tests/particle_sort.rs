@@ -6,10 +6,8 @@
 mod common;
 use common::*;
 
-use chargedem_core::builder::{build_walled_bed, BedParams};
 use chargedem_core::electrostatics::term::{Method, UpdatePolicy};
 use chargedem_core::electrostatics::tune::Accuracy;
-use chargedem_core::state::Kind;
 use chargedem_core::system::{System, SORT_MIN_PARTICLES};
 
 /// Row of each id in `sys` (ids are 0..n in these beds).
@@ -30,13 +28,7 @@ fn contacts(sys: &System) -> Vec<(u32, u32, u64, [u64; 3])> {
 
 /// A settled, sheared and charged bed of 400 grains with P3M and the extrapolated update.
 fn charged_bed(threads: usize) -> System {
-    let p = BedParams { n_free: 400, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: 14.0 * RBAR, ly: 14.0 * RBAR, wall_nx: 7, wall_ny: 7, phi_insert: 0.25, dimension: 3 };
-    let (mut s, d) = build_walled_bed(&p, 11).unwrap();
-    for i in 0..s.len() {
-        if s.kind[i] == Kind::Free {
-            s.charge[i] = if i % 2 == 0 { 1e-13 } else { 5e-14 };
-        }
-    }
+    let (s, d) = charged_walled_bed(400, 14.0, 7, 0.25, 11, 2, 1e-13, 5e-14);
     let mut params = params(threads);
     params.gravity = [0.0, 0.0, -2.0];
     let mut sys = System::new(s, d, params).unwrap();
@@ -138,13 +130,7 @@ fn state_by_id(sys: &System) -> Vec<[u64; 9]> {
 #[test]
 fn sorted_run_same_bits_with_threads_and_after_snapshot() {
     let bed = |threads: usize| {
-        let p = BedParams { n_free: 10_000, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: 50.0 * RBAR, ly: 50.0 * RBAR, wall_nx: 25, wall_ny: 25, phi_insert: 0.3, dimension: 3 };
-        let (mut s, d) = build_walled_bed(&p, 7).unwrap();
-        for i in 0..s.len() {
-            if s.kind[i] == Kind::Free {
-                s.charge[i] = if i % 3 == 0 { 1e-13 } else { 5e-14 };
-            }
-        }
+        let (s, d) = charged_walled_bed(10_000, 50.0, 25, 0.3, 7, 3, 1e-13, 5e-14);
         let mut params = params(threads);
         params.sort_interval = 10;
         params.gravity = [0.0, 0.0, -2.0];

@@ -56,3 +56,19 @@ pub fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 pub fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
 }
+
+/// A walled bed of `n_free` grains inserted dilute (φ = `phi_insert`) in a box `side` R̄ wide
+/// with `walls` × `walls` grains per wall (seed `seed`), the free grains charged `strong` [C]
+/// on every `every`-th index and `weak` [C] on the others.
+#[allow(clippy::too_many_arguments)]
+pub fn charged_walled_bed(n_free: usize, side: f64, walls: usize, phi_insert: f64, seed: u64, every: usize, strong: f64, weak: f64) -> (ParticleState, chargedem_core::domain::Domain) {
+    use chargedem_core::builder::{build_walled_bed, BedParams};
+    let p = BedParams { n_free, radius_mean: RBAR, radius_rel_sd: 0.05, density: 2400.0, lx: side * RBAR, ly: side * RBAR, wall_nx: walls, wall_ny: walls, phi_insert, dimension: 3 };
+    let (mut s, d) = build_walled_bed(&p, seed).unwrap();
+    for i in 0..s.len() {
+        if s.kind[i] == Kind::Free {
+            s.charge[i] = if i % every == 0 { strong } else { weak };
+        }
+    }
+    (s, d)
+}
