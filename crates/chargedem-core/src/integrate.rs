@@ -101,25 +101,6 @@ pub fn kick_drift_check<const KICKS: usize>(
     body: Option<[f64; 3]>,
     pool: Option<&rayon::ThreadPool>,
 ) -> Stale {
-    match body {
-        Some(g) => kick_drift_pass::<KICKS, true>(state, domain, half_dt, dt, list_ref, list_limit2, near_ref, near_limit2, g, pool),
-        None => kick_drift_pass::<KICKS, false>(state, domain, half_dt, dt, list_ref, list_limit2, near_ref, near_limit2, [0.0; 3], pool),
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn kick_drift_pass<const KICKS: usize, const BODY: bool>(
-    state: &mut ParticleState,
-    domain: &mut Domain,
-    half_dt: f64,
-    dt: f64,
-    list_ref: &[[f64; 3]],
-    list_limit2: f64,
-    near_ref: &[[f64; 3]],
-    near_limit2: f64,
-    gravity: [f64; 3],
-    pool: Option<&rayon::ThreadPool>,
-) -> Stale {
     use rayon::prelude::*;
     let n = state.len();
     let mut stale = Stale { list: list_ref.len() != n, near: near_ref.len() != n };
@@ -130,7 +111,7 @@ fn kick_drift_pass<const KICKS: usize, const BODY: bool>(
     let (mass, external) = (&s.mass[..n], &s.external_force[..n]);
     let (force, torque) = (&mut s.force[..n], &mut s.torque[..n]);
     let (velocity, omega, position) = (&mut s.velocity[..n], &mut s.omega[..n], &mut s.position[..n]);
-    let consts = KickDrift { half_dt, dt, wv, gravity };
+    let consts = KickDrift { half_dt, dt, wv, body };
     let (far_list, far_near) = match pool {
         Some(pool) if n > CHUNK => pool.install(|| {
             velocity
@@ -143,13 +124,13 @@ fn kick_drift_pass<const KICKS: usize, const BODY: bool>(
                     let lo = c * CHUNK;
                     let hi = lo + v.len();
                     let inputs = Inputs { kind: &kind[lo..hi], inv_mass: &inv_mass[lo..hi], inv_inertia: &inv_inertia[lo..hi], mass: &mass[lo..hi], external: &external[lo..hi] };
-                    kick_drift_rows::<KICKS, BODY>(&consts, &inputs, f, t, v, w, x, &limits, lo)
+                    kick_drift_rows::<KICKS>(&consts, &inputs, f, t, v, w, x, &limits, lo)
                 })
                 .reduce(|| (false, false), |a, b| (a.0 | b.0, a.1 | b.1))
         }),
         _ => {
             let inputs = Inputs { kind, inv_mass, inv_inertia, mass, external };
-            kick_drift_rows::<KICKS, BODY>(&consts, &inputs, force, torque, velocity, omega, position, &limits, 0)
+            kick_drift_rows::<KICKS>(&consts, &inputs, force, torque, velocity, omega, position, &limits, 0)
         }
     };
     for w in 0..2 {
@@ -178,7 +159,8 @@ struct KickDrift {
     half_dt: f64,
     dt: f64,
     wv: [[f64; 3]; 2],
-    gravity: [f64; 3],
+    /// Gravity [m/s²] when the pass sets the body forces.
+    body: Option<[f64; 3]>,
 }
 
 struct Inputs<'a> {
@@ -196,11 +178,12 @@ struct Limits<'a> {
 }
 
 /// The pass of [`kick_drift_check`] over one run of particles, `lo` the index of its first;
-/// returns whether some particle is past the list and the near-list limits. `BODY`: then set
-/// the body forces and clear the torques.
+/// returns whether some particle is past the list and the near-list limits; sets the body
+/// forces and clears the torques when `c.body` is given (the same for every particle: a
+/// branch that is always predicted).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn kick_drift_rows<const KICKS: usize, const BODY: bool>(
+fn kick_drift_rows<const KICKS: usize>(
     c: &KickDrift,
     inp: &Inputs,
     force: &mut [[f64; 3]],
@@ -233,8 +216,8 @@ fn kick_drift_rows<const KICKS: usize, const BODY: bool>(
             w[2] += b * t[2];
         }
         omega[i] = w;
-        if BODY {
-            force[i] = body_force(kind[i], mass[i], c.gravity, external[i]);
+        if let Some(g) = c.body {
+            force[i] = body_force(kind[i], mass[i], g, external[i]);
             torque[i] = [0.0; 3];
         }
         match kind[i] {
