@@ -277,7 +277,9 @@ pub struct RealSpace {
     list: PairList,
     kernel: KernelScratch,
     batch: PairBatch,
-    /// Workers for the pair-list build ([`RealSpace::set_pool`]).
+    /// The second worker's batch of the threaded slab pair sum.
+    batch_upper: PairBatch,
+    /// Workers for the pair-list build and the slab pair sum ([`RealSpace::set_pool`]).
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
 }
 
@@ -319,7 +321,7 @@ impl RealSpace {
     /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` [m].
     pub fn new(alpha: f64, r_cut: f64) -> RealSpace {
         let table = ScreenTable::new(alpha * alpha * r_cut * r_cut);
-        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default(), kernel: KernelScratch::default(), batch: PairBatch::default(), pool: None }
+        RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default(), kernel: KernelScratch::default(), batch: PairBatch::default(), batch_upper: PairBatch::default(), pool: None }
     }
 
     /// Builds the slab pair list on the workers of `pool` (the same list whatever the
@@ -552,21 +554,81 @@ impl RealSpace {
         }
         let rc2 = self.r_cut * self.r_cut;
         let a = [self.alpha, self.alpha * self.alpha, self.alpha.powi(3)];
-        let list = &self.list;
-        let batch = &mut self.batch;
+        let (list, table) = (&self.list, &self.table);
+        let pairs = PairSum { list, cart, q, l, inv, rc2, table, a };
+        match self.pool.as_deref() {
+            // Forces only, on two workers. Charge x receives −f_ix from the rows i < x, in
+            // increasing i, then its own row's sum: the lower worker takes the rows below
+            // `mid` (half the pairs) and writes only below it; the upper worker first applies
+            // to its charges the −f_ix of the rows below `mid` (recomputing those pair forces:
+            // the same arithmetic, the same bits), then takes its own rows. Each charge's sum
+            // is formed term by term as on one thread. With the particles sorted in space
+            // the pairs across `mid` are few.
+            Some(pool) if !ENERGY && pool.current_num_threads() > 1 => {
+                let total = list.start[n];
+                let mid = list.start[..n].partition_point(|&s| s < total / 2);
+                let (lower, upper) = forces.split_at_mut(mid);
+                let (batch, batch_upper) = (&mut self.batch, &mut self.batch_upper);
+                pool.install(|| {
+                    rayon::join(
+                        || pairs.sum::<false, true>(batch, 0..mid, 0, lower, 0),
+                        || {
+                            pairs.sum::<false, false>(batch_upper, 0..mid, mid as u32, upper, mid);
+                            pairs.sum::<false, true>(batch_upper, mid..n, 0, upper, mid)
+                        },
+                    )
+                });
+                0.0
+            }
+            _ => pairs.sum::<ENERGY, true>(&mut self.batch, 0..n, 0, forces, 0),
+        }
+    }
+}
+
+/// What the slab pair sum reads: the pair list, the charges' positions (n, 3) [m] and
+/// charges (n,) [C], the periods `l` [m] and their reciprocals, r_c² [m²], the kernel table
+/// and α, α², α³.
+struct PairSum<'a> {
+    list: &'a PairList,
+    cart: &'a [[f64; 3]],
+    q: &'a [f64],
+    l: [f64; 2],
+    inv: [f64; 2],
+    rc2: f64,
+    table: &'a ScreenTable,
+    a: [f64; 3],
+}
+
+impl PairSum<'_> {
+    /// The pairs of the rows `rows` whose partner is at least `from`, into `forces`, which
+    /// holds the charges `base..base + forces.len()`: each −f_ij to its j if j is there, and
+    /// with `OWN` each row's sum to its i (which must be there). Returns Σ U_ij with `ENERGY`
+    /// (0 otherwise).
+    fn sum<const ENERGY: bool, const OWN: bool>(&self, batch: &mut PairBatch, rows: std::ops::Range<usize>, from: u32, forces: &mut [[f64; 3]], base: usize) -> f64 {
+        let list = self.list;
         batch.reserve(BATCH + list.max_partners + LANES);
         let mut energy = 0.0;
         let mut m = 0;
-        for i in 0..n {
-            let partners = &list.partner[list.start[i]..list.start[i + 1]];
+        for i in rows {
+            let mut partners = &list.partner[list.start[i]..list.start[i + 1]];
+            if from > 0 {
+                // Each row's partners ascend.
+                partners = &partners[partners.partition_point(|&j| j < from)..];
+            }
+            if !OWN && partners.is_empty() {
+                continue;
+            }
             // SAFETY: the partners are < n (built from these positions); m ≤ BATCH − 1 and
             // the batch holds BATCH + max_partners + LANES pairs (reserved above).
-            m = unsafe { compact(batch, m, cart[i], q[i], partners, cart, q, l, inv, rc2) };
+            m = unsafe { compact(batch, m, self.cart[i], self.q[i], partners, self.cart, self.q, self.l, self.inv, self.rc2) };
             batch.ends.push((i, m));
-            if m >= BATCH || i + 1 == n {
-                energy += batch.flush::<ENERGY>(&self.table, a, m, forces);
+            if m >= BATCH {
+                energy += batch.flush::<ENERGY, OWN>(self.table, self.a, m, forces, base);
                 m = 0;
             }
+        }
+        if !batch.ends.is_empty() {
+            energy += batch.flush::<ENERGY, OWN>(self.table, self.a, m, forces, base);
         }
         energy
     }
@@ -782,11 +844,14 @@ impl PairBatch {
 
     /// Runs the kernel on the first `m` pairs, adds F_ij to i and −F_ij to j (in pair order,
     /// each i's sum first formed on its own as in [`pair_sum`]) and returns Σ U_ij; empties
-    /// the batch.
-    fn flush<const ENERGY: bool>(&mut self, table: &ScreenTable, a: [f64; 3], m: usize, forces: &mut [[f64; 3]]) -> f64 {
+    /// the batch. `forces` holds the charges `base..base + forces.len()`: a j outside gets
+    /// nothing, and without `OWN` neither does any i (the upper worker's pass over the lower
+    /// rows, [`PairSum::sum`]).
+    fn flush<const ENERGY: bool, const OWN: bool>(&mut self, table: &ScreenTable, a: [f64; 3], m: usize, forces: &mut [[f64; 3]], base: usize) -> f64 {
         screened_kernel::<ENERGY>(table, a, &self.r2[..m], &self.qq[..m], &mut self.fr[..m], &mut self.e[..m]);
         let (j, [dx, dy, dz], fr, e) = (&self.j[..m], &self.d, &self.fr[..m], &self.e[..m]);
         let (dx, dy, dz) = (&dx[..m], &dy[..m], &dz[..m]);
+        let len = forces.len();
         let mut energy = 0.0;
         let mut p = 0;
         for &(i, end) in &self.ends {
@@ -800,17 +865,23 @@ impl PairBatch {
                 if ENERGY {
                     ei += e[p];
                 }
-                // SAFETY: partners are < forces.len() (built from these positions).
-                let fj = unsafe { forces.get_unchecked_mut(j[p] as usize) };
-                fj[0] -= fx;
-                fj[1] -= fy;
-                fj[2] -= fz;
+                // Wrapping offset: one compare for base ≤ j < base + len.
+                let oj = (j[p] as usize).wrapping_sub(base);
+                if oj < len {
+                    // SAFETY: checked just above.
+                    let fj = unsafe { forces.get_unchecked_mut(oj) };
+                    fj[0] -= fx;
+                    fj[1] -= fy;
+                    fj[2] -= fz;
+                }
                 p += 1;
             }
-            let f = &mut forces[i];
-            f[0] += fi[0];
-            f[1] += fi[1];
-            f[2] += fi[2];
+            if OWN {
+                let f = &mut forces[i - base];
+                f[0] += fi[0];
+                f[1] += fi[1];
+                f[2] += fi[2];
+            }
             energy += ei;
         }
         self.ends.clear();
