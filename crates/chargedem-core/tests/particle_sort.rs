@@ -6,6 +6,7 @@
 mod common;
 use common::*;
 
+use chargedem_core::domain::wrap_coordinate;
 use chargedem_core::electrostatics::term::{Method, UpdatePolicy};
 use chargedem_core::electrostatics::tune::Accuracy;
 use chargedem_core::system::{System, SORT_MIN_PARTICLES};
@@ -76,9 +77,16 @@ fn sort_puts_particles_in_cell_order_and_keeps_their_state() {
         assert_eq!(a.state.omega[i], b.state.omega[j]);
         assert_eq!(a.state.force[i], b.state.force[j]);
         assert_eq!(a.state.torque[i], b.state.torque[j]);
-        assert_eq!(a.state.radius[i].to_bits(), b.state.radius[j].to_bits());
-        assert_eq!(a.state.inv_inertia[i].to_bits(), b.state.inv_inertia[j].to_bits());
-        assert_eq!(a.state.charge[i].to_bits(), b.state.charge[j].to_bits());
+        assert_eq!(a.state.external_force[i], b.state.external_force[j]);
+        for (u, v) in [(&a.state.radius, &b.state.radius), (&a.state.mass, &b.state.mass), (&a.state.inv_mass, &b.state.inv_mass), (&a.state.inv_inertia, &b.state.inv_inertia), (&a.state.charge, &b.state.charge)] {
+            assert_eq!(u[i].to_bits(), v[j].to_bits());
+        }
+        // Positions: the same, but for the lateral wrap of the sort's rebuild.
+        let (p, w) = (a.state.position[i], b.state.position[j]);
+        assert_eq!(p[2].to_bits(), w[2].to_bits());
+        for (d, period) in [(0, a.domain.lx), (1, a.domain.ly)] {
+            assert_eq!(wrap_coordinate(p[d], period).to_bits(), w[d].to_bits(), "position {id}, axis {d}");
+        }
     }
     assert_eq!(contacts(&a), contacts(&b));
 
