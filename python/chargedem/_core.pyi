@@ -17,6 +17,11 @@ DomainDict = dict[str, Any]
 """Keys: lx, ly [m]; lz [m] or None (walls bound z); wall_z (2,) [m]; wall_velocity (2, 3) [m/s];
 lees_edwards {rate: γ̇ [1/s], offset: Δ [m]} or None (needs lz)."""
 
+SORT_MIN_PARTICLES: int
+"""Fewest particles that a system sorts by cell every ``sort_interval`` steps."""
+DEFAULT_SORT_INTERVAL: int
+"""Steps between sorts when the params leave ``sort_interval`` out."""
+
 ParamsDict = dict[str, Any]
 """Keys: dt [s], skin [m], k_load, k_unload [N/m], friction ('haff-werner' | 'cundall-strack'),
 mu, gamma_grain, gamma_wall [kg/s], k_tangential [N/m], gravity (3,) [m/s²], drag_time [s] or None, threads,

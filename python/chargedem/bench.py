@@ -17,6 +17,7 @@ from typing import Callable, Literal, Optional
 
 import numpy as np
 
+from chargedem import _core
 from chargedem.config import Config
 from chargedem.simulation import Simulation
 
@@ -68,9 +69,6 @@ def prepared_state(cfg: Config, pre_shear: float = 1.0, quiet: bool = True) -> S
 
     return _cached(cfg.to_toml() + f"pre_shear={pre_shear}", make, f"preparing the reference bed (N = {cfg.particles.n})", quiet)
 
-
-#: Fewest particles that the core sorts by cell (`chargedem_core::system::SORT_MIN_PARTICLES`).
-SORT_MIN_PARTICLES = 10_000
 
 #: Steps run after charging and before timing (`--model full`).
 COULOMB_WARMUP_STEPS = 200
@@ -145,7 +143,7 @@ def run_bench(
     try:
         for _ in range(repeats):
             sim = Simulation.load_checkpoint(snapshot_path, threads=threads)
-            if len(sim.ids) >= SORT_MIN_PARTICLES and sim.config.integrator.sort_interval > 0:
+            if len(sim.ids) >= _core.SORT_MIN_PARTICLES and sim.config.integrator.sort_interval > 0:
                 # Time the order a long run keeps (sorted every sort_interval steps), not the
                 # order the bed happened to be saved in.
                 sim.sort_particles()

@@ -112,7 +112,11 @@ def test_every_preset_resolves_for_the_pipeline():
 
 
 def test_sort_interval_reaches_the_core_and_is_checked():
-    assert Config().core_params()["sort_interval"] == 1000
+    from chargedem import _core
+
+    # The config's default is the core's (the binding's default for params without the key).
+    assert Config().core_params()["sort_interval"] == _core.DEFAULT_SORT_INTERVAL == 1000
+    assert _core.SORT_MIN_PARTICLES == 10_000
     cfg = Config.from_dict({"integrator": {"sort_interval": 0}})
     assert cfg.core_params()["sort_interval"] == 0
     with pytest.raises(ConfigError) as e:

@@ -11,6 +11,8 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("SORT_MIN_PARTICLES", chargedem_core::system::SORT_MIN_PARTICLES)?;
+    m.add("DEFAULT_SORT_INTERVAL", chargedem_core::system::DEFAULT_SORT_INTERVAL)?;
     m.add_class::<system::PySystem>()?;
     m.add_function(wrap_pyfunction!(system::build_walled_bed, m)?)?;
     m.add_function(wrap_pyfunction!(system::contact_time, m)?)?;
