@@ -412,3 +412,45 @@ fn charged_sheared_run_is_bit_identical_with_threads_and_after_restore() {
     assert_same(&one, &two);
     assert_same(&one, &resumed);
 }
+
+/// A sort in a Lees–Edwards box (the cells are periodic in z too, grains wrapped through the
+/// top or bottom are images): the same motion by id to rounding — peculiar velocities
+/// v − γ̇ (z − L_z/2) x̂, which a wrap through the top or bottom leaves alone, and spins — and
+/// a bit-identical continuation from a snapshot of the sorted gas.
+#[test]
+fn sorting_a_sheared_gas_keeps_its_motion() {
+    let mut a = sheared_gas(300, 0.35, 0.1, 0.9, 0.01, 5, 1);
+    a.step(1_537).unwrap();
+    let mut b = System::restore(a.snapshot(), a.params().clone()).unwrap();
+    b.sort_particles().unwrap();
+    assert_ne!(a.state.id, b.state.id, "the gas was not in cell order");
+    a.step(300).unwrap();
+    b.step(300).unwrap();
+    let (rate, lz) = (a.domain.lees_edwards.unwrap().rate, a.domain.lz.unwrap());
+    let row = |s: &System| {
+        let mut r = vec![0; s.state.len()];
+        for (k, &id) in s.state.id.iter().enumerate() {
+            r[id as usize] = k;
+        }
+        r
+    };
+    let (ra, rb) = (row(&a), row(&b));
+    let peculiar = |s: &System, k: usize| {
+        let (x, v) = (s.state.position[k], s.state.velocity[k]);
+        [v[0] - rate * (x[2] - 0.5 * lz), v[1], v[2]]
+    };
+    let scale = (0..a.state.len()).map(|k| norm(peculiar(&a, k))).fold(0.0, f64::max);
+    let spin = a.state.omega.iter().map(|&w| norm(w)).fold(0.0, f64::max);
+    for id in 0..ra.len() {
+        let (i, j) = (ra[id], rb[id]);
+        let (u, w) = (peculiar(&a, i), peculiar(&b, j));
+        assert!(norm([u[0] - w[0], u[1] - w[1], u[2] - w[2]]) < 1e-9 * scale, "grain {id}: {u:?} against {w:?}");
+        let (p, q) = (a.state.omega[i], b.state.omega[j]);
+        assert!(norm([p[0] - q[0], p[1] - q[1], p[2] - q[2]]) < 1e-9 * spin, "grain {id} spin");
+    }
+    assert_eq!(a.contact_count(), b.contact_count());
+    let mut resumed = System::restore(b.snapshot(), b.params().clone()).unwrap();
+    b.step(500).unwrap();
+    resumed.step(500).unwrap();
+    assert_same(&b, &resumed);
+}
