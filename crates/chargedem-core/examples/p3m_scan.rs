@@ -31,6 +31,8 @@ mod common;
 use chargedem_core::electrostatics::ewald2d::Ewald2d;
 use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams, Timings};
 use chargedem_core::electrostatics::tune::{predicted_error, tune, Accuracy};
+use chargedem_core::domain::{wrap_coordinate, Domain};
+use chargedem_core::neighbor::VerletList;
 use chargedem_core::state::Kind;
 
 fn rms(f: &[[f64; 3]]) -> f64 {
@@ -100,14 +102,13 @@ fn main() {
         (lx, ly) = (tiles as f64 * lx, tiles as f64 * ly);
     }
     if std::env::var("P3M_SORT").is_ok_and(|v| v == "1") {
-        // P3M_SORT=1: the charges in the order a run keeps them in, sorted by neighbor cell
-        // (x, then y, then z fastest; cells of 2 R_max + skin, as `System::sort_particles`).
-        let edge = 2.0 * sys.state.radius.iter().cloned().fold(0.0, f64::max) + sys.params().skin;
-        let zmin = pos.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
-        let key = |p: &[f64; 3]| (((p[0] / edge) as u64) << 40) | (((p[1] / edge) as u64) << 20) | ((p[2] - zmin) / edge) as u64;
-        let mut idx: Vec<usize> = (0..pos.len()).collect();
-        idx.sort_by_key(|&i| key(&pos[i]));
-        (pos, q) = (idx.iter().map(|&i| pos[i]).collect(), idx.iter().map(|&i| q[i]).collect());
+        // P3M_SORT=1: the charges in the order a run keeps them in, the neighbor list's cell
+        // order (`VerletList::cell_order`, as `System::sort_particles` uses it).
+        let domain = Domain::slab(lx, ly, sys.domain.wall_z).expect("slab");
+        let wrapped: Vec<[f64; 3]> = pos.iter().map(|&p| [wrap_coordinate(p[0], lx), wrap_coordinate(p[1], ly), p[2]]).collect();
+        let r_max = sys.state.radius.iter().cloned().fold(0.0, f64::max);
+        let order = VerletList::new(sys.params().skin).cell_order(&wrapped, &vec![r_max; pos.len()], &domain).expect("cells").to_vec();
+        (pos, q) = (order.iter().map(|&i| pos[i as usize]).collect(), order.iter().map(|&i| q[i as usize]).collect());
     }
     let rep = tune(Accuracy::Relative(acc), &pos, &q, &Geometry::slab(lx, ly)).expect("tune");
     println!("tuned: {:?}\n  geometry {:?}\n  predicted {:.2e} (real {:.2e} k {:.2e} gap {:.2e} N), model cost {:.3} ms", rep.params, rep.geometry, rep.predicted_relative, rep.predicted_real_space_newton, rep.predicted_kspace_newton, rep.predicted_gap_newton, rep.estimated_cost_seconds * 1e3);

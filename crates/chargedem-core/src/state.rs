@@ -98,9 +98,7 @@ impl ParticleState {
         }
         self.charge.push(0.0);
     }
-}
 
-impl ParticleState {
     /// Reorder the particles: particle k of the result is particle `order[k]` of `self`
     /// (`order` a permutation of 0..len(); panics otherwise). Ids go with their particles.
     pub fn permute(&mut self, order: &[u32]) {
@@ -113,21 +111,17 @@ impl ParticleState {
             seen[o] = true;
         }
         fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-            let permuted: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
-            *v = permuted;
+            *v = order.iter().map(|&o| v[o as usize]).collect();
         }
-        apply(&mut self.id, order);
-        apply(&mut self.kind, order);
-        apply(&mut self.position, order);
-        apply(&mut self.velocity, order);
-        apply(&mut self.omega, order);
-        apply(&mut self.force, order);
-        apply(&mut self.torque, order);
-        apply(&mut self.external_force, order);
-        apply(&mut self.radius, order);
-        apply(&mut self.mass, order);
-        apply(&mut self.inv_mass, order);
-        apply(&mut self.inv_inertia, order);
-        apply(&mut self.charge, order);
+        // Every field named, so that a new per-particle array cannot be left out.
+        let ParticleState { id, kind, position, velocity, omega, force, torque, external_force, radius, mass, inv_mass, inv_inertia, charge } = self;
+        apply(id, order);
+        apply(kind, order);
+        for v in [position, velocity, omega, force, torque, external_force] {
+            apply(v, order);
+        }
+        for v in [radius, mass, inv_mass, inv_inertia, charge] {
+            apply(v, order);
+        }
     }
 }

@@ -169,10 +169,6 @@ impl CellGrid {
         }
         let mut cell = [0usize; 3];
         let mut shift = [0.0f64; 3];
-        let open_z = self.period[2].is_none();
-        // With an open z axis the z neighbours of a column are consecutive cells (z is the
-        // fastest index), visited in the order of the loop below: one run of particles.
-        let (z_lo, z_hi) = (c[2].saturating_sub(1), (c[2] + 1).min(self.n[2] - 1));
         for ox in 0i64..=1 {
             if !self.axis_cell(0, c[0], ox, &mut cell, &mut shift) {
                 continue;
@@ -182,21 +178,6 @@ impl CellGrid {
                     continue;
                 }
                 if !self.axis_cell(1, c[1], oy, &mut cell, &mut shift) {
-                    continue;
-                }
-                if open_z {
-                    shift[2] = 0.0;
-                    let lo = if ox == 0 && oy == 0 { c[2] + 1 } else { z_lo };
-                    if lo > z_hi {
-                        continue;
-                    }
-                    cell[2] = lo;
-                    let a = self.cell_start[self.flat(cell)] as usize;
-                    cell[2] = z_hi;
-                    let b = self.cell_start[self.flat(cell) + 1] as usize;
-                    for &j in &self.cell_particles[a..b] {
-                        f(j as usize, shift);
-                    }
                     continue;
                 }
                 for oz in -1i64..=1 {
