@@ -12,7 +12,11 @@
 //!
 //! Charges are visited in mesh-row order ([`mesh_order`]: by the z, y mesh row of their
 //! position, a counting sort), so that consecutive stencils share cache lines of the mesh;
-//! in id order each of the p² rows a stencil touches is a cache miss.
+//! in id order each of the p² rows a stencil touches is a cache miss. The assignment and the
+//! interpolation read their per-charge inputs (mesh coordinates, charges) and write their
+//! forces in that visiting order ([`gather_visits`], [`scatter_visits`]): a mesh row holds
+//! charges from anywhere in the particle arrays, and one cache miss per charge inside the
+//! stencil loops cost as much as the stencil arithmetic once 10⁵ charges left L2.
 //!
 //! Reference: R. W. Hockney, J. W. Eastwood, Computer Simulation Using Particles (1988);
 //! M. Deserno, C. Holm, J. Chem. Phys. 109, 7678 (1998). Order p = 1 … 7.
@@ -168,16 +172,17 @@ pub struct Stencil {
 }
 
 /// Fills `order` with the charge indices sorted by the mesh row (z, then y) of their mesh
-/// coordinates `u` (stable: ties keep index order), by counting sort into `counts` (scratch,
-/// resized to M_y M_z + 1). Deterministic, O(n + M_y M_z), no allocation once sized.
-pub fn mesh_order(u: &[[f64; 3]], m: [usize; 3], counts: &mut Vec<u32>, keys: &mut Vec<u32>, order: &mut Vec<u32>) {
+/// coordinates u = s M (`frac` the fractional coordinates s, `m` the mesh size M; stable:
+/// ties keep index order), by counting sort into `counts` (scratch, resized to M_y M_z + 1).
+/// Deterministic, O(n + M_y M_z), no allocation once sized.
+pub fn mesh_order(frac: &[[f64; 3]], m: [usize; 3], counts: &mut Vec<u32>, keys: &mut Vec<u32>, order: &mut Vec<u32>) {
     let rows = m[1] * m[2];
     counts.clear();
     counts.resize(rows + 1, 0);
     keys.clear();
-    keys.extend(u.iter().map(|ui| {
-        let y = (ui[1].floor() as i64).rem_euclid(m[1] as i64) as usize;
-        let z = (ui[2].floor() as i64).clamp(0, m[2] as i64 - 1) as usize;
+    keys.extend(frac.iter().map(|f| {
+        let y = ((f[1] * m[1] as f64).floor() as i64).rem_euclid(m[1] as i64) as usize;
+        let z = ((f[2] * m[2] as f64).floor() as i64).clamp(0, m[2] as i64 - 1) as usize;
         (z * m[1] + y) as u32
     }));
     for &k in keys.iter() {
@@ -187,11 +192,46 @@ pub fn mesh_order(u: &[[f64; 3]], m: [usize; 3], counts: &mut Vec<u32>, keys: &m
         counts[r + 1] += counts[r];
     }
     order.clear();
-    order.resize(u.len(), 0);
+    order.resize(frac.len(), 0);
     for (i, &k) in keys.iter().enumerate() {
         let slot = &mut counts[k as usize];
         order[*slot as usize] = i as u32;
         *slot += 1;
+    }
+}
+
+/// The per-charge inputs of the mesh passes in visiting order: `u[k]` = s M, the mesh
+/// coordinates of charge `order[k]` (`frac` its fractional coordinates s, `m` the mesh size),
+/// and `qv[k]` its charge [C]. One pass of independent loads (the misses overlap), so that the
+/// stencil loops read their inputs in sequence.
+pub fn gather_visits(order: &[u32], frac: &[[f64; 3]], q: &[f64], m: [usize; 3], u: &mut Vec<[f64; 3]>, qv: &mut Vec<f64>) {
+    let mf = m.map(|x| x as f64);
+    u.clear();
+    u.extend(order.iter().map(|&i| {
+        let f = frac[i as usize];
+        [f[0] * mf[0], f[1] * mf[1], f[2] * mf[2]]
+    }));
+    qv.clear();
+    qv.extend(order.iter().map(|&i| q[i as usize]));
+}
+
+/// Sets (`ADD` false) or adds to (`ADD` true) `forces[order[k]]` the value `visits[k]` of
+/// the mesh passes, on the workers of `pool` if given (`order` a permutation: each row is
+/// written once, so the bits do not depend on the workers).
+pub fn scatter_visits<const ADD: bool>(pool: Option<&rayon::ThreadPool>, order: &[u32], visits: &[[f64; 3]], forces: &mut [[f64; 3]]) {
+    assert!(order.len() == visits.len() && order.len() <= forces.len(), "one visit per charge");
+    let run = |o: &[u32], v: &[[f64; 3]], rows: &ForceRows| {
+        for (&i, &v) in o.iter().zip(v) {
+            rows.put::<ADD>(i as usize, v);
+        }
+    };
+    let rows = ForceRows(crate::parallel::SharedMut::new(forces));
+    match pool {
+        Some(pool) => {
+            use rayon::prelude::*;
+            pool.install(|| order.par_chunks(INTERPOLATE_CHUNK).zip(visits.par_chunks(INTERPOLATE_CHUNK)).for_each(|(o, v)| run(o, v, &rows)));
+        }
+        None => run(order, visits, &rows),
     }
 }
 
@@ -205,96 +245,44 @@ pub fn row_bounds(counts: &[u32], r: usize) -> (usize, usize) {
 /// Computes the stencil of every charge from its mesh coordinates `u` (fractional
 /// coordinate × mesh size) and assigns q W_p onto the real mesh `rho` ([z][y][x], added to);
 /// marks the z-planes touched in `planes`. `wrap` are the tables of [`wrap_table`] for
-/// x, y, z with strides 1, M_x, M_x M_y. Charges are taken in `order` (a permutation of
-/// 0…n−1, see [`mesh_order`]); `st[k]` is the stencil of charge `order[k]`. `ws` is
-/// scratch (grows to the number of charges, then is reused).
+/// x, y, z with strides 1, M_x, M_x M_y. The charges `q` [C] and their `u` are in visiting
+/// order ([`gather_visits`] after [`mesh_order`], whose `counts` these are); `st[k]` receives
+/// the stencil of the k-th visit. `mesh` is the mesh size; `scratch` one entry per worker
+/// (grown here); on the workers of `pool` if given.
+///
+/// With several workers, each owns a range of mesh rows along y (in every plane) and adds, in
+/// the visiting order, the terms of every charge whose stencil reaches them: its own rows'
+/// charges and a halo of neighbouring rows' (their stencils computed again, not stored). Each
+/// mesh value is therefore the sum of its terms in visiting order whatever the number of
+/// workers: the same bits.
 #[allow(clippy::too_many_arguments)]
-pub fn assign<const P: usize>(u: &[[f64; 3]], q: &[f64], order: &[u32], wrap: &[Vec<usize>; 3], ws: &mut WeightScratch, st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], plane_len: usize, derivatives: bool) {
-    let n = order.len();
-    assert!(st.len() >= n && rho.len() < u32::MAX as usize, "stencils for every charge, a mesh below 2^32 points");
-    // Blocks of charges: the weights of a block axis by axis (vectorised across its charges),
-    // then its stencils onto the mesh while they are in cache. (Whole arrays at a time, the
-    // stencils of 10⁵ charges, 42 MB, went three times through memory before the mesh pass:
-    // the assignment took 5× as long per charge as at 10³ charges.)
-    for start in (0..n).step_by(ASSIGN_BLOCK) {
-        let nb = ASSIGN_BLOCK.min(n - start);
-        let (ord, sts) = (&order[start..start + nb], &mut st[start..start + nb]);
-        stencils::<P>(u, ord, wrap, ws, sts, derivatives);
-        deposit::<P, false>(ord, sts, q, rho, planes, plane_len, 0..0);
-    }
-}
-
-/// [`assign`] split between the workers of `pool`, the same bits: each worker owns a range
-/// of mesh rows along y (in every plane) and adds, in the visiting order, the terms of every
-/// charge whose stencil reaches them — its own rows' charges and a halo of neighbouring rows'
-/// (their stencils computed again, not stored) — so that each mesh value is the serial sum
-/// term by term. `counts` are those that [`mesh_order`] left; `mesh` the mesh size;
-/// `scratch` one entry per worker (grown here).
-#[allow(clippy::too_many_arguments)]
-pub fn assign_on<const P: usize>(pool: &rayon::ThreadPool, u: &[[f64; 3]], q: &[f64], order: &[u32], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], derivatives: bool) {
+pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], derivatives: bool) {
     use rayon::prelude::*;
-    let n = order.len();
+    let n = u.len();
+    assert_eq!(q.len(), n, "a charge per visit");
     let [mx, my, mz] = mesh;
     let plane_len = mx * my;
     assert!(st.len() >= n && rho.len() == plane_len * mz && rho.len() < u32::MAX as usize, "stencils for every charge, a mesh of M_x M_y M_z < 2^32 points");
     assert!(counts.len() > my * mz && counts[my * mz - 1] as usize == n, "counts of mesh_order for this mesh");
-    let workers = pool.current_num_threads().clamp(1, my);
+    assert!(planes.len() >= mz, "a flag per plane");
+    let workers = pool.map_or(1, |p| p.current_num_threads()).clamp(1, my);
     if scratch.len() < workers {
         scratch.resize_with(workers, AssignScratch::default);
     }
-    // Rows that reach row Y: charges in rows y ∈ [Y − ⌈P/2⌉, Y + ⌊P/2⌋] (module docs: a charge
-    // in row y covers j0 … j0 + P − 1 with j0 = ⌈u − P/2⌉, u ∈ [y, y + 1)), one more each
-    // side for rounding at the row edges.
-    let (halo_lo, halo_hi) = (P.div_ceil(2) + 1, P / 2 + 1);
     let (st_all, rho_all) = (crate::parallel::SharedMut::new(&mut st[..n]), crate::parallel::SharedMut::new(rho));
-    pool.install(|| {
-        scratch[..workers].par_iter_mut().enumerate().for_each(|(t, sc)| {
-            let (ya, yb) = (my * t / workers, my * (t + 1) / workers);
-            sc.planes.clear();
-            sc.planes.resize(mz, false);
-            sc.block.resize(ASSIGN_BLOCK, Stencil::default());
-            let (lo, hi) = (ya as i64 - halo_lo as i64, (yb + halo_hi) as i64);
-            // The rows walked in each plane, in increasing order (so in visiting order).
-            let spans: [(usize, usize); 2] = if hi - lo >= my as i64 {
-                [(0, my), (0, 0)]
-            } else if lo < 0 {
-                [(0, hi as usize), ((lo + my as i64) as usize, my)]
-            } else if hi > my as i64 {
-                [(0, (hi - my as i64) as usize), (lo as usize, my)]
-            } else {
-                [(lo as usize, hi as usize), (0, 0)]
-            };
-            let own = (ya * mx) as u32..(yb * mx) as u32;
-            for z in 0..mz {
-                for &(y0, y1) in spans.iter().filter(|s| s.0 < s.1) {
-                    // The halo rows below, the own rows, the halo rows above.
-                    let (o0, o1) = (y0.max(ya).min(y1), y1.min(yb).max(y0.max(ya).min(y1)));
-                    for (r0, r1, mine) in [(y0, o0, false), (o0, o1, true), (o1, y1, false)] {
-                        if r0 >= r1 {
-                            continue;
-                        }
-                        let (c0, _) = row_bounds(counts, z * my + r0);
-                        let (_, c1) = row_bounds(counts, z * my + r1 - 1);
-                        for start in (c0..c1).step_by(ASSIGN_BLOCK) {
-                            let nb = ASSIGN_BLOCK.min(c1 - start);
-                            let ord = &order[start..start + nb];
-                            let sts = if mine {
-                                // SAFETY: these charges lie in rows this worker owns, and each
-                                // row has one owner: no other worker touches their stencils.
-                                unsafe { st_all.range(start..start + nb) }
-                            } else {
-                                &mut sc.block[..nb]
-                            };
-                            stencils::<P>(u, ord, wrap, &mut sc.weights, sts, derivatives);
-                            // SAFETY (inside): the deposit writes only rows `own`, which no
-                            // other worker writes.
-                            deposit_shared::<P>(ord, sts, q, &rho_all, &mut sc.planes, plane_len, own.clone());
-                        }
-                    }
-                }
-            }
-        });
-    });
+    let work = |t: usize, sc: &mut AssignScratch| {
+        sc.planes.clear();
+        sc.planes.resize(mz, false);
+        sc.block.resize(ASSIGN_BLOCK, Stencil::default());
+        let rows = my * t / workers..my * (t + 1) / workers;
+        // SAFETY: the workers' rows partition the mesh rows: each writes only the mesh rows,
+        // and the stencils of the charges, of its own rows.
+        unsafe { assign_rows::<P>(u, q, counts, mesh, wrap, sc, &st_all, &rho_all, rows, derivatives) };
+    };
+    match pool {
+        Some(pool) if workers > 1 => pool.install(|| scratch[..workers].par_iter_mut().enumerate().for_each(|(t, sc)| work(t, sc))),
+        _ => work(0, &mut scratch[0]),
+    }
     for sc in &scratch[..workers] {
         for (p, &s) in planes.iter_mut().zip(&sc.planes) {
             *p |= s;
@@ -302,7 +290,69 @@ pub fn assign_on<const P: usize>(pool: &rayon::ThreadPool, u: &[[f64; 3]], q: &[
     }
 }
 
-/// Per-worker scratch of [`assign_on`].
+/// Assigns the terms that fall on the mesh rows `rows` (along y, in every plane): see
+/// [`assign`].
+///
+/// # Safety
+/// No one else writes the mesh rows `rows` of `rho`, nor the stencils of the charges in those
+/// rows, during the call.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], sc: &mut AssignScratch, st: &crate::parallel::SharedMut<Stencil>, rho: &crate::parallel::SharedMut<f64>, rows: std::ops::Range<usize>, derivatives: bool) {
+    let [mx, my, mz] = mesh;
+    let plane_len = mx * my;
+    let (ya, yb) = (rows.start, rows.end);
+    if ya == 0 && yb == my {
+        // All rows: every charge once, every term.
+        let n = u.len();
+        for start in (0..n).step_by(ASSIGN_BLOCK) {
+            let nb = ASSIGN_BLOCK.min(n - start);
+            let sts = st.range(start..start + nb);
+            stencils::<P>(&u[start..start + nb], wrap, &mut sc.weights, sts, derivatives);
+            deposit_raw::<P, false>(&q[start..start + nb], sts, rho.as_ptr(), rho.len(), &mut sc.planes, plane_len, 0..0);
+        }
+        return;
+    }
+    // Rows that reach row Y: charges in rows y ∈ [Y − ⌈P/2⌉, Y + ⌊P/2⌋] (module docs: a charge
+    // in row y covers j0 … j0 + P − 1 with j0 = ⌈u − P/2⌉, u ∈ [y, y + 1)), one more each
+    // side for rounding at the row edges.
+    let (halo_lo, halo_hi) = (P.div_ceil(2) + 1, P / 2 + 1);
+    let (lo, hi) = (ya as i64 - halo_lo as i64, (yb + halo_hi) as i64);
+    // The rows walked in each plane, in increasing order (so in visiting order).
+    let spans: [(usize, usize); 2] = if hi - lo >= my as i64 {
+        [(0, my), (0, 0)]
+    } else if lo < 0 {
+        [(0, hi as usize), ((lo + my as i64) as usize, my)]
+    } else if hi > my as i64 {
+        [(0, (hi - my as i64) as usize), (lo as usize, my)]
+    } else {
+        [(lo as usize, hi as usize), (0, 0)]
+    };
+    let own = (ya * mx) as u32..(yb * mx) as u32;
+    for z in 0..mz {
+        for &(y0, y1) in spans.iter().filter(|s| s.0 < s.1) {
+            // The halo rows below, the own rows, the halo rows above.
+            let (o0, o1) = (y0.max(ya).min(y1), y1.min(yb).max(y0.max(ya).min(y1)));
+            for (r0, r1, mine) in [(y0, o0, false), (o0, o1, true), (o1, y1, false)] {
+                if r0 >= r1 {
+                    continue;
+                }
+                let (c0, _) = row_bounds(counts, z * my + r0);
+                let (_, c1) = row_bounds(counts, z * my + r1 - 1);
+                for start in (c0..c1).step_by(ASSIGN_BLOCK) {
+                    let nb = ASSIGN_BLOCK.min(c1 - start);
+                    // The charges of own rows keep their stencils (the caller's contract);
+                    // the halo's go to scratch.
+                    let sts = if mine { st.range(start..start + nb) } else { &mut sc.block[..nb] };
+                    stencils::<P>(&u[start..start + nb], wrap, &mut sc.weights, sts, derivatives);
+                    deposit_raw::<P, true>(&q[start..start + nb], sts, rho.as_ptr(), rho.len(), &mut sc.planes, plane_len, own.clone());
+                }
+            }
+        }
+    }
+}
+
+/// Per-worker scratch of [`assign`].
 #[derive(Clone, Debug, Default)]
 pub struct AssignScratch {
     weights: WeightScratch,
@@ -310,19 +360,19 @@ pub struct AssignScratch {
     planes: Vec<bool>,
 }
 
-/// The stencils `sts` of the charges `ord` (one block, at most [`ASSIGN_BLOCK`]): weights
-/// axis by axis, vectorised across the block.
+/// The stencils `sts` of the visits at mesh coordinates `u` (one block, at most
+/// [`ASSIGN_BLOCK`]): weights axis by axis, vectorised across the block.
 #[inline(always)]
-fn stencils<const P: usize>(u: &[[f64; 3]], ord: &[u32], wrap: &[Vec<usize>; 3], ws: &mut WeightScratch, sts: &mut [Stencil], derivatives: bool) {
-    let nb = ord.len();
+fn stencils<const P: usize>(u: &[[f64; 3]], wrap: &[Vec<usize>; 3], ws: &mut WeightScratch, sts: &mut [Stencil], derivatives: bool) {
+    let nb = u.len();
     let half = 0.5 * P as f64;
     ws.t.resize(ASSIGN_BLOCK, 0.0);
     ws.w.resize(P * ASSIGN_BLOCK, 0.0);
     ws.dw.resize(P * ASSIGN_BLOCK, 0.0);
     for d in 0..3 {
         let tab = &wrap[d];
-        for ((t, s), &i) in ws.t[..nb].iter_mut().zip(sts.iter_mut()).zip(ord) {
-            let ud = u[i as usize][d];
+        for ((t, s), ui) in ws.t[..nb].iter_mut().zip(sts.iter_mut()).zip(u) {
+            let ud = ui[d];
             let j = (ud - half).ceil();
             *t = j - ud + half;
             let j0 = j as i64;
@@ -356,30 +406,16 @@ fn stencils<const P: usize>(u: &[[f64; 3]], ord: &[u32], wrap: &[Vec<usize>; 3],
     }
 }
 
-/// Adds q W_p of the charges `ord` (stencils `sts`) onto `rho` and marks their planes; with
-/// `OWNED`, only the terms whose y row offset lies in `own` (flat offsets y M_x).
-#[inline(always)]
-fn deposit<const P: usize, const OWNED: bool>(ord: &[u32], sts: &[Stencil], q: &[f64], rho: &mut [f64], planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
-    // SAFETY: `rho` is borrowed exclusively here.
-    unsafe { deposit_raw::<P, OWNED>(ord, sts, q, rho.as_mut_ptr(), rho.len(), planes, plane_len, own) }
-}
-
-/// [`deposit`] with the terms in `own` only, into a mesh that other workers write at other
-/// rows.
-#[inline(always)]
-fn deposit_shared<const P: usize>(ord: &[u32], sts: &[Stencil], q: &[f64], rho: &crate::parallel::SharedMut<f64>, planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
-    // SAFETY: only rows in `own` are written, and the caller gives each worker its own rows.
-    unsafe { deposit_raw::<P, true>(ord, sts, q, rho.as_ptr(), rho.len(), planes, plane_len, own) }
-}
-
+/// Adds q W_p of the visits (charges `q` [C], stencils `sts`) onto `rho` and marks their
+/// planes; with `OWNED`, only the terms whose y row offset lies in `own` (flat offsets y M_x).
+///
 /// # Safety
 /// `rho` points to `len` values that no one else touches during the call (with `OWNED`: at
 /// the rows `own` of every plane).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-unsafe fn deposit_raw<const P: usize, const OWNED: bool>(ord: &[u32], sts: &[Stencil], q: &[f64], rho: *mut f64, len: usize, planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
-    for (&i, s) in ord.iter().zip(sts.iter()) {
-        let qi = q[i as usize];
+unsafe fn deposit_raw<const P: usize, const OWNED: bool>(q: &[f64], sts: &[Stencil], rho: *mut f64, len: usize, planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
+    for (&qi, s) in q.iter().zip(sts.iter()) {
         // Local copies: the stores into rho would otherwise force reloads of the stencil.
         let (w, idx) = (s.w, s.idx);
         let wx: [f64; P] = std::array::from_fn(|a| w[0][a]);
@@ -421,40 +457,46 @@ unsafe fn deposit_raw<const P: usize, const OWNED: bool>(ord: &[u32], sts: &[Ste
 /// Charges per block of [`assign`].
 const ASSIGN_BLOCK: usize = 256;
 
-/// Adds s_i Σ_mesh W_p(r_i) E to `forces`, s_i = q_i × `scale`, for the three field
-/// components stored together per mesh point (one pass for all three). `st[k]` is the
-/// stencil of charge `order[k]`, as [`assign`] left them.
-pub fn interpolate<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, field: &[[f64; 3]], forces: &mut [[f64; 3]]) {
-    interpolate_with::<P>(st, order, q, scale, field, |i, v| add3(&mut forces[i], v));
+/// Sets `out[k]` = s_k Σ_mesh W_p(r_k) E, s_k = q_k × `scale`, for the three field
+/// components stored together per mesh point (one pass for all three), on the workers of
+/// `pool` if given (charges in chunks; the same bits). `st[k]` is the stencil of the k-th
+/// visit, as [`assign`] left them, `q` [C] and `out` in the same visiting order
+/// ([`scatter_visits`] takes `out` back to the particles).
+pub fn interpolate<const P: usize>(pool: Option<&rayon::ThreadPool>, st: &[Stencil], q: &[f64], scale: f64, field: &[[f64; 3]], out: &mut [[f64; 3]]) {
+    in_chunks(pool, st, q, out, |s, q, o| interpolate_with::<P>(s, q, scale, field, o));
 }
 
-/// [`interpolate`] on the workers of `pool` (charges in chunks; the same bits).
-pub fn interpolate_on<const P: usize>(pool: &rayon::ThreadPool, st: &[Stencil], order: &[u32], q: &[f64], scale: f64, field: &[[f64; 3]], forces: &mut [[f64; 3]]) {
-    add_in_chunks(pool, st, order, forces, |s, o, out| interpolate_with::<P>(s, o, q, scale, field, |i, v| out.add(i, v)));
+/// Runs `run(stencils, charges, out)` on matching chunks of the visits, on `pool` if given.
+fn in_chunks(pool: Option<&rayon::ThreadPool>, st: &[Stencil], q: &[f64], out: &mut [[f64; 3]], run: impl Fn(&[Stencil], &[f64], &mut [[f64; 3]]) + Sync) {
+    let n = out.len();
+    assert!(st.len() >= n && q.len() == n, "a stencil and a charge per visit");
+    match pool {
+        Some(pool) => {
+            use rayon::prelude::*;
+            pool.install(|| st[..n].par_chunks(INTERPOLATE_CHUNK).zip(q.par_chunks(INTERPOLATE_CHUNK)).zip(out.par_chunks_mut(INTERPOLATE_CHUNK)).for_each(|((s, q), o)| run(s, q, o)));
+        }
+        None => run(&st[..n], q, out),
+    }
 }
 
-/// The force rows that the chunks of [`add_in_chunks`] add to, each row from one chunk.
+/// The force rows that the chunks of [`scatter_visits`] write, each row from one chunk.
 struct ForceRows<'a>(crate::parallel::SharedMut<'a, [f64; 3]>);
 
 impl ForceRows<'_> {
     #[inline(always)]
-    fn add(&self, i: usize, v: [f64; 3]) {
-        // SAFETY: `add_in_chunks` hands each chunk the charges of a part of `order`, a
-        // permutation: no two chunks add to the same row.
-        add3(unsafe { self.0.get(i) }, v);
+    fn put<const ADD: bool>(&self, i: usize, v: [f64; 3]) {
+        // SAFETY: `scatter_visits` hands each chunk a part of `order`, a permutation: no
+        // two chunks write the same row.
+        let f = unsafe { self.0.get(i) };
+        if ADD {
+            add3(f, v);
+        } else {
+            *f = v;
+        }
     }
 }
 
-/// Runs `run(stencils, order, rows)` on chunks of the charges on `pool`; `rows.add(i, v)` adds
-/// v to `forces[i]`. `order` must be a permutation of the charges (as [`mesh_order`] makes).
-fn add_in_chunks(pool: &rayon::ThreadPool, st: &[Stencil], order: &[u32], forces: &mut [[f64; 3]], run: impl Fn(&[Stencil], &[u32], &ForceRows) + Sync) {
-    use rayon::prelude::*;
-    let rows = ForceRows(crate::parallel::SharedMut::new(forces));
-    let n = order.len();
-    pool.install(|| st[..n].par_chunks(INTERPOLATE_CHUNK).zip(order.par_chunks(INTERPOLATE_CHUNK)).for_each(|(s, o)| run(s, o, &rows)));
-}
-
-/// Charges per task of the threaded interpolation.
+/// Charges per task of the threaded interpolation and scatter.
 const INTERPOLATE_CHUNK: usize = 2048;
 
 #[inline(always)]
@@ -465,8 +507,8 @@ fn add3(f: &mut [f64; 3], v: [f64; 3]) {
 }
 
 #[inline(always)]
-fn interpolate_with<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, field: &[[f64; 3]], mut add: impl FnMut(usize, [f64; 3])) {
-    for (s, &i) in st.iter().zip(order) {
+fn interpolate_with<const P: usize>(st: &[Stencil], q: &[f64], scale: f64, field: &[[f64; 3]], out: &mut [[f64; 3]]) {
+    for ((s, &qi), o) in st.iter().zip(q).zip(out) {
         let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
         let x0 = s.idx[0][0] as usize;
         let contiguous = s.idx[0][P - 1] as usize == x0 + P - 1;
@@ -487,30 +529,26 @@ fn interpolate_with<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], sc
                 fz += wyz * sz;
             }
         }
-        let k = q[i as usize] * scale;
-        add(i as usize, [k * fx, k * fy, k * fz]);
+        let k = qi * scale;
+        *o = [k * fx, k * fy, k * fz];
     }
 }
 
-/// Analytical differentiation: adds −s_i Σ_d M_d b_d ∂φ/∂u_d to `forces`, the gradient of
-/// the interpolated mesh potential φ(r_i) = Σ_mesh W_p(r_i − r_j) φ_j (`pot`, one value per
-/// mesh point) in mesh coordinates u_d = M_d b_d · r, s_i = q_i × `scale`; `grad_map[d]` =
-/// M_d b_d [1/m]. Uses the stencils' weights and derivative weights ([`assign`] with
-/// `derivatives`).
-pub fn interpolate_gradient<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], forces: &mut [[f64; 3]]) {
-    interpolate_gradient_with::<P>(st, order, q, scale, grad_map, pot, |i, v| add3(&mut forces[i], v));
-}
-
-/// [`interpolate_gradient`] on the workers of `pool` (charges in chunks; the same bits).
+/// Analytical differentiation: sets `out[k]` = −s_k Σ_d M_d b_d ∂φ/∂u_d, the gradient of
+/// the interpolated mesh potential φ(r_k) = Σ_mesh W_p(r_k − r_j) φ_j (`pot`, one value per
+/// mesh point) in mesh coordinates u_d = M_d b_d · r, s_k = q_k × `scale`; `grad_map[d]` =
+/// M_d b_d [1/m]; on the workers of `pool` if given (the same bits). Uses the stencils'
+/// weights and derivative weights ([`assign`] with `derivatives`); visiting order as for
+/// [`interpolate`].
 #[allow(clippy::too_many_arguments)]
-pub fn interpolate_gradient_on<const P: usize>(pool: &rayon::ThreadPool, st: &[Stencil], order: &[u32], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], forces: &mut [[f64; 3]]) {
-    add_in_chunks(pool, st, order, forces, |s, o, out| interpolate_gradient_with::<P>(s, o, q, scale, grad_map, pot, |i, v| out.add(i, v)));
+pub fn interpolate_gradient<const P: usize>(pool: Option<&rayon::ThreadPool>, st: &[Stencil], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], out: &mut [[f64; 3]]) {
+    in_chunks(pool, st, q, out, |s, q, o| interpolate_gradient_with::<P>(s, q, scale, grad_map, pot, o));
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn interpolate_gradient_with<const P: usize>(st: &[Stencil], order: &[u32], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], mut add: impl FnMut(usize, [f64; 3])) {
-    for (s, &i) in st.iter().zip(order) {
+fn interpolate_gradient_with<const P: usize>(st: &[Stencil], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], out: &mut [[f64; 3]]) {
+    for ((s, &qi), o) in st.iter().zip(q).zip(out) {
         let (mut gx, mut gy, mut gz) = (0.0, 0.0, 0.0);
         let x0 = s.idx[0][0] as usize;
         let contiguous = s.idx[0][P - 1] as usize == x0 + P - 1;
@@ -539,8 +577,8 @@ fn interpolate_gradient_with<const P: usize>(st: &[Stencil], order: &[u32], q: &
                 gz += dz * wy * s0;
             }
         }
-        let k = -q[i as usize] * scale;
-        add(i as usize, std::array::from_fn(|e| k * (grad_map[0][e] * gx + grad_map[1][e] * gy + grad_map[2][e] * gz)));
+        let k = -qi * scale;
+        *o = std::array::from_fn(|e| k * (grad_map[0][e] * gx + grad_map[1][e] * gy + grad_map[2][e] * gz));
     }
 }
 
@@ -583,16 +621,49 @@ mod tests {
     #[test]
     fn mesh_order_sorts_by_row() {
         let m = [4usize, 3, 5];
-        let u: Vec<[f64; 3]> = (0..40).map(|i| [((i * 7) % 13) as f64 * 0.3, ((i * 5) % 11) as f64 * 0.4 - 1.0, ((i * 3) % 17) as f64 * 0.33]).collect();
+        let frac: Vec<[f64; 3]> = (0..40).map(|i| [((i * 7) % 13) as f64 * 0.075, ((i * 5) % 11) as f64 * 0.133 - 0.33, ((i * 3) % 17) as f64 * 0.066]).collect();
         let (mut counts, mut keys, mut order) = (Vec::new(), Vec::new(), Vec::new());
-        mesh_order(&u, m, &mut counts, &mut keys, &mut order);
-        let key = |ui: &[f64; 3]| ((ui[2].floor() as i64).clamp(0, 4) * 3 + (ui[1].floor() as i64).rem_euclid(3)) as u32;
+        mesh_order(&frac, m, &mut counts, &mut keys, &mut order);
+        let key = |f: &[f64; 3]| (((f[2] * 5.0).floor() as i64).clamp(0, 4) * 3 + ((f[1] * 3.0).floor() as i64).rem_euclid(3)) as u32;
         let mut seen = order.clone();
         seen.sort_unstable();
         assert_eq!(seen, (0..40).collect::<Vec<u32>>());
         for w in order.windows(2) {
-            let (a, b) = (key(&u[w[0] as usize]), key(&u[w[1] as usize]));
+            let (a, b) = (key(&frac[w[0] as usize]), key(&frac[w[1] as usize]));
             assert!(a < b || (a == b && w[0] < w[1]), "{w:?}: keys {a} {b}");
+        }
+    }
+
+    /// The visits come back to their particles: the gather reads each particle once in visiting
+    /// order, and the scatter sets (or adds to) each particle's row from its visit, alone or
+    /// on a pool.
+    #[test]
+    fn visits_gather_and_scatter_by_particle() {
+        let m = [6usize, 5, 4];
+        let n = 5000;
+        let frac: Vec<[f64; 3]> = (0..n).map(|i| [((i * 37) % 101) as f64 / 101.0, ((i * 53) % 97) as f64 / 97.0, ((i * 29) % 89) as f64 / 89.0]).collect();
+        let q: Vec<f64> = (0..n).map(|i| 1.0 + i as f64).collect();
+        let (mut counts, mut keys, mut order) = (Vec::new(), Vec::new(), Vec::new());
+        mesh_order(&frac, m, &mut counts, &mut keys, &mut order);
+        let (mut u, mut qv) = (Vec::new(), Vec::new());
+        gather_visits(&order, &frac, &q, m, &mut u, &mut qv);
+        for (k, &i) in order.iter().enumerate() {
+            let f = frac[i as usize];
+            assert_eq!(u[k], [f[0] * 6.0, f[1] * 5.0, f[2] * 4.0]);
+            assert_eq!(qv[k], q[i as usize]);
+        }
+        let visits: Vec<[f64; 3]> = qv.iter().map(|&x| [x, -x, 0.5 * x]).collect();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
+        for p in [None, Some(&pool)] {
+            let mut set = vec![[f64::NAN; 3]; n];
+            scatter_visits::<false>(p, &order, &visits, &mut set);
+            let mut add = vec![[1.0, 2.0, 3.0]; n];
+            scatter_visits::<true>(p, &order, &visits, &mut add);
+            for i in 0..n {
+                let x = q[i];
+                assert_eq!(set[i], [x, -x, 0.5 * x], "particle {i}");
+                assert_eq!(add[i], [1.0 + x, 2.0 - x, 3.0 + 0.5 * x], "particle {i}");
+            }
         }
     }
 

@@ -249,13 +249,15 @@ pub struct P3m {
     cart: Vec<[f64; 3]>,
     frac: Vec<[f64; 3]>,
     cellc: Vec<[f64; 3]>,
-    umesh: Vec<[f64; 3]>,
+    /// Per visit (mesh-row order): mesh coordinates, charge [C], mesh force [N].
+    visit_u: Vec<[f64; 3]>,
+    visit_q: Vec<f64>,
+    visit_f: Vec<[f64; 3]>,
     stencil: Vec<Stencil>,
     /// Mesh-row visiting order of the charges and its counting-sort scratch.
     order: Vec<u32>,
     order_counts: Vec<u32>,
     order_keys: Vec<u32>,
-    weights: assignment::WeightScratch,
     /// Per-worker scratch of the threaded assignment.
     assign_scratch: Vec<assignment::AssignScratch>,
     /// Workers for the mesh passes and the per-charge loops ([`P3m::set_pool`]).
@@ -349,12 +351,13 @@ impl P3m {
             cart: Vec::new(),
             frac: Vec::new(),
             cellc: Vec::new(),
-            umesh: Vec::new(),
+            visit_u: Vec::new(),
+            visit_q: Vec::new(),
+            visit_f: Vec::new(),
             stencil: Vec::new(),
             order: Vec::new(),
             order_counts: Vec::new(),
             order_keys: Vec::new(),
-            weights: assignment::WeightScratch::default(),
             assign_scratch: Vec::new(),
             pool: None,
             mesh_forces: Vec::new(),
@@ -654,18 +657,13 @@ impl P3m {
         for b in st.planes.iter_mut() {
             *b = false;
         }
-        self.umesh.resize(n, [0.0; 3]);
-        self.stencil.resize(n, Stencil::default());
-        for (u, f) in self.umesh.iter_mut().zip(&self.frac) {
-            *u = [f[0] * m[0] as f64, f[1] * m[1] as f64, f[2] * m[2] as f64];
-        }
-        let plane_len = m[0] * m[1];
-        assignment::mesh_order(&self.umesh, m, &mut self.order_counts, &mut self.order_keys, &mut self.order);
+        assignment::mesh_order(&self.frac, m, &mut self.order_counts, &mut self.order_keys, &mut self.order);
+        assignment::gather_visits(&self.order, &self.frac, q, m, &mut self.visit_u, &mut self.visit_q);
+        let (vu, vq) = (&self.visit_u[..], &self.visit_q[..]);
         let pool = self.pool.as_deref();
-        match pool {
-            Some(pool) => with_order!(p, P => assignment::assign_on::<P>(pool, &self.umesh, q, &self.order, &self.order_counts, m, &st.wrap, &mut self.assign_scratch, &mut self.stencil, &mut st.rho_r, &mut st.planes, ad)),
-            None => with_order!(p, P => assignment::assign::<P>(&self.umesh, q, &self.order, &st.wrap, &mut self.weights, &mut self.stencil, &mut st.rho_r, &mut st.planes, plane_len, ad)),
-        }
+        self.stencil.resize(n, Stencil::default());
+        with_order!(p, P => assignment::assign::<P>(pool, vu, vq, &self.order_counts, m, &st.wrap, &mut self.assign_scratch, &mut self.stencil, &mut st.rho_r, &mut st.planes, ad));
+        self.visit_f.resize(n, [0.0; 3]);
 
         let t2 = std::time::Instant::now();
         // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w); for ad the potential
@@ -706,12 +704,9 @@ impl P3m {
             let grad_map: [[f64; 3]; 3] = std::array::from_fn(|d| b[d].map(|x| x * m[d] as f64));
             t3 = std::time::Instant::now();
             // The mesh forces apart, so that their net part can be removed.
-            self.mesh_forces.clear();
             self.mesh_forces.resize(n, [0.0; 3]);
-            match pool {
-                Some(pool) => with_order!(p, P => assignment::interpolate_gradient_on::<P>(pool, &self.stencil, &self.order, q, inv_v, grad_map, &st.pot, &mut self.mesh_forces)),
-                None => with_order!(p, P => assignment::interpolate_gradient::<P>(&self.stencil, &self.order, q, inv_v, grad_map, &st.pot, &mut self.mesh_forces)),
-            }
+            with_order!(p, P => assignment::interpolate_gradient::<P>(pool, &self.stencil, &self.visit_q, inv_v, grad_map, &st.pot, &mut self.visit_f));
+            assignment::scatter_visits::<false>(pool, &self.order, &self.visit_f, &mut self.mesh_forces);
             let net: [f64; 3] = std::array::from_fn(|d| self.mesh_forces.iter().map(|f| f[d]).sum::<f64>());
             let share = if q2 > 0.0 { net.map(|x| x / q2) } else { [0.0; 3] };
             for ((f, m), &qi) in forces.iter_mut().zip(&self.mesh_forces).zip(q) {
@@ -741,10 +736,8 @@ impl P3m {
                 });
             }
             t3 = std::time::Instant::now();
-            match pool {
-                Some(pool) => with_order!(p, P => assignment::interpolate_on::<P>(pool, &self.stencil, &self.order, q, inv_v, &st.field, forces)),
-                None => with_order!(p, P => assignment::interpolate::<P>(&self.stencil, &self.order, q, inv_v, &st.field, forces)),
-            }
+            with_order!(p, P => assignment::interpolate::<P>(pool, &self.stencil, &self.visit_q, inv_v, &st.field, &mut self.visit_f));
+            assignment::scatter_visits::<true>(pool, &self.order, &self.visit_f, forces);
         }
 
         // Self, background and slab terms.
