@@ -156,19 +156,39 @@ pub fn wrap_table(m: usize, stride: usize) -> Vec<usize> {
     (0..m + 3 * MAX_ORDER).map(|t| (t as i64 - WRAP_OFFSET as i64).rem_euclid(m as i64) as usize * stride).collect()
 }
 
-/// Per charge: the order-p weights along x, y, z and the flat mesh offsets they apply to
+/// Per charge: the order-`P` weights along x, y, z and the flat mesh offsets they apply to
 /// (z and y offsets already multiplied by their strides, so that a mesh point is
-/// `iz[c] + iy[b] + ix[a]`).
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Stencil {
-    /// Weights W_p along x, y, z; entries ≥ p unused.
-    pub w: [[f64; MAX_ORDER]; 3],
-    /// Flat offsets along x, y, z; entries ≥ p unused (u32: a sixth less memory to stream
-    /// where the stencils of 10⁵ charges no longer fit in cache).
-    pub idx: [[u32; MAX_ORDER]; 3],
+/// `iz[c] + iy[b] + ix[a]`). Sized for its order (60 P bytes): the stencils of 10⁵ charges
+/// are written by the assignment and read back by the interpolation from memory.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct Stencil<const P: usize> {
+    /// Weights W_p along x, y, z.
+    pub w: [[f64; P]; 3],
     /// Derivatives ∂W_p/∂u of the weights along x, y, z (analytical differentiation only;
     /// left as they were otherwise).
-    pub dw: [[f64; MAX_ORDER]; 3],
+    pub dw: [[f64; P]; 3],
+    /// Flat offsets along x, y, z (u32: less memory to stream).
+    pub idx: [[u32; P]; 3],
+}
+
+/// Storage for stencils of any order, kept between calls (the order is a type parameter of
+/// the loops, so the storage is plain words).
+#[derive(Clone, Debug, Default)]
+pub struct StencilStore(Vec<f64>);
+
+impl StencilStore {
+    /// Room for `n` stencils of order `P` (grown if needed, contents unspecified).
+    pub fn slots<const P: usize>(&mut self, n: usize) -> &mut [Stencil<P>] {
+        const { assert!(std::mem::size_of::<Stencil<P>>() % std::mem::size_of::<f64>() == 0 && std::mem::align_of::<Stencil<P>>() <= std::mem::align_of::<f64>()) };
+        let words = n * (std::mem::size_of::<Stencil<P>>() / std::mem::size_of::<f64>());
+        if self.0.len() < words {
+            self.0.resize(words, 0.0);
+        }
+        // SAFETY: the words are initialised, aligned for a stencil (asserted above) and
+        // borrowed exclusively; every bit pattern is a valid stencil (f64 and u32 fields).
+        unsafe { std::slice::from_raw_parts_mut(self.0.as_mut_ptr().cast::<Stencil<P>>(), n) }
+    }
 }
 
 /// Fills `order` with the charge indices sorted by the mesh row (z, then y) of their mesh
@@ -256,7 +276,7 @@ pub fn row_bounds(counts: &[u32], r: usize) -> (usize, usize) {
 /// mesh value is therefore the sum of its terms in visiting order whatever the number of
 /// workers: the same bits.
 #[allow(clippy::too_many_arguments)]
-pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, st: &mut [Stencil], rho: &mut [f64], planes: &mut [bool], derivatives: bool) {
+pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, st: &mut [Stencil<P>], rho: &mut [f64], planes: &mut [bool], derivatives: bool) {
     use rayon::prelude::*;
     let n = u.len();
     assert_eq!(q.len(), n, "a charge per visit");
@@ -273,7 +293,6 @@ pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], 
     let work = |t: usize, sc: &mut AssignScratch| {
         sc.planes.clear();
         sc.planes.resize(mz, false);
-        sc.block.resize(ASSIGN_BLOCK, Stencil::default());
         let rows = my * t / workers..my * (t + 1) / workers;
         // SAFETY: the workers' rows partition the mesh rows: each writes only the mesh rows,
         // and the stencils of the charges, of its own rows.
@@ -298,7 +317,7 @@ pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], 
 /// rows, during the call.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], sc: &mut AssignScratch, st: &crate::parallel::SharedMut<Stencil>, rho: &crate::parallel::SharedMut<f64>, rows: std::ops::Range<usize>, derivatives: bool) {
+unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], sc: &mut AssignScratch, st: &crate::parallel::SharedMut<Stencil<P>>, rho: &crate::parallel::SharedMut<f64>, rows: std::ops::Range<usize>, derivatives: bool) {
     let [mx, my, mz] = mesh;
     let plane_len = mx * my;
     let (ya, yb) = (rows.start, rows.end);
@@ -343,7 +362,7 @@ unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32],
                     let nb = ASSIGN_BLOCK.min(c1 - start);
                     // The charges of own rows keep their stencils (the caller's contract);
                     // the halo's go to scratch.
-                    let sts = if mine { st.range(start..start + nb) } else { &mut sc.block[..nb] };
+                    let sts = if mine { st.range(start..start + nb) } else { &mut sc.block.slots::<P>(nb)[..] };
                     stencils::<P>(&u[start..start + nb], wrap, &mut sc.weights, sts, derivatives);
                     deposit_raw::<P, true>(&q[start..start + nb], sts, rho.as_ptr(), rho.len(), &mut sc.planes, plane_len, own.clone());
                 }
@@ -356,14 +375,14 @@ unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32],
 #[derive(Clone, Debug, Default)]
 pub struct AssignScratch {
     weights: WeightScratch,
-    block: Vec<Stencil>,
+    block: StencilStore,
     planes: Vec<bool>,
 }
 
 /// The stencils `sts` of the visits at mesh coordinates `u` (one block, at most
 /// [`ASSIGN_BLOCK`]): weights axis by axis, vectorised across the block.
 #[inline(always)]
-fn stencils<const P: usize>(u: &[[f64; 3]], wrap: &[Vec<usize>; 3], ws: &mut WeightScratch, sts: &mut [Stencil], derivatives: bool) {
+fn stencils<const P: usize>(u: &[[f64; 3]], wrap: &[Vec<usize>; 3], ws: &mut WeightScratch, sts: &mut [Stencil<P>], derivatives: bool) {
     let nb = u.len();
     let half = 0.5 * P as f64;
     ws.t.resize(ASSIGN_BLOCK, 0.0);
@@ -414,7 +433,7 @@ fn stencils<const P: usize>(u: &[[f64; 3]], wrap: &[Vec<usize>; 3], ws: &mut Wei
 /// the rows `own` of every plane).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-unsafe fn deposit_raw<const P: usize, const OWNED: bool>(q: &[f64], sts: &[Stencil], rho: *mut f64, len: usize, planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
+unsafe fn deposit_raw<const P: usize, const OWNED: bool>(q: &[f64], sts: &[Stencil<P>], rho: *mut f64, len: usize, planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
     for (&qi, s) in q.iter().zip(sts.iter()) {
         // Local copies: the stores into rho would otherwise force reloads of the stencil.
         let (w, idx) = (s.w, s.idx);
@@ -462,12 +481,12 @@ const ASSIGN_BLOCK: usize = 256;
 /// `pool` if given (charges in chunks; the same bits). `st[k]` is the stencil of the k-th
 /// visit, as [`assign`] left them, `q` [C] and `out` in the same visiting order
 /// ([`scatter_visits`] takes `out` back to the particles).
-pub fn interpolate<const P: usize>(pool: Option<&rayon::ThreadPool>, st: &[Stencil], q: &[f64], scale: f64, field: &[[f64; 3]], out: &mut [[f64; 3]]) {
+pub fn interpolate<const P: usize>(pool: Option<&rayon::ThreadPool>, st: &[Stencil<P>], q: &[f64], scale: f64, field: &[[f64; 3]], out: &mut [[f64; 3]]) {
     in_chunks(pool, st, q, out, |s, q, o| interpolate_with::<P>(s, q, scale, field, o));
 }
 
 /// Runs `run(stencils, charges, out)` on matching chunks of the visits, on `pool` if given.
-fn in_chunks(pool: Option<&rayon::ThreadPool>, st: &[Stencil], q: &[f64], out: &mut [[f64; 3]], run: impl Fn(&[Stencil], &[f64], &mut [[f64; 3]]) + Sync) {
+fn in_chunks<const P: usize>(pool: Option<&rayon::ThreadPool>, st: &[Stencil<P>], q: &[f64], out: &mut [[f64; 3]], run: impl Fn(&[Stencil<P>], &[f64], &mut [[f64; 3]]) + Sync) {
     let n = out.len();
     assert!(st.len() >= n && q.len() == n, "a stencil and a charge per visit");
     match pool {
@@ -507,7 +526,7 @@ fn add3(f: &mut [f64; 3], v: [f64; 3]) {
 }
 
 #[inline(always)]
-fn interpolate_with<const P: usize>(st: &[Stencil], q: &[f64], scale: f64, field: &[[f64; 3]], out: &mut [[f64; 3]]) {
+fn interpolate_with<const P: usize>(st: &[Stencil<P>], q: &[f64], scale: f64, field: &[[f64; 3]], out: &mut [[f64; 3]]) {
     for ((s, &qi), o) in st.iter().zip(q).zip(out) {
         let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
         let x0 = s.idx[0][0] as usize;
@@ -541,13 +560,13 @@ fn interpolate_with<const P: usize>(st: &[Stencil], q: &[f64], scale: f64, field
 /// weights and derivative weights ([`assign`] with `derivatives`); visiting order as for
 /// [`interpolate`].
 #[allow(clippy::too_many_arguments)]
-pub fn interpolate_gradient<const P: usize>(pool: Option<&rayon::ThreadPool>, st: &[Stencil], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], out: &mut [[f64; 3]]) {
+pub fn interpolate_gradient<const P: usize>(pool: Option<&rayon::ThreadPool>, st: &[Stencil<P>], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], out: &mut [[f64; 3]]) {
     in_chunks(pool, st, q, out, |s, q, o| interpolate_gradient_with::<P>(s, q, scale, grad_map, pot, o));
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn interpolate_gradient_with<const P: usize>(st: &[Stencil], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], out: &mut [[f64; 3]]) {
+fn interpolate_gradient_with<const P: usize>(st: &[Stencil<P>], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], out: &mut [[f64; 3]]) {
     for ((s, &qi), o) in st.iter().zip(q).zip(out) {
         let (mut gx, mut gy, mut gz) = (0.0, 0.0, 0.0);
         let x0 = s.idx[0][0] as usize;
@@ -584,7 +603,7 @@ fn interpolate_gradient_with<const P: usize>(st: &[Stencil], q: &[f64], scale: f
 
 /// Σ_a w_a E(a) over the P points of one x run, E(a) the field at its a-th point.
 #[inline(always)]
-fn row_sum<const P: usize>(w: &[f64; MAX_ORDER], e: impl Fn(usize) -> [f64; 3]) -> [f64; 3] {
+fn row_sum<const P: usize>(w: &[f64; P], e: impl Fn(usize) -> [f64; 3]) -> [f64; 3] {
     let mut s = [0.0; 3];
     for a in 0..P {
         let (e, w) = (e(a), w[a]);

@@ -53,7 +53,7 @@ use super::cell::{wrap_unit, Cell};
 use super::special::FRAC_1_SQRT_PI;
 use crate::parallel::for_chunks_mut;
 use crate::units::{EPSILON_0, K_E};
-use assignment::{with_order, wrap_table, Stencil, MAX_ORDER};
+use assignment::{with_order, wrap_table, StencilStore, MAX_ORDER};
 use fft3d::Fft3d;
 use images::{slab_gap, ImageCorrection};
 use influence::Influence;
@@ -253,7 +253,7 @@ pub struct P3m {
     visit_u: Vec<[f64; 3]>,
     visit_q: Vec<f64>,
     visit_f: Vec<[f64; 3]>,
-    stencil: Vec<Stencil>,
+    stencil: StencilStore,
     /// Mesh-row visiting order of the charges and its counting-sort scratch.
     order: Vec<u32>,
     order_counts: Vec<u32>,
@@ -354,7 +354,7 @@ impl P3m {
             visit_u: Vec::new(),
             visit_q: Vec::new(),
             visit_f: Vec::new(),
-            stencil: Vec::new(),
+            stencil: StencilStore::default(),
             order: Vec::new(),
             order_counts: Vec::new(),
             order_keys: Vec::new(),
@@ -661,8 +661,7 @@ impl P3m {
         assignment::gather_visits(&self.order, &self.frac, q, m, &mut self.visit_u, &mut self.visit_q);
         let (vu, vq) = (&self.visit_u[..], &self.visit_q[..]);
         let pool = self.pool.as_deref();
-        self.stencil.resize(n, Stencil::default());
-        with_order!(p, P => assignment::assign::<P>(pool, vu, vq, &self.order_counts, m, &st.wrap, &mut self.assign_scratch, &mut self.stencil, &mut st.rho_r, &mut st.planes, ad));
+        with_order!(p, P => assignment::assign::<P>(pool, vu, vq, &self.order_counts, m, &st.wrap, &mut self.assign_scratch, self.stencil.slots::<P>(n), &mut st.rho_r, &mut st.planes, ad));
         self.visit_f.resize(n, [0.0; 3]);
 
         let t2 = std::time::Instant::now();
@@ -705,7 +704,7 @@ impl P3m {
             t3 = std::time::Instant::now();
             // The mesh forces apart, so that their net part can be removed.
             self.mesh_forces.resize(n, [0.0; 3]);
-            with_order!(p, P => assignment::interpolate_gradient::<P>(pool, &self.stencil, &self.visit_q, inv_v, grad_map, &st.pot, &mut self.visit_f));
+            with_order!(p, P => assignment::interpolate_gradient::<P>(pool, self.stencil.slots::<P>(n), &self.visit_q, inv_v, grad_map, &st.pot, &mut self.visit_f));
             assignment::scatter_visits::<false>(pool, &self.order, &self.visit_f, &mut self.mesh_forces);
             let net: [f64; 3] = std::array::from_fn(|d| self.mesh_forces.iter().map(|f| f[d]).sum::<f64>());
             let share = if q2 > 0.0 { net.map(|x| x / q2) } else { [0.0; 3] };
@@ -736,7 +735,7 @@ impl P3m {
                 });
             }
             t3 = std::time::Instant::now();
-            with_order!(p, P => assignment::interpolate::<P>(pool, &self.stencil, &self.visit_q, inv_v, &st.field, &mut self.visit_f));
+            with_order!(p, P => assignment::interpolate::<P>(pool, self.stencil.slots::<P>(n), &self.visit_q, inv_v, &st.field, &mut self.visit_f));
             assignment::scatter_visits::<true>(pool, &self.order, &self.visit_f, forces);
         }
 
