@@ -295,7 +295,6 @@ pub struct CoulombTerm {
     /// `Relative` only: mean-field force F_z [N] at the current positions.
     mf: Vec<f64>,
     zbuf: Vec<f64>,
-    mf_w: Vec<([f64; 4], i64)>,
     mf_rho: Vec<f64>,
     /// Per-node partial sums of the mean-field charge (see `mean_field`).
     mf_lanes: Vec<[f64; 4]>,
@@ -454,7 +453,6 @@ impl CoulombTerm {
             rest: Vec::new(),
             mf: Vec::new(),
             zbuf: Vec::new(),
-            mf_w: Vec::new(),
             mf_rho: Vec::new(),
             mf_lanes: Vec::new(),
             pred: Vec::new(),
@@ -694,28 +692,26 @@ impl CoulombTerm {
             self.mf.fill(0.0);
             return;
         }
-        self.mf_w.resize(n, ([0.0; 4], 0));
-        let inv = 1.0 / width;
-        let (mut lo, mut hi) = (i64::MAX, i64::MIN);
-        for (w, &z) in self.mf_w.iter_mut().zip(&self.zbuf) {
-            let (c, j0) = cubic_weights(z * inv);
-            *w = (c, j0);
-            lo = lo.min(j0);
-            hi = hi.max(j0 + P as i64 - 1);
-        }
         if n == 0 {
             return;
         }
+        let inv = 1.0 / width;
+        // The weights are computed again in each pass instead of stored: at 10⁵ charges,
+        // storing them cost a trip through memory per step. The first node j0 rises with z,
+        // so the lowest and highest nodes are those of the lowest and highest charge.
+        let (zlo, zhi) = self.zbuf.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &z| (a.min(z), b.max(z)));
+        let (lo, hi) = (cubic_weights(zlo * inv).1, cubic_weights(zhi * inv).1 + P as i64 - 1);
         let nodes = (hi - lo + 1) as usize;
         // Four partial sums per node, charge k into lane k mod 4: with a few nodes per slab
         // height, one sum per node would chain every charge's update through store-to-load
         // forwarding of the same few addresses.
         self.mf_lanes.clear();
         self.mf_lanes.resize(nodes, [0.0; 4]);
-        for (k, w) in self.mf_w.iter().enumerate() {
-            let base = (w.1 - lo) as usize;
+        for (k, &z) in self.zbuf.iter().enumerate() {
+            let (w, j0) = cubic_weights(z * inv);
+            let base = (j0 - lo) as usize;
             for a in 0..P {
-                self.mf_lanes[base + a][k & 3] += self.q[k] * w.0[a];
+                self.mf_lanes[base + a][k & 3] += self.q[k] * w[a];
             }
         }
         self.mf_rho.clear();
@@ -729,13 +725,14 @@ impl CoulombTerm {
             *r = pf * (below - (qt - below - rho));
             below += rho;
         }
-        for (k, w) in self.mf_w.iter().enumerate() {
-            let base = (w.1 - lo) as usize;
+        for ((m, &z), &q) in self.mf.iter_mut().zip(&self.zbuf).zip(&self.q) {
+            let (w, j0) = cubic_weights(z * inv);
+            let base = (j0 - lo) as usize;
             let mut e = 0.0;
             for a in 0..P {
-                e += w.0[a] * self.mf_rho[base + a];
+                e += w[a] * self.mf_rho[base + a];
             }
-            self.mf[k] = self.q[k] * e;
+            *m = q * e;
         }
     }
 
