@@ -564,9 +564,12 @@ impl CoulombTerm {
     }
 
     fn gather(&mut self, particles: &ParticleState) {
-        for (k, &i) in self.charged.iter().enumerate() {
-            self.pos[k] = particles.position[i as usize];
-        }
+        let charged = &self.charged[..];
+        crate::parallel::for_chunks_mut(self.pool.as_deref(), &mut self.pos, ADD_CHUNK, |lo, c| {
+            for (p, &i) in c.iter_mut().zip(&charged[lo..]) {
+                *p = particles.position[i as usize];
+            }
+        });
     }
 
     fn evaluate(&mut self, particles: &ParticleState, domain: &Domain) -> Result<()> {
@@ -578,8 +581,19 @@ impl CoulombTerm {
             let ex = self.state.extrapolation.as_mut().expect("checked");
             self.pred.clear();
             self.pred.resize(self.rest.len(), [0.0; 3]);
-            let pred = &mut self.pred;
-            for_each_extrapolated(w, &self.rest, &ex.previous, &ex.older, |k, v| pred[k] = v);
+            let (rest, previous, older) = (&self.rest[..], &ex.previous[..], &ex.older[..]);
+            // Per charge, so on the pool (the same bits); an unused array is empty.
+            fn part(v: &[[f64; 3]], r: std::ops::Range<usize>) -> &[[f64; 3]] {
+                if v.is_empty() {
+                    v
+                } else {
+                    &v[r]
+                }
+            }
+            crate::parallel::for_chunks_mut(self.pool.as_deref(), &mut self.pred, ADD_CHUNK, |lo, c| {
+                let r = lo..lo + c.len();
+                for_each_extrapolated(w, &rest[r.clone()], part(previous, r.clone()), part(older, r), |k, v| c[k] = v);
+            });
             // older ← previous ← rest (rest is then refilled from the fresh forces).
             if keep_older {
                 std::mem::swap(&mut ex.older, &mut ex.previous);
@@ -599,7 +613,8 @@ impl CoulombTerm {
             self.solver_seconds.0 += t.real_space;
             self.solver_seconds.1 += t.mesh();
         }
-        self.state.reference.copy_from_slice(&self.pos);
+        let pos = &self.pos[..];
+        crate::parallel::for_chunks_mut(self.pool.as_deref(), &mut self.state.reference, ADD_CHUNK, |lo, c| c.copy_from_slice(&pos[lo..lo + c.len()]));
         self.state.evaluations += 1;
         self.split_mean_field();
         if extrapolating {

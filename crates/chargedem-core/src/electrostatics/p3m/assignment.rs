@@ -223,16 +223,22 @@ pub fn mesh_order(frac: &[[f64; 3]], m: [usize; 3], counts: &mut Vec<u32>, keys:
 /// The per-charge inputs of the mesh passes in visiting order: `u[k]` = s M, the mesh
 /// coordinates of charge `order[k]` (`frac` its fractional coordinates s, `m` the mesh size),
 /// and `qv[k]` its charge [C]. One pass of independent loads (the misses overlap), so that the
-/// stencil loops read their inputs in sequence.
-pub fn gather_visits(order: &[u32], frac: &[[f64; 3]], q: &[f64], m: [usize; 3], u: &mut Vec<[f64; 3]>, qv: &mut Vec<f64>) {
+/// stencil loops read their inputs in sequence; on the workers of `pool` if given.
+pub fn gather_visits(pool: Option<&rayon::ThreadPool>, order: &[u32], frac: &[[f64; 3]], q: &[f64], m: [usize; 3], u: &mut Vec<[f64; 3]>, qv: &mut Vec<f64>) {
     let mf = m.map(|x| x as f64);
-    u.clear();
-    u.extend(order.iter().map(|&i| {
-        let f = frac[i as usize];
-        [f[0] * mf[0], f[1] * mf[1], f[2] * mf[2]]
-    }));
-    qv.clear();
-    qv.extend(order.iter().map(|&i| q[i as usize]));
+    u.resize(order.len(), [0.0; 3]);
+    qv.resize(order.len(), 0.0);
+    crate::parallel::for_chunks_mut(pool, u, INTERPOLATE_CHUNK, |lo, c| {
+        for (v, &i) in c.iter_mut().zip(&order[lo..]) {
+            let f = frac[i as usize];
+            *v = [f[0] * mf[0], f[1] * mf[1], f[2] * mf[2]];
+        }
+    });
+    crate::parallel::for_chunks_mut(pool, qv, INTERPOLATE_CHUNK, |lo, c| {
+        for (v, &i) in c.iter_mut().zip(&order[lo..]) {
+            *v = q[i as usize];
+        }
+    });
 }
 
 /// Sets (`ADD` false) or adds to (`ADD` true) `forces[order[k]]` the value `visits[k]` of
@@ -665,7 +671,7 @@ mod tests {
         let (mut counts, mut keys, mut order) = (Vec::new(), Vec::new(), Vec::new());
         mesh_order(&frac, m, &mut counts, &mut keys, &mut order);
         let (mut u, mut qv) = (Vec::new(), Vec::new());
-        gather_visits(&order, &frac, &q, m, &mut u, &mut qv);
+        gather_visits(None, &order, &frac, &q, m, &mut u, &mut qv);
         for (k, &i) in order.iter().enumerate() {
             let f = frac[i as usize];
             assert_eq!(u[k], [f[0] * 6.0, f[1] * 5.0, f[2] * 4.0]);

@@ -640,16 +640,18 @@ impl P3m {
             }
         };
 
-        // Real space.
-        for f in forces.iter_mut() {
-            *f = [0.0; 3];
-        }
+        // Real space. (The per-charge passes here and below run on the pool: at 10⁵ charges,
+        // serial, they were a tenth of an evaluation's wall time on two threads.)
+        let pool = self.pool.as_deref();
+        for_chunks_mut(pool, forces, ROW_CHUNK, |_, c| c.fill([0.0; 3]));
         let e_real = self.real.compute(&self.cart, &self.cellc, q, &pg, forces, energy);
-        for f in forces.iter_mut() {
-            for c in f.iter_mut() {
-                *c *= K_E;
+        for_chunks_mut(pool, forces, ROW_CHUNK, |_, c| {
+            for f in c {
+                for x in f.iter_mut() {
+                    *x *= K_E;
+                }
             }
-        }
+        });
 
         let t1 = std::time::Instant::now();
         // Charge assignment (the stencils are kept for the interpolation).
@@ -658,9 +660,8 @@ impl P3m {
             *b = false;
         }
         assignment::mesh_order(&self.frac, m, &mut self.order_counts, &mut self.order_keys, &mut self.order);
-        assignment::gather_visits(&self.order, &self.frac, q, m, &mut self.visit_u, &mut self.visit_q);
+        assignment::gather_visits(pool, &self.order, &self.frac, q, m, &mut self.visit_u, &mut self.visit_q);
         let (vu, vq) = (&self.visit_u[..], &self.visit_q[..]);
-        let pool = self.pool.as_deref();
         with_order!(p, P => assignment::assign::<P>(pool, vu, vq, &self.order_counts, m, &st.wrap, &mut self.assign_scratch, self.stencil.slots::<P>(n), &mut st.rho_r, &mut st.planes, ad));
         self.visit_f.resize(n, [0.0; 3]);
 
@@ -708,12 +709,15 @@ impl P3m {
             assignment::scatter_visits::<false>(pool, &self.order, &self.visit_f, &mut self.mesh_forces);
             let net: [f64; 3] = std::array::from_fn(|d| self.mesh_forces.iter().map(|f| f[d]).sum::<f64>());
             let share = if q2 > 0.0 { net.map(|x| x / q2) } else { [0.0; 3] };
-            for ((f, m), &qi) in forces.iter_mut().zip(&self.mesh_forces).zip(q) {
-                let w = qi * qi;
-                for d in 0..3 {
-                    f[d] += m[d] - w * share[d];
+            let mesh_forces = &self.mesh_forces[..];
+            for_chunks_mut(pool, forces, ROW_CHUNK, |lo, c| {
+                for ((f, m), &qi) in c.iter_mut().zip(&mesh_forces[lo..]).zip(&q[lo..]) {
+                    let w = qi * qi;
+                    for d in 0..3 {
+                        f[d] += m[d] - w * share[d];
+                    }
                 }
-            }
+            });
         } else {
             for d in 0..3 {
                 let spec = &mut st.spec_e[..len];
@@ -754,9 +758,13 @@ impl P3m {
             let lz = st.lz;
             e_slab = (mz * mz - qt * qz2 - qt * qt * lz * lz / 12.0) / (2.0 * EPSILON_0 * v);
             let pf = 1.0 / (EPSILON_0 * v);
-            for i in 0..n {
-                forces[i][2] -= pf * q[i] * (mz - qt * self.cart[i][2]);
-            }
+            let cart = &self.cart[..];
+            for_chunks_mut(pool, forces, ROW_CHUNK, |lo, c| {
+                for (k, f) in c.iter_mut().enumerate() {
+                    let i = lo + k;
+                    f[2] -= pf * q[i] * (mz - qt * cart[i][2]);
+                }
+            });
         }
         let t4 = std::time::Instant::now();
         self.timings = Timings {
