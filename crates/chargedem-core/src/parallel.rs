@@ -66,6 +66,63 @@ impl<'a, T> SharedMut<'a, T> {
     }
 }
 
+/// Appends `part(run)` of every run in `runs` to `out`, in order: the vector that
+/// `extend_from_slice` run after run gives. With `pool`, each run is copied by a worker into
+/// its place (its offset the lengths of the runs before it), so that joining the runs that the
+/// workers of a threaded pass found is not a serial copy (at 10⁵ grains, the pair arrays of a
+/// rebuild are ~30 MB).
+pub fn append_runs<R: Sync, T: Copy + Send + Sync>(pool: Option<&rayon::ThreadPool>, runs: &[R], part: impl Fn(&R) -> &[T] + Sync, out: &mut Vec<T>) {
+    use rayon::prelude::*;
+    let total: usize = runs.iter().map(|r| part(r).len()).sum();
+    out.reserve(total);
+    let Some(pool) = pool.filter(|_| runs.len() > 1) else {
+        for r in runs {
+            out.extend_from_slice(part(r));
+        }
+        return;
+    };
+    let old = out.len();
+    let spare = SharedMut::new(&mut out.spare_capacity_mut()[..total]);
+    pool.install(|| {
+        runs.par_iter().enumerate().for_each(|(c, r)| {
+            let src = part(r);
+            let at: usize = runs[..c].iter().map(|r| part(r).len()).sum();
+            // SAFETY: run c's place [at, at + len) is its own (the places tile [0, total)).
+            let dst = unsafe { spare.range(at..at + src.len()) };
+            // SAFETY: `dst` is `src.len()` writable values; T: Copy, the regions are distinct.
+            unsafe { std::ptr::copy_nonoverlapping(src.as_ptr(), dst.as_mut_ptr().cast::<T>(), src.len()) };
+        })
+    });
+    // SAFETY: the `total` values after the old length were all written above.
+    unsafe { out.set_len(old + total) };
+}
+
+/// Sets `out` to a copy of `src`, in chunks on `pool` if given.
+pub fn copy_on<T: Copy + Send + Sync>(pool: Option<&rayon::ThreadPool>, src: &[T], out: &mut Vec<T>) {
+    out.clear();
+    match pool {
+        Some(pool) if src.len() > COPY_CHUNK => {
+            out.reserve(src.len());
+            let spare = SharedMut::new(&mut out.spare_capacity_mut()[..src.len()]);
+            pool.install(|| {
+                use rayon::prelude::*;
+                src.par_chunks(COPY_CHUNK).enumerate().for_each(|(c, part)| {
+                    // SAFETY: chunk c's place is its own; T: Copy, the regions are distinct.
+                    let dst = unsafe { spare.range(c * COPY_CHUNK..c * COPY_CHUNK + part.len()) };
+                    // SAFETY: as above.
+                    unsafe { std::ptr::copy_nonoverlapping(part.as_ptr(), dst.as_mut_ptr().cast::<T>(), part.len()) };
+                })
+            });
+            // SAFETY: every value of `src.len()` was written above.
+            unsafe { out.set_len(src.len()) };
+        }
+        _ => out.extend_from_slice(src),
+    }
+}
+
+/// Values per task of [`copy_on`].
+const COPY_CHUNK: usize = 1 << 15;
+
 /// Runs `f(offset, chunk)` over `data` in chunks of `chunk` elements on `pool`, or once on the
 /// whole of it without one: for per-element passes, whose result does not depend on the split.
 pub fn for_chunks_mut<T: Send>(pool: Option<&rayon::ThreadPool>, data: &mut [T], chunk: usize, f: impl Fn(usize, &mut [T]) + Sync) {
@@ -80,6 +137,27 @@ pub fn for_chunks_mut<T: Send>(pool: Option<&rayon::ThreadPool>, data: &mut [T],
 mod tests {
     use super::*;
     use rayon::prelude::*;
+
+    /// Joining runs and copying on a pool give the vectors of the serial extend, appended to
+    /// what was there, including empty runs.
+    #[test]
+    fn append_runs_and_copy_on_match_the_serial_extend() {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
+        let runs: Vec<Vec<u64>> = (0..37).map(|r| (0..(r * 7919) % 3000).map(|k| (r * 100_000 + k) as u64).collect()).collect();
+        let mut serial = vec![7u64, 8];
+        for r in &runs {
+            serial.extend_from_slice(r);
+        }
+        for p in [None, Some(&pool)] {
+            let mut out = vec![7u64, 8];
+            append_runs(p, &runs, |r| &r[..], &mut out);
+            assert_eq!(out, serial);
+            let mut copy = vec![1u64; 5];
+            copy_on(p, &serial, &mut copy);
+            assert_eq!(copy, serial);
+        }
+        assert!(serial.len() > COPY_CHUNK, "the copy takes more than one chunk");
+    }
 
     /// Workers writing a permutation of the indices each reach every element once.
     #[test]

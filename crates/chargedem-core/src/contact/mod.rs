@@ -106,21 +106,23 @@ impl ContactHistory {
     /// state is looked up on its own: the same result).
     pub fn carry_over_on(&mut self, list: &VerletList, ids: &[u32], pool: Option<&rayon::ThreadPool>) {
         use rayon::prelude::*;
-        self.delta_max.clear();
+        // Every value is set below, so the arrays are not cleared first (at 10⁵ grains a
+        // serial clear was a twentieth of a rebuild on two threads).
         self.delta_max.resize(list.len(), 0.0);
-        self.xi.clear();
         self.xi.resize(list.len(), [0.0; 3]);
-        if self.carried.is_empty() {
-            return;
-        }
         let (first, second, carried) = (list.first(), list.second(), &self.carried[..]);
         let look_up = |lo: usize, dm: &mut [f64], xi: &mut [[f64; 3]]| {
+            if carried.is_empty() {
+                dm.fill(0.0);
+                xi.fill([0.0; 3]);
+                return;
+            }
             for (k, (d, x)) in dm.iter_mut().zip(xi.iter_mut()).enumerate() {
                 let key = pair_key(ids[first[lo + k] as usize], ids[second[lo + k] as usize]);
-                if let Ok(p) = carried.binary_search_by_key(&key, |c| c.0) {
-                    *d = carried[p].1;
-                    *x = carried[p].2;
-                }
+                (*d, *x) = match carried.binary_search_by_key(&key, |c| c.0) {
+                    Ok(p) => (carried[p].1, carried[p].2),
+                    Err(_) => (0.0, [0.0; 3]),
+                };
             }
         };
         match pool {
@@ -196,10 +198,7 @@ pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut Con
                     unsafe { touching_run(&pairs, ks, history, run) };
                 });
             });
-            out.reserve(near.len());
-            for run in &runs[..n_runs] {
-                out.extend_from_slice(run);
-            }
+            crate::parallel::append_runs(Some(pool), &runs[..n_runs], |r| &r[..], out);
         }
         // SAFETY: the views come from exclusive borrows of length n > every k (asserted above).
         _ => unsafe { touching_run(&pairs, near, history, out) },

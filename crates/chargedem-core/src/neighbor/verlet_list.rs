@@ -222,8 +222,7 @@ impl VerletList {
             self.build_plain(positions, radius, kind, pool);
         }
         self.max_index = self.second.iter().map(|&j| j as usize + 1).max().unwrap_or(0);
-        self.reference.clear();
-        self.reference.extend_from_slice(positions);
+        crate::parallel::copy_on(pool, positions, &mut self.reference);
         self.builds += 1;
         Ok(())
     }
@@ -291,11 +290,9 @@ impl VerletList {
                     run.2.clear();
                     plain_rows(grid, positions, radius, kind, skin, rows, &mut run.0, &mut run.1, &mut run.2);
                 });
-                for run in runs {
-                    self.first.extend_from_slice(&run.0);
-                    self.second.extend_from_slice(&run.1);
-                    self.shift.extend_from_slice(&run.2);
-                }
+                crate::parallel::append_runs(Some(pool), runs, |r| &r.0[..], &mut self.first);
+                crate::parallel::append_runs(Some(pool), runs, |r| &r.1[..], &mut self.second);
+                crate::parallel::append_runs(Some(pool), runs, |r| &r.2[..], &mut self.shift);
             }
             _ => plain_rows(grid, positions, radius, kind, skin, 0..n, &mut self.first, &mut self.second, &mut self.shift),
         }
@@ -350,16 +347,12 @@ impl VerletList {
             Some(pool) if n > BUILD_CHUNK => {
                 // SAFETY: the pair arrays and delta_max hold n pairs and every particle index is below max_index (asserted above).
                 let runs = fill_runs(pool, n, &mut self.near_runs, |ks, run| unsafe { pairs.select(ks, run) });
-                self.near.reserve(n);
-                for run in runs {
-                    self.near.extend_from_slice(run);
-                }
+                crate::parallel::append_runs(Some(pool), runs, |r| &r[..], &mut self.near);
             }
             // SAFETY: as above.
             _ => unsafe { pairs.select(0..n, &mut self.near) },
         }
-        self.near_reference.clear();
-        self.near_reference.extend_from_slice(positions);
+        crate::parallel::copy_on(pool, positions, &mut self.near_reference);
         self.near_offset = self.offset;
         self.near_builds += 1;
     }
