@@ -70,15 +70,24 @@ fn main() {
         }), " per 1000 charges");
     }
     if on("fft_round_trip") {
-        let m = [20, 20, 48];
+        // FFT_MESH=MX,MY,MZ: another mesh (how the cost per point grows with the mesh), the
+        // middle half of its planes filled as in a slab.
+        let m: [usize; 3] = match std::env::var("FFT_MESH") {
+            Ok(v) => {
+                let v: Vec<usize> = v.split(',').map(|x| x.parse().expect("FFT_MESH=MX,MY,MZ")).collect();
+                assert_eq!(v.len(), 3, "FFT_MESH=MX,MY,MZ");
+                [v[0], v[1], v[2]]
+            }
+            Err(_) => [20, 20, 48],
+        };
         let mut fft = Fft3d::new(m);
         let mut data = vec![0.0; m[0] * m[1] * m[2]];
         let mut spec = vec![Complex64::new(0.0, 0.0); fft.spectrum_len()];
-        let planes: Vec<bool> = (0..m[2]).map(|z| (12..36).contains(&z)).collect();
+        let planes: Vec<bool> = (0..m[2]).map(|z| (m[2] / 4..3 * m[2] / 4).contains(&z)).collect();
         report("fft_round_trip", sample(reps, inner, || {
             fft.forward(&mut data, &mut spec, &planes);
             fft.inverse(&mut spec, &mut data, &planes);
-        }), " (r2c fwd + c2r inv, 20x20x48)");
+        }), &format!(" (r2c fwd + c2r inv, {}x{}x{})", m[0], m[1], m[2]));
     }
     if on("p3m") {
         let sys = bed::charged(bed::reference_bed(), UpdatePolicy::EveryStep);

@@ -654,7 +654,8 @@ impl P3m {
         });
 
         let t1 = std::time::Instant::now();
-        // Charge assignment (the stencils are kept for the interpolation).
+        // Charge assignment in mesh-row order (the stencils, sized for the order, are kept for
+        // the interpolation).
         for_chunks_mut(self.pool.as_deref(), &mut st.rho_r, 1 << 16, |_, c| c.fill(0.0));
         for b in st.planes.iter_mut() {
             *b = false;
