@@ -13,7 +13,7 @@
 //! mechanics steps of a run); with `P3M_REBUILD=1` each evaluation rebuilds the real-space pair
 //! list (a rigid x shift beyond half its skin). In every mode `P3M_SHUFFLE=1` puts the charges
 //! in a random order (as the ids of a long-sheared bed are, not sorted by space), and
-//! `P3M_TILE=K` tiles the bed K × K times in x and y (N = 1000 K²); `P3M_THREADS=T` runs the
+//! `P3M_TILE=K` tiles the bed K × K times in x and y (N = 1000 K²; `KXxKY` for K_X × K_Y); `P3M_THREADS=T` runs the
 //! profiled solver on a pool of T threads; `P3M_SORT=1` puts the charges in neighbor-cell
 //! order, as a run's periodic sort does; `P3M_SET=ORDER,RC_MM,MX,MY,MZ` profiles that
 //! setting instead of the tuned one (α scaled as 1/r_c), with both predicted errors (no
@@ -89,17 +89,28 @@ fn main() {
     let (mut lx, mut ly) = (sys.domain.lx, sys.domain.ly);
     // P3M_TILE=K: the bed tiled K × K times in x, y (N = 1000 K², as `chargedem bench --n`
     // does with the prepared bed); the pair count below is then skipped (O(N²)).
-    let tiles: usize = std::env::var("P3M_TILE").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+    // P3M_TILE=KXxKY: a K_X × K_Y tiling (N = 10⁴ is 2 × 5 in `chargedem bench`).
+    let (tx, ty): (usize, usize) = match std::env::var("P3M_TILE") {
+        Ok(v) => match v.split_once('x') {
+            Some((a, b)) => (a.parse().expect("P3M_TILE=KXxKY"), b.parse().expect("P3M_TILE=KXxKY")),
+            None => {
+                let k = v.parse().expect("P3M_TILE=K");
+                (k, k)
+            }
+        },
+        Err(_) => (1, 1),
+    };
+    let tiles = tx * ty;
     if tiles > 1 {
         let (p0, q0) = (pos.clone(), q.clone());
         (pos, q) = (Vec::new(), Vec::new());
-        for cy in 0..tiles {
-            for cx in 0..tiles {
+        for cy in 0..ty {
+            for cx in 0..tx {
                 pos.extend(p0.iter().map(|p| [p[0] + cx as f64 * lx, p[1] + cy as f64 * ly, p[2]]));
                 q.extend_from_slice(&q0);
             }
         }
-        (lx, ly) = (tiles as f64 * lx, tiles as f64 * ly);
+        (lx, ly) = (tx as f64 * lx, ty as f64 * ly);
     }
     if std::env::var("P3M_SORT").is_ok_and(|v| v == "1") {
         // P3M_SORT=1: the charges in the order a run keeps them in, the neighbor list's cell
