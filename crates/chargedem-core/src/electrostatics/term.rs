@@ -711,8 +711,8 @@ impl CoulombTerm {
             return;
         }
         let inv = 1.0 / width;
-        // The weights are computed again in each pass instead of stored: at 10⁵ charges,
-        // storing them cost a trip through memory per step. The first node j0 rises with z,
+        // The weights are computed again in each pass instead of stored (40 bytes per charge
+        // written and read back every step, from memory at 10⁵ charges). The first node j0 rises with z,
         // so the lowest and highest nodes are those of the lowest and highest charge.
         let (zlo, zhi) = self.zbuf.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &z| (a.min(z), b.max(z)));
         let (lo, hi) = (cubic_weights(zlo * inv).1, cubic_weights(zhi * inv).1 + P as i64 - 1);

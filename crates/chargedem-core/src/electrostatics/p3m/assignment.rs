@@ -178,7 +178,8 @@ pub struct Stencil<const P: usize> {
 pub struct StencilStore(Vec<f64>);
 
 impl StencilStore {
-    /// Room for `n` stencils of order `P` (grown if needed, contents unspecified).
+    /// Room for `n` stencils of order `P`, grown if needed: what an earlier call of the same
+    /// order and size wrote is still there (the interpolation reads the assignment's).
     pub fn slots<const P: usize>(&mut self, n: usize) -> &mut [Stencil<P>] {
         const { assert!(std::mem::size_of::<Stencil<P>>() % std::mem::size_of::<f64>() == 0 && std::mem::align_of::<Stencil<P>>() <= std::mem::align_of::<f64>()) };
         let words = n * (std::mem::size_of::<Stencil<P>>() / std::mem::size_of::<f64>());
@@ -328,7 +329,10 @@ unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32],
     let plane_len = mx * my;
     let (ya, yb) = (rows.start, rows.end);
     if ya == 0 && yb == my {
-        // All rows: every charge once, every term.
+        // All rows: every charge once, every term. In blocks of charges: the weights of a block
+        // axis by axis (vectorised across its charges), then its stencils onto the mesh while
+        // they are in cache (whole arrays at a time, the stencils of 10⁵ charges went three
+        // times through memory before the mesh pass).
         let n = u.len();
         for start in (0..n).step_by(ASSIGN_BLOCK) {
             let nb = ASSIGN_BLOCK.min(n - start);
