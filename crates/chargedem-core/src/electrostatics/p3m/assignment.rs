@@ -181,7 +181,7 @@ impl StencilStore {
     /// Room for `n` stencils of order `P`, grown if needed: what an earlier call of the same
     /// order and size wrote is still there (the interpolation reads the assignment's).
     pub fn slots<const P: usize>(&mut self, n: usize) -> &mut [Stencil<P>] {
-        const { assert!(std::mem::size_of::<Stencil<P>>() % std::mem::size_of::<f64>() == 0 && std::mem::align_of::<Stencil<P>>() <= std::mem::align_of::<f64>()) };
+        const { assert!(std::mem::size_of::<Stencil<P>>().is_multiple_of(std::mem::size_of::<f64>()) && std::mem::align_of::<Stencil<P>>() <= std::mem::align_of::<f64>()) };
         let words = n * (std::mem::size_of::<Stencil<P>>() / std::mem::size_of::<f64>());
         if self.0.len() < words {
             self.0.resize(words, 0.0);
