@@ -67,15 +67,16 @@ impl<'a, T> SharedMut<'a, T> {
 }
 
 /// Appends `part(run)` of every run in `runs` to `out`, in order: the vector that
-/// `extend_from_slice` run after run gives. With `pool`, each run is copied by a worker into
-/// its place (its offset the lengths of the runs before it), so that joining the runs that the
-/// workers of a threaded pass found is not a serial copy (at 10⁵ grains, the pair arrays of a
-/// rebuild are ~30 MB).
+/// `extend_from_slice` run after run gives. With `pool`, each worker copies a contiguous group
+/// of runs into its place (its offset the lengths of the runs before the group), so that
+/// joining the runs that the workers of a threaded pass found is not a serial copy (at 10⁵
+/// grains, the pair arrays of a rebuild are ~30 MB).
 pub fn append_runs<R: Sync, T: Copy + Send + Sync>(pool: Option<&rayon::ThreadPool>, runs: &[R], part: impl Fn(&R) -> &[T] + Sync, out: &mut Vec<T>) {
     use rayon::prelude::*;
     let total: usize = runs.iter().map(|r| part(r).len()).sum();
     out.reserve(total);
-    let Some(pool) = pool.filter(|_| runs.len() > 1) else {
+    let workers = pool.map_or(1, |p| p.current_num_threads()).min(runs.len());
+    let (Some(pool), true) = (pool, workers > 1) else {
         for r in runs {
             out.extend_from_slice(part(r));
         }
@@ -84,13 +85,15 @@ pub fn append_runs<R: Sync, T: Copy + Send + Sync>(pool: Option<&rayon::ThreadPo
     let old = out.len();
     let spare = SharedMut::new(&mut out.spare_capacity_mut()[..total]);
     pool.install(|| {
-        runs.par_iter().enumerate().for_each(|(c, r)| {
-            let src = part(r);
-            let at: usize = runs[..c].iter().map(|r| part(r).len()).sum();
-            // SAFETY: run c's place [at, at + len) is its own (the places tile [0, total)).
-            let dst = unsafe { spare.range(at..at + src.len()) };
-            // SAFETY: `dst` is `src.len()` writable values; T: Copy, the regions are distinct.
-            unsafe { std::ptr::copy_nonoverlapping(src.as_ptr(), dst.as_mut_ptr().cast::<T>(), src.len()) };
+        (0..workers).into_par_iter().for_each(|t| {
+            let group = runs.len() * t / workers..runs.len() * (t + 1) / workers;
+            let mut at: usize = runs[..group.start].iter().map(|r| part(r).len()).sum();
+            for r in &runs[group] {
+                let src = part(r);
+                // SAFETY: the runs' places [at, at + len) tile [0, total), each written once.
+                unsafe { write_at(&spare, at, src) };
+                at += src.len();
+            }
         })
     });
     // SAFETY: the `total` values after the old length were all written above.
@@ -102,22 +105,25 @@ pub fn copy_on<T: Copy + Send + Sync>(pool: Option<&rayon::ThreadPool>, src: &[T
     out.clear();
     match pool {
         Some(pool) if src.len() > COPY_CHUNK => {
+            use rayon::prelude::*;
             out.reserve(src.len());
             let spare = SharedMut::new(&mut out.spare_capacity_mut()[..src.len()]);
-            pool.install(|| {
-                use rayon::prelude::*;
-                src.par_chunks(COPY_CHUNK).enumerate().for_each(|(c, part)| {
-                    // SAFETY: chunk c's place is its own; T: Copy, the regions are distinct.
-                    let dst = unsafe { spare.range(c * COPY_CHUNK..c * COPY_CHUNK + part.len()) };
-                    // SAFETY: as above.
-                    unsafe { std::ptr::copy_nonoverlapping(part.as_ptr(), dst.as_mut_ptr().cast::<T>(), part.len()) };
-                })
-            });
+            // SAFETY: chunk c's place starts at c COPY_CHUNK; the chunks tile the copy.
+            pool.install(|| src.par_chunks(COPY_CHUNK).enumerate().for_each(|(c, part)| unsafe { write_at(&spare, c * COPY_CHUNK, part) }));
             // SAFETY: every value of `src.len()` was written above.
             unsafe { out.set_len(src.len()) };
         }
         _ => out.extend_from_slice(src),
     }
+}
+
+/// Copies `src` into `dst[at..at + src.len()]` (uninitialised room of a vector).
+///
+/// # Safety
+/// No one else touches those values during the call.
+unsafe fn write_at<T: Copy>(dst: &SharedMut<std::mem::MaybeUninit<T>>, at: usize, src: &[T]) {
+    let place = dst.range(at..at + src.len());
+    std::ptr::copy_nonoverlapping(src.as_ptr(), place.as_mut_ptr().cast::<T>(), src.len());
 }
 
 /// Values per task of [`copy_on`].

@@ -112,11 +112,6 @@ impl ContactHistory {
         self.xi.resize(list.len(), [0.0; 3]);
         let (first, second, carried) = (list.first(), list.second(), &self.carried[..]);
         let look_up = |lo: usize, dm: &mut [f64], xi: &mut [[f64; 3]]| {
-            if carried.is_empty() {
-                dm.fill(0.0);
-                xi.fill([0.0; 3]);
-                return;
-            }
             for (k, (d, x)) in dm.iter_mut().zip(xi.iter_mut()).enumerate() {
                 let key = pair_key(ids[first[lo + k] as usize], ids[second[lo + k] as usize]);
                 (*d, *x) = match carried.binary_search_by_key(&key, |c| c.0) {

@@ -582,17 +582,10 @@ impl CoulombTerm {
             self.pred.clear();
             self.pred.resize(self.rest.len(), [0.0; 3]);
             let (rest, previous, older) = (&self.rest[..], &ex.previous[..], &ex.older[..]);
-            // Per charge, so on the pool (the same bits); an unused array is empty.
-            fn part(v: &[[f64; 3]], r: std::ops::Range<usize>) -> &[[f64; 3]] {
-                if v.is_empty() {
-                    v
-                } else {
-                    &v[r]
-                }
-            }
+            // Per charge, so on the pool (the same bits).
             crate::parallel::for_chunks_mut(self.pool.as_deref(), &mut self.pred, ADD_CHUNK, |lo, c| {
                 let r = lo..lo + c.len();
-                for_each_extrapolated(w, &rest[r.clone()], part(previous, r.clone()), part(older, r), |k, v| c[k] = v);
+                for_each_extrapolated(w, &rest[r.clone()], part_of(previous, &r), part_of(older, &r), |k, v| c[k] = v);
             });
             // older ← previous ← rest (rest is then refilled from the fresh forces).
             if keep_older {
@@ -887,24 +880,16 @@ impl CoulombTerm {
     #[inline(always)]
     fn for_each_in_use_in(&self, range: std::ops::Range<usize>, mut f: impl FnMut(usize, [f64; 3])) {
         let lo = range.start;
-        // Arrays that the policy does not use are empty.
-        fn sub<'a, T>(v: &'a [T], r: &std::ops::Range<usize>) -> &'a [T] {
-            if v.is_empty() {
-                v
-            } else {
-                &v[r.clone()]
-            }
-        }
         let extrapolated = match (self.state.policy, &self.state.extrapolation) {
             (UpdatePolicy::Extrapolated { .. }, Some(ex)) if !ex.previous.is_empty() => Some(ex),
             _ => None,
         };
-        let (rest, forces) = (sub(&self.rest, &range), sub(&self.state.forces, &range));
-        let mf = sub(&self.mf, &range);
+        let (rest, forces) = (part_of(&self.rest, &range), part_of(&self.state.forces, &range));
+        let mf = part_of(&self.mf, &range);
         match (self.state.policy, extrapolated) {
-            (UpdatePolicy::Extrapolated { width: None, .. }, Some(ex)) => for_each_extrapolated(self.extrapolation_weights(), rest, sub(&ex.previous, &range), sub(&ex.older, &range), |k, v| f(lo + k, v)),
+            (UpdatePolicy::Extrapolated { width: None, .. }, Some(ex)) => for_each_extrapolated(self.extrapolation_weights(), rest, part_of(&ex.previous, &range), part_of(&ex.older, &range), |k, v| f(lo + k, v)),
             (_, Some(ex)) => {
-                for_each_extrapolated(self.extrapolation_weights(), rest, sub(&ex.previous, &range), sub(&ex.older, &range), |k, v| f(lo + k, [v[0], v[1], v[2] + mf[k]]));
+                for_each_extrapolated(self.extrapolation_weights(), rest, part_of(&ex.previous, &range), part_of(&ex.older, &range), |k, v| f(lo + k, [v[0], v[1], v[2] + mf[k]]));
             }
             (UpdatePolicy::Relative { .. } | UpdatePolicy::Extrapolated { .. }, None) => {
                 for (k, (r, m)) in rest.iter().zip(mf).enumerate() {
@@ -1011,6 +996,16 @@ fn lagrange_weights(t: f64, [t0, t1, t2]: [f64; 3]) -> (f64, f64, f64) {
     let w1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2));
     let w0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2));
     (w2, w1, w0)
+}
+
+/// The values `r` of a per-charge array, or the array itself where the policy does not use
+/// it (empty).
+fn part_of<'a, T>(v: &'a [T], r: &std::ops::Range<usize>) -> &'a [T] {
+    if v.is_empty() {
+        v
+    } else {
+        &v[r.clone()]
+    }
 }
 
 /// Calls `f(k, prediction_k)` for every charge k; one loop per form, no branch inside.
