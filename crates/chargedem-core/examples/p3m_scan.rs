@@ -13,6 +13,8 @@
 //! mechanics steps of a run); with `P3M_REBUILD=1` each evaluation rebuilds the real-space pair
 //! list (a rigid x shift beyond half its skin). In every mode `P3M_SHUFFLE=1` puts the charges
 //! in a random order (as the ids of a long-sheared bed are, not sorted by space), and
+//! `P3M_BED=FILE` reads the charges of another bed ("lx ly [span]", then "x y z q" per line,
+//! SI; span: the wall distance, tuned as a run's Coulomb term is).
 //! `P3M_TILE=K` tiles the bed K × K times in x and y (N = 1000 K²; `KXxKY` for K_X × K_Y); `P3M_THREADS=T` runs the
 //! profiled solver on a pool of T threads; `P3M_SORT=1` puts the charges in neighbor-cell
 //! order, as a run's periodic sort does; `P3M_SET=ORDER,RC_MM,MX,MY,MZ` profiles that
@@ -30,7 +32,7 @@ mod common;
 
 use chargedem_core::electrostatics::ewald2d::Ewald2d;
 use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams, Timings};
-use chargedem_core::electrostatics::tune::{predicted_error, tune, Accuracy};
+use chargedem_core::electrostatics::tune::{estimated_cost, predicted_error, tune, tune_slab_spanning, Accuracy};
 use chargedem_core::domain::{wrap_coordinate, Domain};
 use chargedem_core::neighbor::VerletList;
 use chargedem_core::state::Kind;
@@ -87,6 +89,26 @@ fn main() {
         (pos, q) = (idx.iter().map(|&i| pos[i]).collect(), idx.iter().map(|&i| q[i]).collect());
     }
     let (mut lx, mut ly) = (sys.domain.lx, sys.domain.ly);
+    let mut wall_z = sys.domain.wall_z;
+    let mut span = 0.0;
+    if let Ok(path) = std::env::var("P3M_BED") {
+        // P3M_BED=FILE: the charges of another bed instead ("lx ly [span]" [m], then "x y z q"
+        // per line [m, C]), e.g. the beds of `chargedem bench --n N`; with the span between the
+        // walls, tuned as a run's Coulomb term is (`tune_slab_spanning`).
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("P3M_BED={path}: {e}"));
+        let mut lines = text.lines();
+        let head: Vec<f64> = lines.next().expect("P3M_BED: header 'lx ly'").split_whitespace().map(|v| v.parse().expect("P3M_BED: lx ly")).collect();
+        (lx, ly) = (head[0], head[1]);
+        span = head.get(2).copied().unwrap_or(0.0);
+        (pos, q) = (Vec::new(), Vec::new());
+        for line in lines.filter(|l| !l.trim().is_empty()) {
+            let v: Vec<f64> = line.split_whitespace().map(|v| v.parse().expect("P3M_BED: x y z q")).collect();
+            pos.push([v[0], v[1], v[2]]);
+            q.push(v[3]);
+        }
+        let (lo, hi) = pos.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
+        wall_z = [lo - 1e-3, hi + 1e-3];
+    }
     // P3M_TILE=K: the bed tiled K × K times in x, y (N = 1000 K², as `chargedem bench --n`
     // does with the prepared bed); the pair count below is then skipped (O(N²)).
     // P3M_TILE=KXxKY: a K_X × K_Y tiling (N = 10⁴ is 2 × 5 in `chargedem bench`).
@@ -115,13 +137,17 @@ fn main() {
     if std::env::var("P3M_SORT").is_ok_and(|v| v == "1") {
         // P3M_SORT=1: the charges in the order a run keeps them in, the neighbor list's cell
         // order (`VerletList::cell_order`, as `System::sort_particles` uses it).
-        let domain = Domain::slab(lx, ly, sys.domain.wall_z).expect("slab");
+        let domain = Domain::slab(lx, ly, wall_z).expect("slab");
         let wrapped: Vec<[f64; 3]> = pos.iter().map(|&p| [wrap_coordinate(p[0], lx), wrap_coordinate(p[1], ly), p[2]]).collect();
         let r_max = sys.state.radius.iter().cloned().fold(0.0, f64::max);
         let order = VerletList::new(sys.params().skin).cell_order(&wrapped, &vec![r_max; pos.len()], &domain).expect("cells").to_vec();
         (pos, q) = (order.iter().map(|&i| pos[i as usize]).collect(), order.iter().map(|&i| q[i as usize]).collect());
     }
-    let rep = tune(Accuracy::Relative(acc), &pos, &q, &Geometry::slab(lx, ly)).expect("tune");
+    let rep = if span > 0.0 {
+        tune_slab_spanning(Accuracy::Relative(acc), &pos, &q, lx, ly, span).expect("tune")
+    } else {
+        tune(Accuracy::Relative(acc), &pos, &q, &Geometry::slab(lx, ly)).expect("tune")
+    };
     println!("tuned: {:?}\n  geometry {:?}\n  predicted {:.2e} (real {:.2e} k {:.2e} gap {:.2e} N), model cost {:.3} ms", rep.params, rep.geometry, rep.predicted_relative, rep.predicted_real_space_newton, rep.predicted_kspace_newton, rep.predicted_gap_newton, rep.estimated_cost_seconds * 1e3);
     // Pairs within r_c (minimum image in x, y; r_c < L/2): the real-space work.
     let rc = rep.params.r_cut;
@@ -187,7 +213,12 @@ fn main() {
                     P3m::new(rep.params, rep.geometry).expect("p3m").compute(&pos, &q, &mut f);
                     f
                 });
-                println!("set: {set:?}, predicted relative error {:.3e} (tuned {:.3e})", predicted_error(&set, &pos, &q, &rep.geometry).unwrap() / f_rms, predicted_error(&rep.params, &pos, &q, &rep.geometry).unwrap() / f_rms);
+                println!(
+                    "set: {set:?}, predicted relative error {:.3e} (tuned {:.3e}), model cost {:.3} ms",
+                    predicted_error(&set, &pos, &q, &rep.geometry).unwrap() / f_rms,
+                    predicted_error(&rep.params, &pos, &q, &rep.geometry).unwrap() / f_rms,
+                    estimated_cost(&set, &pos, &q, &rep.geometry).unwrap() * 1e3
+                );
                 (set, rep.geometry)
             }
             Err(_) => (rep.params, rep.geometry),
@@ -207,7 +238,7 @@ fn main() {
         // beyond half the pair list's skin, so that every evaluation rebuilds the list.
         let rebuild = std::env::var("P3M_REBUILD").is_ok_and(|v| v == "1");
         let mut pos = pos.clone();
-        let shift = 0.06 * rep.params.r_cut;
+        let shift = 0.06 * params.r_cut;
         let mut flush_time = 0.0;
         let mut stages = [0.0; 4];
         // P3M_EVALS=E: E evaluations instead of 3000 (large tiled beds).

@@ -10,8 +10,11 @@
 //! the target. For a slab, analytical differentiation is tried as well from order
 //! `AD_MIN_ORDER`, its mesh searched upwards from the ik mesh with the aliasing-sum
 //! estimate (self-force included). Among these candidates the cheapest by a simple cost
-//! model (pair candidates and pairs of the cell list, B-spline weights, FFT operations, half
-//! of them for ad; constants measured on the reference 1000-charge slab) wins.
+//! model (pair candidates and pairs of the cell list, per-charge and per-stencil-point mesh
+//! work, mesh points, FFT operations, half of them for ad; constants measured on the
+//! 1000-charge bench bed, the streaming terms scaled up once an evaluation's working set
+//! leaves the cache, as measured at N = 10⁵) wins. The model depends on N and the setting
+//! only, never on timings, so that a configuration always gets the same parameters.
 //!
 //! A relative target ΔF = ε F_rms needs the rms force: it is measured with one P3M
 //! evaluation at a coarse setting (1 % of a force scale estimated from the data), and
@@ -90,24 +93,54 @@ struct Problem {
 /// the 2D Ewald sum), so the search aims at `SAFETY` × target.
 pub const SAFETY: f64 = 0.6;
 
-/// Cost model constants [s] per unit, fitted to the measured parts of 21 settings (orders
-/// 3–7, four cutoffs each) on the reference 1000-charge slab, one core
-/// (`examples/p3m_scan -- 1e-4 scan`): real space 12–14 ns per pair within r_c on the pair
-/// list, charge assignment plus interpolation 0.55–0.68 ns per charge and stencil point
-/// (×4: weights, assignment, three field components), and 0.39–0.44 ns per point·log₂ for
-/// a forward and three inverse real-to-complex transforms of 2^a 3^b meshes. They were
-/// measured in one window of a host whose speed drifts; the choice depends on their ratios.
-const C_CANDIDATE: f64 = 2.5e-9;
-const C_PAIR: f64 = 12.5e-9;
-const C_WEIGHT: f64 = 0.6e-9;
-const C_FFT: f64 = 0.42e-9;
-/// Slab: evaluations per pair-list build in a sheared run (`examples/shear_bed … extrap`
-/// prints the count), over which the candidate search of a build is spread.
-const LIST_REUSE: f64 = 14.0;
+/// Cost model constants [s] per unit, fitted to the measured stages of one evaluation on the
+/// bed of `chargedem bench --n 1000` (`P3M_BED=… P3M_SET=… examples/p3m_scan -- 1e-4
+/// profile`, orders 4–7, meshes 20² × 36 … 48² × 72, r_c 1.8–2.9 mm, session 14):
+/// real space 6.9 ns per pair within r_c on the kept list; a list build 5.3 ns per candidate
+/// of the 5 × 5 × 5 cell stencil (plus ~350 ns per charge, the same for every setting);
+/// assignment and interpolation together ~70 ns per charge plus 0.98 ns per charge and
+/// stencil point (p³), plus ~0.5 ns per mesh point (clearing, the potential read back);
+/// 0.36 ns per point·log₂ for the forward and one inverse real-to-complex transform of
+/// analytical differentiation (twice that for the four transforms of ik). The choice
+/// depends on their ratios.
+const C_CANDIDATE: f64 = 5.3e-9;
+const C_PAIR: f64 = 6.9e-9;
+const C_CHARGE: f64 = 70e-9;
+const C_STENCIL: f64 = 0.98e-9;
+const C_POINT: f64 = 0.5e-9;
+const C_FFT: f64 = 0.3e-9;
+/// Slab: evaluations per pair-list build in a sheared run (`chargedem bench --model full`
+/// reports the builds: 8.6 at N = 1000, ~6 at N = 10⁵), over which a build is spread.
+const LIST_REUSE: f64 = 7.0;
 
 /// FFT work of analytical differentiation relative to ik: one inverse transform instead of
 /// three (measured 0.45–0.5× on the reference slab's meshes, `p3m_scan -- 1e-4 ad`).
 const AD_FFT_SHARE: f64 = 0.5;
+
+/// Working set of one evaluation [bytes] up to which the mesh work costs what it does on the
+/// 1000-charge bed (everything in a core's L2), and from which it costs
+/// [`MESH_OUT_OF_CACHE`] times that; geometric in between. Per charge ~64 bytes of
+/// coordinates, charge and force plus 60 p of stencil; per mesh point 32 (the real mesh, the
+/// spectrum, the product, the potential).
+const CACHED_BYTES: f64 = 4.0 * 1048576.0;
+const STREAMED_BYTES: f64 = 64.0 * 1048576.0;
+/// Measured on the bed of `chargedem bench --n 100000` against the constants above: the FFT
+/// 0.56–0.64 ns per point·log₂ (meshes 144² × 32 … 256² × 48; 0.32–0.38 at N = 1000 on
+/// meshes of 27 000–166 000 points), assignment and interpolation ~147 ns per charge plus
+/// 1.16 ns per charge and stencil point (orders 4–7), while real space costs 7.5 ns per
+/// pair (+9 %): the passes that stream the charges and the mesh slow down.
+const MESH_OUT_OF_CACHE: f64 = 1.7;
+
+/// The factor on the mesh work of an evaluation whose working set is `bytes`.
+fn mesh_cache_factor(bytes: f64) -> f64 {
+    if bytes <= CACHED_BYTES {
+        1.0
+    } else if bytes >= STREAMED_BYTES {
+        MESH_OUT_OF_CACHE
+    } else {
+        MESH_OUT_OF_CACHE.powf((bytes / CACHED_BYTES).ln() / (STREAMED_BYTES / CACHED_BYTES).ln())
+    }
+}
 
 fn cost(pr: &Problem, r_c: f64, p: usize, m: [usize; 3], diff: Differentiation) -> f64 {
     let n = pr.n as f64;
@@ -122,7 +155,12 @@ fn cost(pr: &Problem, r_c: f64, p: usize, m: [usize; 3], diff: Differentiation) 
     let mt = (m[0] * m[1] * m[2]) as f64;
     let share = if diff == Differentiation::Analytical { AD_FFT_SHARE } else { 1.0 };
     let fft = 3.0 * mt * mt.log2() * 0.8 * share;
-    C_CANDIDATE * search + C_PAIR * pairs.min(cand) + C_WEIGHT * 4.0 * n * (p * p * p) as f64 + C_FFT * fft
+    let p3 = (p * p * p) as f64;
+    // The stencil arithmetic does not slow out of cache (1.16 against 0.98 ns per charge and
+    // stencil point at N = 10⁵); the streaming passes do.
+    let streamed = C_CHARGE * n + C_POINT * mt + C_FFT * fft;
+    let bytes = n * (64.0 + 60.0 * p as f64) + 32.0 * mt;
+    C_CANDIDATE * search + C_PAIR * pairs.min(cand) + C_STENCIL * n * p3 + mesh_cache_factor(bytes) * streamed
 }
 
 fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, String> {
@@ -423,6 +461,16 @@ pub fn predicted_error(params: &P3mParams, pos: &[[f64; 3]], q: &[f64], geometry
         Differentiation::Analytical => kspace_error_numeric(pr.sum_q2, pr.sum_q4, pr.n, params.alpha, params.order, m, l, true),
     };
     Ok((dfr * dfr + dfk * dfk).sqrt())
+}
+
+/// The cost model's estimate [s] of one evaluation of `params` on this configuration, the
+/// figure [`tune`] minimises (to check the model against measured times).
+///
+/// # Errors
+/// As [`predicted_error`].
+pub fn estimated_cost(params: &P3mParams, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<f64, String> {
+    let pr = problem(pos, q, geometry)?;
+    Ok(cost(&pr, params.r_cut, params.order, params.mesh, params.differentiation))
 }
 
 /// The problem's geometry with a slab box of height `lz` [m] (periodic cells unchanged).
