@@ -273,9 +273,12 @@ pub fn row_bounds(counts: &[u32], r: usize) -> (usize, usize) {
 /// coordinate × mesh size) and assigns q W_p onto the real mesh `rho` ([z][y][x], added to);
 /// marks the z-planes touched in `planes`. `wrap` are the tables of [`wrap_table`] for
 /// x, y, z with strides 1, M_x, M_x M_y. The charges `q` [C] and their `u` are in visiting
-/// order ([`gather_visits`] after [`mesh_order`], whose `counts` these are); `st[k]` receives
-/// the stencil of the k-th visit. `mesh` is the mesh size; `scratch` one entry per worker
-/// (grown here); on the workers of `pool` if given.
+/// order ([`gather_visits`] after [`mesh_order`], whose `counts` these are); `st[k]`, if
+/// given, receives the stencil of the k-th visit (for [`interpolate`] and
+/// [`interpolate_gradient`]; without it each block's stencils live in scratch only, and the
+/// interpolation computes them again, [`interpolate_at`], [`interpolate_gradient_at`]).
+/// `mesh` is the mesh size; `scratch` one entry per worker (grown here); on the workers of
+/// `pool` if given.
 ///
 /// With several workers, each owns a range of mesh rows along y (in every plane) and adds, in
 /// the visiting order, the terms of every charge whose stencil reaches them: its own rows'
@@ -283,27 +286,27 @@ pub fn row_bounds(counts: &[u32], r: usize) -> (usize, usize) {
 /// mesh value is therefore the sum of its terms in visiting order whatever the number of
 /// workers: the same bits.
 #[allow(clippy::too_many_arguments)]
-pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, st: &mut [Stencil<P>], rho: &mut [f64], planes: &mut [bool], derivatives: bool) {
+pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, st: Option<&mut [Stencil<P>]>, rho: &mut [f64], planes: &mut [bool], derivatives: bool) {
     use rayon::prelude::*;
     let n = u.len();
     assert_eq!(q.len(), n, "a charge per visit");
     let [mx, my, mz] = mesh;
     let plane_len = mx * my;
-    assert!(st.len() >= n && rho.len() == plane_len * mz && rho.len() < u32::MAX as usize, "stencils for every charge, a mesh of M_x M_y M_z < 2^32 points");
+    assert!(st.as_ref().map_or(true, |st| st.len() >= n) && rho.len() == plane_len * mz && rho.len() < u32::MAX as usize, "stencils for every charge, a mesh of M_x M_y M_z < 2^32 points");
     assert!(counts.len() > my * mz && counts[my * mz - 1] as usize == n, "counts of mesh_order for this mesh");
     assert!(planes.len() >= mz, "a flag per plane");
     let workers = pool.map_or(1, |p| p.current_num_threads()).clamp(1, my);
     if scratch.len() < workers {
         scratch.resize_with(workers, AssignScratch::default);
     }
-    let (st_all, rho_all) = (crate::parallel::SharedMut::new(&mut st[..n]), crate::parallel::SharedMut::new(rho));
+    let (st_all, rho_all) = (st.map(|st| crate::parallel::SharedMut::new(&mut st[..n])), crate::parallel::SharedMut::new(rho));
     let work = |t: usize, sc: &mut AssignScratch| {
         sc.planes.clear();
         sc.planes.resize(mz, false);
         let rows = my * t / workers..my * (t + 1) / workers;
         // SAFETY: the workers' rows partition the mesh rows: each writes only the mesh rows,
         // and the stencils of the charges, of its own rows.
-        unsafe { assign_rows::<P>(u, q, counts, mesh, wrap, sc, &st_all, &rho_all, rows, derivatives) };
+        unsafe { assign_rows::<P>(u, q, counts, mesh, wrap, sc, st_all.as_ref(), &rho_all, rows, derivatives) };
     };
     match pool {
         Some(pool) if workers > 1 => pool.install(|| scratch[..workers].par_iter_mut().enumerate().for_each(|(t, sc)| work(t, sc))),
@@ -324,7 +327,7 @@ pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], 
 /// rows, during the call.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], sc: &mut AssignScratch, st: &crate::parallel::SharedMut<Stencil<P>>, rho: &crate::parallel::SharedMut<f64>, rows: std::ops::Range<usize>, derivatives: bool) {
+unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], sc: &mut AssignScratch, st: Option<&crate::parallel::SharedMut<Stencil<P>>>, rho: &crate::parallel::SharedMut<f64>, rows: std::ops::Range<usize>, derivatives: bool) {
     let [mx, my, mz] = mesh;
     let plane_len = mx * my;
     let (ya, yb) = (rows.start, rows.end);
@@ -336,7 +339,10 @@ unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32],
         let n = u.len();
         for start in (0..n).step_by(ASSIGN_BLOCK) {
             let nb = ASSIGN_BLOCK.min(n - start);
-            let sts = st.range(start..start + nb);
+            let sts = match st {
+                Some(st) => st.range(start..start + nb),
+                None => &mut sc.block.slots::<P>(nb)[..],
+            };
             stencils::<P>(&u[start..start + nb], wrap, &mut sc.weights, sts, derivatives);
             deposit_raw::<P, false>(&q[start..start + nb], sts, rho.as_ptr(), rho.len(), &mut sc.planes, plane_len, 0..0);
         }
@@ -370,9 +376,12 @@ unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32],
                 let (_, c1) = row_bounds(counts, z * my + r1 - 1);
                 for start in (c0..c1).step_by(ASSIGN_BLOCK) {
                     let nb = ASSIGN_BLOCK.min(c1 - start);
-                    // The charges of own rows keep their stencils (the caller's contract);
-                    // the halo's go to scratch.
-                    let sts = if mine { st.range(start..start + nb) } else { &mut sc.block.slots::<P>(nb)[..] };
+                    // The charges of own rows keep their stencils (if asked); the halo's go to
+                    // scratch.
+                    let sts = match st {
+                        Some(st) if mine => st.range(start..start + nb),
+                        _ => &mut sc.block.slots::<P>(nb)[..],
+                    };
                     stencils::<P>(&u[start..start + nb], wrap, &mut sc.weights, sts, derivatives);
                     deposit_raw::<P, true>(&q[start..start + nb], sts, rho.as_ptr(), rho.len(), &mut sc.planes, plane_len, own.clone());
                 }
@@ -506,6 +515,52 @@ fn in_chunks<const P: usize>(pool: Option<&rayon::ThreadPool>, st: &[Stencil<P>]
         }
         None => run(&st[..n], q, out),
     }
+}
+
+/// Runs `run(stencils, charges, out)` on blocks of the visits at mesh coordinates `u`, their
+/// stencils computed again as [`assign`] did (the same function of the same coordinates: the
+/// same bits), one contiguous part of the visits per worker of `pool`, `scratch` one entry
+/// per worker (grown here).
+#[allow(clippy::too_many_arguments)]
+fn at_visits<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, derivatives: bool, q: &[f64], out: &mut [[f64; 3]], run: impl Fn(&[Stencil<P>], &[f64], &mut [[f64; 3]]) + Sync) {
+    let n = out.len();
+    assert!(u.len() == n && q.len() == n, "coordinates and a charge per visit");
+    let workers = pool.map_or(1, |p| p.current_num_threads()).clamp(1, n.div_ceil(ASSIGN_BLOCK).max(1));
+    if scratch.len() < workers {
+        scratch.resize_with(workers, AssignScratch::default);
+    }
+    let work = |sc: &mut AssignScratch, lo: usize, out: &mut [[f64; 3]]| {
+        for start in (0..out.len()).step_by(ASSIGN_BLOCK) {
+            let nb = ASSIGN_BLOCK.min(out.len() - start);
+            let AssignScratch { weights, block, .. } = sc;
+            let sts = block.slots::<P>(nb);
+            stencils::<P>(&u[lo + start..lo + start + nb], wrap, weights, sts, derivatives);
+            run(sts, &q[lo + start..lo + start + nb], &mut out[start..start + nb]);
+        }
+    };
+    match pool {
+        Some(pool) if workers > 1 => {
+            use rayon::prelude::*;
+            let part = n.div_ceil(workers);
+            pool.install(|| scratch[..workers].par_iter_mut().zip(out.par_chunks_mut(part)).enumerate().for_each(|(t, (sc, o))| work(sc, t * part, o)));
+        }
+        _ => work(&mut scratch[0], 0, out),
+    }
+}
+
+/// [`interpolate`] with the stencils computed again from the visits' mesh coordinates `u`
+/// (an [`assign`] that did not keep them); `wrap` and `scratch` as for [`assign`].
+#[allow(clippy::too_many_arguments)]
+pub fn interpolate_at<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, q: &[f64], scale: f64, field: &[[f64; 3]], out: &mut [[f64; 3]]) {
+    at_visits::<P>(pool, u, wrap, scratch, false, q, out, |s, q, o| interpolate_with::<P>(s, q, scale, field, o));
+}
+
+/// [`interpolate_gradient`] with the stencils computed again from the visits' mesh
+/// coordinates `u` (an [`assign`] that did not keep them); `wrap` and `scratch` as for
+/// [`assign`].
+#[allow(clippy::too_many_arguments)]
+pub fn interpolate_gradient_at<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], out: &mut [[f64; 3]]) {
+    at_visits::<P>(pool, u, wrap, scratch, true, q, out, |s, q, o| interpolate_gradient_with::<P>(s, q, scale, grad_map, pot, o));
 }
 
 /// The force rows that the chunks of [`scatter_visits`] write, each row from one chunk.
@@ -694,6 +749,52 @@ mod tests {
                 assert_eq!(add[i], [1.0 + x, 2.0 - x, 3.0 + 0.5 * x], "particle {i}");
             }
         }
+    }
+
+    /// Interpolation from stencils computed again ([`interpolate_at`],
+    /// [`interpolate_gradient_at`]) gives the bits of interpolation from the kept ones, and an
+    /// assignment that keeps none the same mesh, with and without a pool (more visits than
+    /// one block per worker, so that the parts split blocks differently than the assignment).
+    #[test]
+    fn stencils_computed_again_give_the_bits_of_kept_ones() {
+        fn check<const P: usize>() {
+            let m = [12usize, 10, 9];
+            let n = 3001;
+            let frac: Vec<[f64; 3]> = (0..n).map(|i| [((i * 37) % 101) as f64 / 101.0, ((i * 53) % 97) as f64 / 97.0, 0.25 + 0.5 * ((i * 29) % 89) as f64 / 89.0]).collect();
+            let q: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { 2.0 } else { 1.0 }).collect();
+            let (mut counts, mut keys, mut order) = (Vec::new(), Vec::new(), Vec::new());
+            mesh_order(&frac, m, &mut counts, &mut keys, &mut order);
+            let (mut u, mut qv) = (Vec::new(), Vec::new());
+            gather_visits(None, &order, &frac, &q, m, &mut u, &mut qv);
+            let wrap = [wrap_table(m[0], 1), wrap_table(m[1], m[0]), wrap_table(m[2], m[0] * m[1])];
+            let len = m[0] * m[1] * m[2];
+            let pot: Vec<f64> = (0..len).map(|k| ((k * 7919) % 1013) as f64 / 1013.0 - 0.5).collect();
+            let field: Vec<[f64; 3]> = pot.iter().map(|&v| [v, 1.0 - v, v * v]).collect();
+            let grad_map = [[3.0, 0.1, 0.0], [0.0, 2.0, 0.2], [0.3, 0.0, 1.5]];
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
+            for pl in [None, Some(&pool)] {
+                let mut scratch = Vec::new();
+                let mut store = StencilStore::default();
+                let (mut rho_kept, mut rho_dropped) = (vec![0.0; len], vec![0.0; len]);
+                let (mut planes_kept, mut planes_dropped) = (vec![false; m[2]], vec![false; m[2]]);
+                assign::<P>(pl, &u, &qv, &counts, m, &wrap, &mut scratch, Some(store.slots::<P>(n)), &mut rho_kept, &mut planes_kept, true);
+                assign::<P>(pl, &u, &qv, &counts, m, &wrap, &mut scratch, None, &mut rho_dropped, &mut planes_dropped, true);
+                assert!(rho_kept.iter().zip(&rho_dropped).all(|(a, b)| a.to_bits() == b.to_bits()), "order {P}: the same mesh");
+                assert_eq!(planes_kept, planes_dropped);
+                assert!(rho_kept.iter().any(|&x| x != 0.0));
+                let (mut a, mut b) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
+                interpolate_gradient::<P>(pl, store.slots::<P>(n), &qv, 0.7, grad_map, &pot, &mut a);
+                interpolate_gradient_at::<P>(pl, &u, &wrap, &mut scratch, &qv, 0.7, grad_map, &pot, &mut b);
+                assert!(a.iter().zip(&b).all(|(x, y)| x.map(f64::to_bits) == y.map(f64::to_bits)), "order {P}: the same gradient");
+                assert!(a.iter().any(|f| f[0] != 0.0));
+                interpolate::<P>(pl, store.slots::<P>(n), &qv, 0.7, &field, &mut a);
+                interpolate_at::<P>(pl, &u, &wrap, &mut scratch, &qv, 0.7, &field, &mut b);
+                assert!(a.iter().zip(&b).all(|(x, y)| x.map(f64::to_bits) == y.map(f64::to_bits)), "order {P}: the same field");
+            }
+        }
+        check::<3>();
+        check::<5>();
+        check::<7>();
     }
 
     /// The offsets t = j0 − u + P/2 ∈ [0, 1) of mesh coordinates `us` for order `P`.

@@ -66,6 +66,13 @@ const ROW_CHUNK: usize = 4096;
 /// Spectrum values per task of the threaded influence-function products.
 const SPECTRUM_CHUNK: usize = 1 << 14;
 
+/// Most bytes of stencils (60 p per charge) that the assignment keeps for the interpolation
+/// to read back; above, the interpolation computes them again (the same bits). At N = 10⁵
+/// (30 MB at order 5) that is 4–11 % less mesh time per step (`chargedem bench --model full
+/// --n 100000`, session 14); at N = 10⁴ (3 MB) it cost 0.2 ms of 7 per evaluation, and at
+/// N = 1000 (300 kB) it made the interpolation ~55 % slower (session 13).
+pub const KEEP_STENCIL_BYTES: usize = 16 << 20;
+
 /// Relative growth of the slab height tolerated before the mesh box is set up again.
 pub const REFIT_TOLERANCE: f64 = 0.05;
 
@@ -663,7 +670,10 @@ impl P3m {
         assignment::mesh_order(&self.frac, m, &mut self.order_counts, &mut self.order_keys, &mut self.order);
         assignment::gather_visits(pool, &self.order, &self.frac, q, m, &mut self.visit_u, &mut self.visit_q);
         let (vu, vq) = (&self.visit_u[..], &self.visit_q[..]);
-        with_order!(p, P => assignment::assign::<P>(pool, vu, vq, &self.order_counts, m, &st.wrap, &mut self.assign_scratch, self.stencil.slots::<P>(n), &mut st.rho_r, &mut st.planes, ad));
+        // The stencils are kept for the interpolation while they fit in cache; beyond, reading
+        // them back from memory costs more than computing them again.
+        let keep = n * 60 * p <= KEEP_STENCIL_BYTES;
+        with_order!(p, P => assignment::assign::<P>(pool, vu, vq, &self.order_counts, m, &st.wrap, &mut self.assign_scratch, keep.then(|| self.stencil.slots::<P>(n)), &mut st.rho_r, &mut st.planes, ad));
         self.visit_f.resize(n, [0.0; 3]);
 
         let t2 = std::time::Instant::now();
@@ -706,7 +716,10 @@ impl P3m {
             t3 = std::time::Instant::now();
             // The mesh forces apart, so that their net part can be removed.
             self.mesh_forces.resize(n, [0.0; 3]);
-            with_order!(p, P => assignment::interpolate_gradient::<P>(pool, self.stencil.slots::<P>(n), &self.visit_q, inv_v, grad_map, &st.pot, &mut self.visit_f));
+            match keep {
+                true => with_order!(p, P => assignment::interpolate_gradient::<P>(pool, self.stencil.slots::<P>(n), &self.visit_q, inv_v, grad_map, &st.pot, &mut self.visit_f)),
+                false => with_order!(p, P => assignment::interpolate_gradient_at::<P>(pool, &self.visit_u, &st.wrap, &mut self.assign_scratch, &self.visit_q, inv_v, grad_map, &st.pot, &mut self.visit_f)),
+            }
             assignment::scatter_visits::<false>(pool, &self.order, &self.visit_f, &mut self.mesh_forces);
             let net: [f64; 3] = std::array::from_fn(|d| self.mesh_forces.iter().map(|f| f[d]).sum::<f64>());
             let share = if q2 > 0.0 { net.map(|x| x / q2) } else { [0.0; 3] };
@@ -740,7 +753,10 @@ impl P3m {
                 });
             }
             t3 = std::time::Instant::now();
-            with_order!(p, P => assignment::interpolate::<P>(pool, self.stencil.slots::<P>(n), &self.visit_q, inv_v, &st.field, &mut self.visit_f));
+            match keep {
+                true => with_order!(p, P => assignment::interpolate::<P>(pool, self.stencil.slots::<P>(n), &self.visit_q, inv_v, &st.field, &mut self.visit_f)),
+                false => with_order!(p, P => assignment::interpolate_at::<P>(pool, &self.visit_u, &st.wrap, &mut self.assign_scratch, &self.visit_q, inv_v, &st.field, &mut self.visit_f)),
+            }
             assignment::scatter_visits::<true>(pool, &self.order, &self.visit_f, forces);
         }
 
