@@ -159,7 +159,7 @@ fn cost(pr: &Problem, r_c: f64, p: usize, m: [usize; 3], diff: Differentiation) 
     // The stencil arithmetic does not slow out of cache (1.16 against 0.98 ns per charge and
     // stencil point at N = 10⁵); the streaming passes do.
     let streamed = C_CHARGE * n + C_POINT * mt + C_FFT * fft;
-    let bytes = n * (64.0 + 60.0 * p as f64) + 32.0 * mt;
+    let bytes = n * (64 + super::p3m::assignment::stencil_bytes(p)) as f64 + 32.0 * mt;
     C_CANDIDATE * search + C_PAIR * pairs.min(cand) + C_STENCIL * n * p3 + mesh_cache_factor(bytes) * streamed
 }
 

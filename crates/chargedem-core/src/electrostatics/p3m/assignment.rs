@@ -158,8 +158,9 @@ pub fn wrap_table(m: usize, stride: usize) -> Vec<usize> {
 
 /// Per charge: the order-`P` weights along x, y, z and the flat mesh offsets they apply to
 /// (z and y offsets already multiplied by their strides, so that a mesh point is
-/// `iz[c] + iy[b] + ix[a]`). Sized for its order (60 P bytes): the stencils of 10⁵ charges
-/// are written by the assignment and read back by the interpolation from memory.
+/// `iz[c] + iy[b] + ix[a]`). Sized for its order (~60 P bytes, [`stencil_bytes`]): at 10⁵
+/// charges they are not kept between the assignment and the interpolation
+/// ([`super::KEEP_STENCIL_BYTES`]).
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
 pub struct Stencil<const P: usize> {
@@ -170,6 +171,12 @@ pub struct Stencil<const P: usize> {
     pub dw: [[f64; P]; 3],
     /// Flat offsets along x, y, z (u32: less memory to stream).
     pub idx: [[u32; P]; 3],
+}
+
+/// Bytes of one [`Stencil`] of order `p`: weights and derivatives 48 p, offsets 12 p, padded
+/// to a whole number of f64 words.
+pub const fn stencil_bytes(p: usize) -> usize {
+    (60 * p).next_multiple_of(8)
 }
 
 /// Storage for stencils of any order, kept between calls (the order is a type parameter of
@@ -292,7 +299,7 @@ pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], 
     assert_eq!(q.len(), n, "a charge per visit");
     let [mx, my, mz] = mesh;
     let plane_len = mx * my;
-    assert!(st.as_ref().map_or(true, |st| st.len() >= n) && rho.len() == plane_len * mz && rho.len() < u32::MAX as usize, "stencils for every charge, a mesh of M_x M_y M_z < 2^32 points");
+    assert!(st.as_ref().is_none_or(|st| st.len() >= n) && rho.len() == plane_len * mz && rho.len() < u32::MAX as usize, "stencils for every charge, a mesh of M_x M_y M_z < 2^32 points");
     assert!(counts.len() > my * mz && counts[my * mz - 1] as usize == n, "counts of mesh_order for this mesh");
     assert!(planes.len() >= mz, "a flag per plane");
     let workers = pool.map_or(1, |p| p.current_num_threads()).clamp(1, my);
@@ -795,6 +802,9 @@ mod tests {
         check::<3>();
         check::<5>();
         check::<7>();
+        assert_eq!(std::mem::size_of::<Stencil<3>>(), stencil_bytes(3));
+        assert_eq!(std::mem::size_of::<Stencil<4>>(), stencil_bytes(4));
+        assert_eq!(std::mem::size_of::<Stencil<7>>(), stencil_bytes(7));
     }
 
     /// The offsets t = j0 − u + P/2 ∈ [0, 1) of mesh coordinates `us` for order `P`.

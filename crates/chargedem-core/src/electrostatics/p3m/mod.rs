@@ -66,11 +66,12 @@ const ROW_CHUNK: usize = 4096;
 /// Spectrum values per task of the threaded influence-function products.
 const SPECTRUM_CHUNK: usize = 1 << 14;
 
-/// Most bytes of stencils (60 p per charge) that the assignment keeps for the interpolation
-/// to read back; above, the interpolation computes them again (the same bits). At N = 10⁵
-/// (30 MB at order 5) that is 4–11 % less mesh time per step (`chargedem bench --model full
-/// --n 100000`, session 14); at N = 10⁴ (3 MB) it cost 0.2 ms of 7 per evaluation, and at
-/// N = 1000 (300 kB) it made the interpolation ~55 % slower (session 13).
+/// Most bytes of stencils ([`assignment::stencil_bytes`], ~60 p per charge) that the
+/// assignment keeps for the interpolation to read back; above, the interpolation computes
+/// them again (the same bits). At N = 10⁵ (30 MB at order 5) that is 4–11 % less mesh time
+/// per step (`chargedem bench --model full --n 100000`, session 14); at N = 10⁴ (3 MB) it
+/// cost 0.2 ms of 7 per evaluation, and at N = 1000 (300 kB) it made the interpolation ~55 %
+/// slower (session 13).
 pub const KEEP_STENCIL_BYTES: usize = 16 << 20;
 
 /// Relative growth of the slab height tolerated before the mesh box is set up again.
@@ -672,7 +673,7 @@ impl P3m {
         let (vu, vq) = (&self.visit_u[..], &self.visit_q[..]);
         // The stencils are kept for the interpolation while they fit in cache; beyond, reading
         // them back from memory costs more than computing them again.
-        let keep = n * 60 * p <= KEEP_STENCIL_BYTES;
+        let keep = n * assignment::stencil_bytes(p) <= KEEP_STENCIL_BYTES;
         with_order!(p, P => assignment::assign::<P>(pool, vu, vq, &self.order_counts, m, &st.wrap, &mut self.assign_scratch, keep.then(|| self.stencil.slots::<P>(n)), &mut st.rho_r, &mut st.planes, ad));
         self.visit_f.resize(n, [0.0; 3]);
 
