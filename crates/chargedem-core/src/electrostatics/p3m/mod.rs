@@ -68,10 +68,10 @@ const SPECTRUM_CHUNK: usize = 1 << 14;
 
 /// Most bytes of stencils ([`assignment::stencil_bytes`], ~60 p per charge) that the
 /// assignment keeps for the interpolation to read back; above, the interpolation computes
-/// them again (the same bits). At N = 10⁵ (30 MB at order 5) that is 4–11 % less mesh time
-/// per step (`chargedem bench --model full --n 100000`, session 14); at N = 10⁴ (3 MB) it
-/// cost 0.2 ms of 7 per evaluation, and at N = 1000 (300 kB) it made the interpolation ~55 %
-/// slower (session 13).
+/// them again (the same bits). At N = 10⁵ (30 MB at order 5) that saves the memory and ~2 %
+/// of the mesh time (`chargedem bench --model full --n 100000`, session 14, both A/B orders,
+/// relative to the contact stage); at N = 10⁴ (3 MB) it cost 0.2 ms of 7 per evaluation, and
+/// at N = 1000 (300 kB) it made the interpolation ~55 % slower (session 13).
 pub const KEEP_STENCIL_BYTES: usize = 16 << 20;
 
 /// Relative growth of the slab height tolerated before the mesh box is set up again.
