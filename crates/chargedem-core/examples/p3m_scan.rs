@@ -97,12 +97,14 @@ fn main() {
         // walls, tuned as a run's Coulomb term is (`tune_slab_spanning`).
         let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("P3M_BED={path}: {e}"));
         let mut lines = text.lines();
-        let head: Vec<f64> = lines.next().expect("P3M_BED: header 'lx ly'").split_whitespace().map(|v| v.parse().expect("P3M_BED: lx ly")).collect();
+        let head: Vec<f64> = lines.next().expect("P3M_BED: header 'lx ly [span]'").split_whitespace().map(|v| v.parse().expect("P3M_BED: lx ly [span], numbers [m]")).collect();
+        assert!(head.len() >= 2, "P3M_BED={path}: the header needs 'lx ly [span]' [m], got {head:?}");
         (lx, ly) = (head[0], head[1]);
         span = head.get(2).copied().unwrap_or(0.0);
         (pos, q) = (Vec::new(), Vec::new());
         for line in lines.filter(|l| !l.trim().is_empty()) {
             let v: Vec<f64> = line.split_whitespace().map(|v| v.parse().expect("P3M_BED: x y z q")).collect();
+            assert!(v.len() == 4, "P3M_BED={path}: each charge line is 'x y z q' [m, C], got {line:?}");
             pos.push([v[0], v[1], v[2]]);
             q.push(v[3]);
         }
