@@ -32,7 +32,7 @@ pub fn max_overlap(s: &ParticleState, list: &VerletList) -> f64 {
     let mut best = 0.0f64;
     for k in 0..list.len() {
         let (i, j) = (list.first()[k] as usize, list.second()[k] as usize);
-        let sh = list.shift()[k];
+        let sh = list.shift(k);
         let d = [s.position[i][0] - s.position[j][0] + sh[0], s.position[i][1] - s.position[j][1] + sh[1], s.position[i][2] - s.position[j][2] + sh[2]];
         let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         best = best.max(s.radius[i] + s.radius[j] - r);

@@ -72,7 +72,7 @@ fn stored_shift_is_the_minimum_image() {
         let (i, j) = (list.first()[k] as usize, list.second()[k] as usize);
         let d = [pos[i][0] - pos[j][0], pos[i][1] - pos[j][1], pos[i][2] - pos[j][2]];
         let s = domain.minimum_image_shift(d);
-        assert_eq!(s, list.shift()[k]);
+        assert_eq!(s, list.shift(k));
     }
 }
 
@@ -100,7 +100,7 @@ fn threaded_build_equals_serial_build() {
     assert!(serial.len() > 2 * BUILD_CHUNK, "{} pairs: too few to split the near selection", serial.len());
     assert_eq!(serial.first(), threaded.first());
     assert_eq!(serial.second(), threaded.second());
-    assert_eq!(serial.shift(), threaded.shift());
+    assert_eq!(serial.image(), threaded.image());
     // Some pairs with contact state, so that the selection keeps a few far pairs too.
     let delta_max: Vec<f64> = (0..serial.len()).map(|k| if k % 97 == 0 { 1e-7 } else { 0.0 }).collect();
     serial.build_near(&pos, &radius, &delta_max);

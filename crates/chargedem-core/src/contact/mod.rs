@@ -27,6 +27,7 @@ pub use cundall_strack::CundallStrack;
 pub use haff_werner::HaffWerner;
 pub use walton_braun::WaltonBraun;
 
+use crate::neighbor::verlet_list::image_index;
 use crate::neighbor::VerletList;
 use crate::state::ParticleState;
 
@@ -174,10 +175,10 @@ pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut Con
     let n = list.len();
     let pos = &state.position[..];
     let rad = &state.radius[..];
-    let (first, second, shift) = (&list.first()[..n], &list.second()[..n], &list.shift()[..n]);
+    let (first, second, image) = (&list.first()[..n], &list.second()[..n], &list.image()[..n]);
     assert!(pos.len() == rad.len() && list.max_index() <= pos.len(), "neighbor list does not match the particle arrays");
     assert!(near.last().map_or(true, |&k| (k as usize) < n), "near list does not match the pairs");
-    let pairs = PairArrays { first, second, shift, pos, rad };
+    let pairs = PairArrays { first, second, image, images: list.images(), pos, rad };
     let history = SharedHistory::new(history, n);
     out.clear();
     match pool {
@@ -210,7 +211,8 @@ pub const TOUCH_CHUNK: usize = 1024;
 struct PairArrays<'a> {
     first: &'a [u32],
     second: &'a [u32],
-    shift: &'a [[f64; 3]],
+    image: &'a [u8],
+    images: &'a [[f64; 3]; crate::neighbor::verlet_list::IMAGE_CODES],
     pos: &'a [[f64; 3]],
     rad: &'a [f64],
 }
@@ -264,7 +266,8 @@ unsafe fn touching_run(p: &PairArrays, ks: &[u32], h: SharedHistory, out: &mut V
         let k = k as usize;
         // SAFETY: k is a valid pair (caller) and its particle indices are below max_index() <=
         // pos.len() == rad.len() (asserted by find_touching).
-        let (i, j, s) = (*p.first.get_unchecked(k) as usize, *p.second.get_unchecked(k) as usize, *p.shift.get_unchecked(k));
+        let (i, j) = (*p.first.get_unchecked(k) as usize, *p.second.get_unchecked(k) as usize);
+        let s = p.images[image_index(*p.image.get_unchecked(k))];
         let (pi, pj, ri, rj) = (*p.pos.get_unchecked(i), *p.pos.get_unchecked(j), *p.rad.get_unchecked(i), *p.rad.get_unchecked(j));
         let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
         let reach = ri + rj;
@@ -336,7 +339,7 @@ fn pair_kernel<T: TangentialLaw, const SHEARED: bool>(
 ) -> Option<PairForce> {
     let i = list.first()[k] as usize;
     let j = list.second()[k] as usize;
-    let s = list.shift()[k];
+    let s = list.shift(k);
     let pi = state.position[i];
     let pj = state.position[j];
     let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];

@@ -13,20 +13,34 @@
 //! ([`VerletList::near_limit2`]), a pair left out cannot touch, so testing the near pairs
 //! finds exactly the touching pairs, in pair order: the result is identical whether or not
 //! the near list is used, and whenever it is rebuilt.
+//!
+//! Image codes. The image shifts of a build take a handful of values: each component is ±0 or
+//! ±L_d (±2L_x across a Lees–Edwards boundary, less the shear part nΔ). A pair stores a
+//! one-byte code into a table of [`IMAGE_CODES`] shifts ([`VerletList::images`]) instead of
+//! the 24-byte vector: the per-step passes over the pairs (near selection, touching test,
+//! contact kernel) stream 9 bytes per pair instead of 32, and the table stays in L1. Each
+//! table entry holds the bits the shift was built with (the sign of a zero included), so the
+//! code changes no result.
 
 use super::cell_list::CellGrid;
 use crate::domain::Domain;
 use crate::error::Result;
 use crate::state::Kind;
 
-/// Half neighbor list in pair form (pair k is `(first[k], second[k])` with image `shift[k]`).
+/// Half neighbor list in pair form (pair k is `(first[k], second[k])` with image shift
+/// `images()[image()[k]]`).
 #[derive(Debug, Clone)]
 pub struct VerletList {
     /// Skin distance added to the contact distance [m].
     pub skin: f64,
     first: Vec<u32>,
     second: Vec<u32>,
-    shift: Vec<[f64; 3]>,
+    image: Vec<u8>,
+    /// Shift [m] of each image code at the current offset.
+    images: [[f64; 3]; IMAGE_CODES],
+    /// Periods [m] of the last build (0 for an open axis); whether it was a Lees–Edwards build.
+    periods: [f64; 3],
+    sheared: bool,
     /// Positions at the last build (n, 3) [m].
     pub reference: Vec<[f64; 3]>,
     /// Number of builds so far.
@@ -40,10 +54,6 @@ pub struct VerletList {
     pub near_builds: u64,
     /// z image n of each pair (Lees–Edwards; 0 for every pair of an unsheared build).
     z_image: Vec<i8>,
-    /// Indices of the pairs with n ≠ 0 (Lees–Edwards builds only), increasing.
-    crossing: Vec<u32>,
-    /// x lattice shift [m] of each crossing pair, without the shear part −nΔ.
-    crossing_base: Vec<f64>,
     /// Lees–Edwards offset Δ [m] at the last build.
     build_offset: f64,
     /// Offset Δ [m] the shifts are set for now.
@@ -51,7 +61,7 @@ pub struct VerletList {
     /// Offset Δ [m] at the last near selection.
     near_offset: f64,
     /// Per-run pair buffers of the threaded build.
-    runs: Vec<(Vec<u32>, Vec<u32>, Vec<[f64; 3]>)>,
+    runs: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)>,
     /// Per-run buffers of the threaded near selection.
     near_runs: Vec<Vec<u32>>,
 }
@@ -60,7 +70,8 @@ pub struct VerletList {
 struct NearPairs<'a> {
     first: &'a [u32],
     second: &'a [u32],
-    shift: &'a [[f64; 3]],
+    image: &'a [u8],
+    images: &'a [[f64; 3]; IMAGE_CODES],
     positions: &'a [[f64; 3]],
     radius: &'a [f64],
     delta_max: &'a [f64],
@@ -81,7 +92,7 @@ impl NearPairs<'_> {
         for k in ks {
             let (i, j) = (*self.first.get_unchecked(k) as usize, *self.second.get_unchecked(k) as usize);
             let (pi, pj, ri, rj) = (*self.positions.get_unchecked(i), *self.positions.get_unchecked(j), *self.radius.get_unchecked(i), *self.radius.get_unchecked(j));
-            let s = *self.shift.get_unchecked(k);
+            let s = self.images[image_index(*self.image.get_unchecked(k))];
             let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
             let reach = ri + rj + self.s_near;
             let keep = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach || *self.delta_max.get_unchecked(k) != 0.0;
@@ -97,10 +108,58 @@ impl NearPairs<'_> {
 /// reference bed, see [`VerletList::build_near`]).
 pub const NEAR_FRACTION: f64 = 0.1;
 
+/// Size of the table of image shifts ([`VerletList::images`]): code = d_x + 8 d_y + 32 d_z,
+/// with the digit d of a component taken from [`image_component`] (x: 0..6; y, z: 0..4).
+pub const IMAGE_CODES: usize = 128;
+
+/// The index of an image code into the table (a no-op on valid codes, and what lets the
+/// compiler drop the bounds check).
+#[inline(always)]
+pub fn image_index(code: u8) -> usize {
+    code as usize & (IMAGE_CODES - 1)
+}
+
+/// Shift component [m] of digit `d` for the period `l` [m] (0 for an open axis), before the
+/// shear part: +0, +L, −L, −0 (a negated zero, which the half-stencil build writes when it
+/// swaps a pair), +2L, −2L.
+#[inline]
+fn image_component(d: usize, l: f64) -> f64 {
+    [0.0, l, -l, -0.0, 2.0 * l, -2.0 * l, f64::NAN, f64::NAN][d & 7]
+}
+
+/// The digit of shift component `v` [m] for the period `l` [m]: the first d whose
+/// [`image_component`] has the bits of `v`, among the first `digits`.
+#[inline]
+fn image_digit(v: f64, l: f64, digits: usize) -> Option<usize> {
+    (0..digits).find(|&d| image_component(d, l).to_bits() == v.to_bits())
+}
+
+/// The image code of shift `s` [m] for the periods `l` [m].
+///
+/// # Panics
+/// If a component is not one of the shifts a cell stencil produces (a bug of the build).
+#[inline]
+fn image_code(s: [f64; 3], l: [f64; 3]) -> u8 {
+    match (image_digit(s[0], l[0], 6), image_digit(s[1], l[1], 4), image_digit(s[2], l[2], 4)) {
+        (Some(x), Some(y), Some(z)) => (x + 8 * y + 32 * z) as u8,
+        _ => panic!("image shift {s:?} is not a lattice shift of the periods {l:?}"),
+    }
+}
+
+/// z image n of an image code: the second grain is seen at z_j − L_z (n = −1) or z_j + L_z (n = +1).
+#[inline]
+fn code_z_image(code: usize) -> i8 {
+    match (code >> 5) & 3 {
+        1 => -1,
+        2 => 1,
+        _ => 0,
+    }
+}
+
 impl VerletList {
     /// An empty list with the given skin [m].
     pub fn new(skin: f64) -> Self {
-        VerletList { skin, first: Vec::new(), second: Vec::new(), shift: Vec::new(), reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reference: Vec::new(), near_builds: 0, z_image: Vec::new(), crossing: Vec::new(), crossing_base: Vec::new(), build_offset: 0.0, offset: 0.0, near_offset: 0.0, runs: Vec::new(), near_runs: Vec::new() }
+        VerletList { skin, first: Vec::new(), second: Vec::new(), image: Vec::new(), images: [[0.0; 3]; IMAGE_CODES], periods: [0.0; 3], sheared: false, reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reference: Vec::new(), near_builds: 0, z_image: Vec::new(), build_offset: 0.0, offset: 0.0, near_offset: 0.0, runs: Vec::new(), near_runs: Vec::new() }
     }
 
     /// First particle index of each pair.
@@ -115,10 +174,22 @@ impl VerletList {
         &self.second
     }
 
-    /// Image shift [m] to add to x_first − x_second of each pair.
+    /// Image code of each pair: its shift is `images()[image_index(code)]`.
     #[inline]
-    pub fn shift(&self) -> &[[f64; 3]] {
-        &self.shift
+    pub fn image(&self) -> &[u8] {
+        &self.image
+    }
+
+    /// Image shift [m] of each code at the current offset (see the module docs).
+    #[inline]
+    pub fn images(&self) -> &[[f64; 3]; IMAGE_CODES] {
+        &self.images
+    }
+
+    /// Image shift [m] to add to x_first − x_second of pair `k`.
+    #[inline]
+    pub fn shift(&self, k: usize) -> [f64; 3] {
+        self.images[image_index(self.image[k])]
     }
 
     /// z image n of each pair: the pair vector is to the image of the second grain displaced
@@ -126,11 +197,6 @@ impl VerletList {
     #[inline]
     pub fn z_image(&self) -> &[i8] {
         &self.z_image
-    }
-
-    /// Indices of the pairs with a non-zero z image in a Lees–Edwards build, increasing.
-    pub fn crossing(&self) -> &[u32] {
-        &self.crossing
     }
 
     /// Lees–Edwards offset Δ [m] at the last build.
@@ -143,13 +209,22 @@ impl VerletList {
         self.offset
     }
 
-    /// Set the x shift of every crossing pair for the offset `delta` [m]:
-    /// shift_x = lattice_x − nΔ. Cheap (only the crossing pairs); a no-op for unsheared builds.
+    /// Set the x shifts of the pairs across the sheared boundary for the offset `delta` [m]:
+    /// shift_x = lattice_x − nΔ. Cheap (the table of codes only); a no-op for unsheared builds.
     pub fn set_offset(&mut self, delta: f64) {
         self.offset = delta;
-        for (&k, &base) in self.crossing.iter().zip(&self.crossing_base) {
-            let k = k as usize;
-            self.shift[k][0] = base - self.z_image[k] as f64 * delta;
+        self.fill_images();
+    }
+
+    /// The table of image shifts for the periods of the build and the current offset.
+    fn fill_images(&mut self) {
+        let l = self.periods;
+        for (code, s) in self.images.iter_mut().enumerate() {
+            let base = [image_component(code & 7, l[0]), image_component((code >> 3) & 3, l[1]), image_component((code >> 5) & 3, l[2])];
+            // The expression of the build (lattice_x − nΔ, with n = 0 off the boundary), so
+            // that the bits are those the pair was found with.
+            let x = if self.sheared { base[0] - code_z_image(code) as f64 * self.offset } else { base[0] };
+            *s = [x, base[1], base[2]];
         }
     }
 
@@ -209,14 +284,15 @@ impl VerletList {
         self.bin(positions, radius, domain)?;
         self.first.clear();
         self.second.clear();
-        self.shift.clear();
+        self.image.clear();
         self.z_image.clear();
-        self.crossing.clear();
-        self.crossing_base.clear();
         let delta = domain.shear_offset();
         self.build_offset = delta;
         self.offset = delta;
-        if domain.lees_edwards.is_some() && domain.lz.is_some() {
+        self.periods = [domain.lx, domain.ly, domain.lz.unwrap_or(0.0)];
+        self.sheared = domain.lees_edwards.is_some() && domain.lz.is_some();
+        self.fill_images();
+        if self.sheared {
             self.build_sheared(positions, radius, kind, delta);
         } else {
             self.build_plain(positions, radius, kind, pool);
@@ -251,9 +327,8 @@ impl VerletList {
             let pi = positions[i];
             let ri = radius[i];
             let wi = kind[i].is_wall();
-            let (first, second, shifts) = (&mut self.first, &mut self.second, &mut self.shift);
-            let (z_image, crossing, crossing_base) = (&mut self.z_image, &mut self.crossing, &mut self.crossing_base);
-            let skin = self.skin;
+            let (first, second, image, z_image) = (&mut self.first, &mut self.second, &mut self.image, &mut self.z_image);
+            let (skin, periods) = (self.skin, self.periods);
             self.grid.for_each_sheared_candidate(i, pi[0], delta, |j, s, n| {
                 // Full stencil: take each pair from its first particle only.
                 if j <= i || (wi && kind[j].is_wall()) {
@@ -264,13 +339,11 @@ impl VerletList {
                 let d = [pi[0] - pj[0] + sx, pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
                 let reach = ri + radius[j] + skin;
                 if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
-                    if n != 0 {
-                        crossing.push(first.len() as u32);
-                        crossing_base.push(s[0]);
-                    }
+                    let code = image_code(s, periods);
+                    debug_assert_eq!(code_z_image(code as usize), n);
                     first.push(i as u32);
                     second.push(j as u32);
-                    shifts.push([sx, s[1], s[2]]);
+                    image.push(code);
                     z_image.push(n);
                 }
             });
@@ -281,20 +354,20 @@ impl VerletList {
     /// in runs of [`BUILD_CHUNK`] particles, joined in order: the same list.
     fn build_plain(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], pool: Option<&rayon::ThreadPool>) {
         let n = positions.len();
-        let (grid, skin) = (&self.grid, self.skin);
+        let (grid, skin, periods) = (&self.grid, self.skin, self.periods);
         match pool {
             Some(pool) if n > BUILD_CHUNK => {
                 let runs = fill_runs(pool, n, &mut self.runs, |rows, run| {
                     run.0.clear();
                     run.1.clear();
                     run.2.clear();
-                    plain_rows(grid, positions, radius, kind, skin, rows, &mut run.0, &mut run.1, &mut run.2);
+                    plain_rows(grid, positions, radius, kind, skin, periods, rows, &mut run.0, &mut run.1, &mut run.2);
                 });
                 crate::parallel::append_runs(Some(pool), runs, |r| &r.0[..], &mut self.first);
                 crate::parallel::append_runs(Some(pool), runs, |r| &r.1[..], &mut self.second);
-                crate::parallel::append_runs(Some(pool), runs, |r| &r.2[..], &mut self.shift);
+                crate::parallel::append_runs(Some(pool), runs, |r| &r.2[..], &mut self.image);
             }
-            _ => plain_rows(grid, positions, radius, kind, skin, 0..n, &mut self.first, &mut self.second, &mut self.shift),
+            _ => plain_rows(grid, positions, radius, kind, skin, periods, 0..n, &mut self.first, &mut self.second, &mut self.image),
         }
         self.z_image.resize(self.first.len(), 0);
     }
@@ -341,7 +414,7 @@ impl VerletList {
     pub fn build_near_on(&mut self, positions: &[[f64; 3]], radius: &[f64], delta_max: &[f64], pool: Option<&rayon::ThreadPool>) {
         let n = self.first.len();
         assert!(delta_max.len() == n && self.max_index <= positions.len() && self.max_index <= radius.len(), "near list: arrays do not match the pairs");
-        let pairs = NearPairs { first: &self.first, second: &self.second, shift: &self.shift, positions, radius, delta_max, s_near: NEAR_FRACTION * self.skin };
+        let pairs = NearPairs { first: &self.first, second: &self.second, image: &self.image, images: &self.images, positions, radius, delta_max, s_near: NEAR_FRACTION * self.skin };
         self.near.clear();
         match pool {
             Some(pool) if n > BUILD_CHUNK => {
@@ -389,9 +462,13 @@ fn fill_runs<'r, R: Default + Send>(pool: &rayon::ThreadPool, n: usize, runs: &'
 }
 
 /// Appends the pairs of the particles `rows` found in their half stencils: (i, j) with
-/// |x_i − x_j + s| < R_i + R_j + skin, stored with first < second.
+/// |x_i − x_j + s| < R_i + R_j + skin, stored with first < second and the image code of s for
+/// the `periods` [m].
 #[allow(clippy::too_many_arguments)]
-fn plain_rows(grid: &CellGrid, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], skin: f64, rows: std::ops::Range<usize>, first: &mut Vec<u32>, second: &mut Vec<u32>, shifts: &mut Vec<[f64; 3]>) {
+fn plain_rows(grid: &CellGrid, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], skin: f64, periods: [f64; 3], rows: std::ops::Range<usize>, first: &mut Vec<u32>, second: &mut Vec<u32>, image: &mut Vec<u8>) {
+    // The candidates of one cell share their shift: classify it once per change.
+    let zero = [0.0f64; 3];
+    let mut last = (zero.map(f64::to_bits), image_code(zero, periods), image_code(zero.map(|v| -v), periods));
     for i in rows {
         let pi = positions[i];
         let ri = radius[i];
@@ -405,14 +482,17 @@ fn plain_rows(grid: &CellGrid, positions: &[[f64; 3]], radius: &[f64], kind: &[K
             let reach = ri + radius[j] + skin;
             if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
                 // Keep first < second; the image shift changes sign with the order.
+                if s.map(f64::to_bits) != last.0 {
+                    last = (s.map(f64::to_bits), image_code(s, periods), image_code(s.map(|v| -v), periods));
+                }
                 if i < j {
                     first.push(i as u32);
                     second.push(j as u32);
-                    shifts.push(s);
+                    image.push(last.1);
                 } else {
                     first.push(j as u32);
                     second.push(i as u32);
-                    shifts.push([-s[0], -s[1], -s[2]]);
+                    image.push(last.2);
                 }
             }
         });
@@ -441,4 +521,56 @@ pub fn brute_force_pairs(positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], 
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every shift a build can store comes back from its code with the same bits (the sign of
+    /// a zero included), for open and periodic axes, and the z image follows the z digit.
+    #[test]
+    fn image_codes_give_back_the_bits_of_the_shift() {
+        for periods in [[3.1e-3, 2.7e-3, 0.0], [3.1e-3, 2.7e-3, 1.9e-2], [1.0, 0.1, 0.3]] {
+            let mut list = VerletList::new(1e-4);
+            list.periods = periods;
+            list.fill_images();
+            let xs = [0.0, -0.0, periods[0], -periods[0], 2.0 * periods[0], -2.0 * periods[0]];
+            let yz = |l: f64| [0.0, -0.0, l, -l];
+            for x in xs {
+                for y in yz(periods[1]) {
+                    for z in yz(periods[2]) {
+                        let s = [x, y, z];
+                        let code = image_code(s, periods);
+                        assert_eq!(list.images()[image_index(code)].map(f64::to_bits), s.map(f64::to_bits), "{s:?} → code {code}");
+                    }
+                }
+            }
+        }
+        assert_eq!(code_z_image(image_code([0.0, 0.0, 2.0], [1.0, 1.0, 2.0]) as usize), -1);
+        assert_eq!(code_z_image(image_code([0.0, 0.0, -2.0], [1.0, 1.0, 2.0]) as usize), 1);
+    }
+
+    /// A sheared table holds lattice_x − nΔ, the expression the build and the old per-pair
+    /// update used, bit for bit.
+    #[test]
+    fn sheared_image_codes_follow_the_offset() {
+        let (l, delta) = ([3.1e-3, 2.7e-3, 1.9e-2], 1.234567e-3);
+        let mut list = VerletList::new(1e-4);
+        list.periods = l;
+        list.sheared = true;
+        list.set_offset(delta);
+        for (s, n) in [([l[0], 0.0, l[2]], -1i8), ([-2.0 * l[0], l[1], -l[2]], 1), ([0.0, -l[1], 0.0], 0)] {
+            let code = image_code(s, l);
+            assert_eq!(code_z_image(code as usize), n);
+            let want = [s[0] - n as f64 * delta, s[1], s[2]];
+            assert_eq!(list.images()[image_index(code)].map(f64::to_bits), want.map(f64::to_bits));
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "not a lattice shift")]
+    fn a_shift_off_the_lattice_is_a_bug() {
+        image_code([0.5e-3, 0.0, 0.0], [3.1e-3, 2.7e-3, 0.0]);
+    }
 }
