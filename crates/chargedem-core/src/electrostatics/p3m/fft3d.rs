@@ -116,8 +116,8 @@ impl Fft3d {
         self.h * self.m[1] * self.m[2]
     }
 
-    /// Forward transform of the real mesh `data` (length m_x m_y m_z, used as scratch: its
-    /// contents are garbage afterwards) into the half spectrum `spec`. Planes z with
+    /// Forward transform of the real mesh `data` (length m_x m_y m_z; all zero afterwards,
+    /// ready for the next charge assignment) into the half spectrum `spec`. Planes z with
     /// `!planes[z]` must be all zero on input (they are not read).
     pub fn forward(&mut self, data: &mut [f64], spec: &mut [Complex64], planes: &[bool]) {
         self.forward_planes(data, spec, planes);
@@ -125,7 +125,9 @@ impl Fft3d {
     }
 
     /// The first half of [`Fft3d::forward`]: the x and y passes of every z-plane, leaving
-    /// `spec` in the mixed representation (k_x, k_y, z) ([z][k_y][k_x] order, as the spectrum).
+    /// `spec` in the mixed representation (k_x, k_y, z) ([z][k_y][k_x] order, as the spectrum)
+    /// and `data` all zero. (Each row is cleared while it is in cache after its r2c, which
+    /// uses it as scratch: cheaper than a separate pass over the mesh before the assignment.)
     pub fn forward_planes(&mut self, data: &mut [f64], spec: &mut [Complex64], planes: &[bool]) {
         let [mx, my, mz] = self.m;
         let h = self.h;
@@ -142,6 +144,7 @@ impl Fft3d {
                     for (r, s) in rp.chunks_exact_mut(mx).zip(sp.chunks_exact_mut(h)) {
                         // Lengths match by construction, so this cannot fail.
                         r2c.process_with_scratch(r, s, &mut w.scratch).expect("r2c lengths");
+                        r.fill(0.0);
                     }
                     columns(sp, my, h, fwd, &mut w.line, &mut w.scratch);
                 } else {
@@ -162,7 +165,32 @@ impl Fft3d {
     pub fn forward_z(&mut self, spec: &mut [Complex64]) {
         let hplane = self.h * self.m[1];
         assert_eq!(spec.len(), hplane * self.m[2]);
-        self.columns_on_pool(spec, self.m[2], hplane, Direction::Forward);
+        let fft = &*self.fwd[1];
+        Self::columns_on_pool(&mut self.work, self.pool.as_deref(), spec, self.m[2], hplane, &|buf, _, scratch| fft.process_with_scratch(buf, scratch));
+    }
+
+    /// [`Fft3d::forward_z`], the product with the real `g` (half-spectrum order, length
+    /// [`Fft3d::spectrum_len`]) and [`Fft3d::inverse_z`] in one pass over the columns: from
+    /// the mixed representation of ρ to that of the inverse z transform of g ρ̂, each block of
+    /// columns transformed, multiplied and transformed back while in cache. The same bits as
+    /// the three passes (each column meets the same plans and products), with two trips
+    /// through the spectrum instead of six.
+    pub fn convolve_z(&mut self, spec: &mut [Complex64], g: &[f64]) {
+        let hplane = self.h * self.m[1];
+        let mz = self.m[2];
+        assert_eq!(spec.len(), hplane * mz);
+        assert_eq!(g.len(), spec.len());
+        let (fwd, inv) = (&*self.fwd[1], &*self.inv[1]);
+        Self::columns_on_pool(&mut self.work, self.pool.as_deref(), spec, mz, hplane, &|buf, c0, scratch| {
+            fwd.process_with_scratch(buf, scratch);
+            // buf holds column c0 + c at c·m_z + k_z; its g is at k_z h m_y + c0 + c.
+            for (c, col) in buf.chunks_exact_mut(mz).enumerate() {
+                for (kz, v) in col.iter_mut().enumerate() {
+                    *v = *v * g[kz * hplane + c0 + c];
+                }
+            }
+            inv.process_with_scratch(buf, scratch);
+        });
     }
 
     /// The first half of [`Fft3d::inverse_rows`]: the z pass (unnormalised), from the half
@@ -170,35 +198,34 @@ impl Fft3d {
     pub fn inverse_z(&mut self, spec: &mut [Complex64]) {
         let hplane = self.h * self.m[1];
         assert_eq!(spec.len(), hplane * self.m[2]);
-        self.columns_on_pool(spec, self.m[2], hplane, Direction::Inverse);
+        let fft = &*self.inv[1];
+        Self::columns_on_pool(&mut self.work, self.pool.as_deref(), spec, self.m[2], hplane, &|buf, _, scratch| fft.process_with_scratch(buf, scratch));
     }
 
-    /// The z pass: [`columns`] of the rows × cols matrix `data`, the columns split in whole
-    /// blocks between the workers of the pool.
-    fn columns_on_pool(&mut self, data: &mut [Complex64], rows: usize, cols: usize, dir: Direction) {
-        let fft = match dir {
-            Direction::Forward => &*self.fwd[1],
-            Direction::Inverse => &*self.inv[1],
-        };
-        match self.pool.as_deref() {
-            Some(pool) if self.work.len() > 1 => {
-                assert_eq!(data.len(), rows * cols);
-                let at = crate::parallel::SharedMut::new(data);
+    /// The z pass: `op(block, c0, scratch)` on each block of [`BLOCK`] columns of the
+    /// rows × cols matrix `data`, gathered (column c0 + c at c·rows) and scattered back,
+    /// the columns split in whole blocks between the workers of `pool`.
+    fn columns_on_pool(work: &mut [Work], pool: Option<&rayon::ThreadPool>, data: &mut [Complex64], rows: usize, cols: usize, op: &(dyn Fn(&mut [Complex64], usize, &mut [Complex64]) + Sync)) {
+        assert_eq!(data.len(), rows * cols);
+        let at = crate::parallel::SharedMut::new(data);
+        match pool {
+            Some(pool) if work.len() > 1 => {
                 let blocks = cols.div_ceil(BLOCK);
-                let workers = self.work.len();
+                let workers = work.len();
                 pool.install(|| {
                     use rayon::prelude::*;
-                    self.work.par_iter_mut().enumerate().for_each(|(t, w)| {
+                    work.par_iter_mut().enumerate().for_each(|(t, w)| {
                         let (b0, b1) = (blocks * t / workers, blocks * (t + 1) / workers);
                         // SAFETY: the workers get disjoint column ranges of `data`, which
                         // outlives the pass; each touches only its own columns.
-                        unsafe { columns_raw(at.as_ptr(), rows, cols, b0 * BLOCK..(b1 * BLOCK).min(cols), fft, &mut w.line, &mut w.scratch) };
+                        unsafe { columns_raw(at.as_ptr(), rows, cols, b0 * BLOCK..(b1 * BLOCK).min(cols), op, &mut w.line, &mut w.scratch) };
                     });
                 });
             }
             _ => {
-                let w = &mut self.work[0];
-                columns(data, rows, cols, fft, &mut w.line, &mut w.scratch);
+                let w = &mut work[0];
+                // SAFETY: `data` holds rows × cols values (asserted above), borrowed exclusively.
+                unsafe { columns_raw(at.as_ptr(), rows, cols, 0..cols, op, &mut w.line, &mut w.scratch) };
             }
         }
     }
@@ -267,12 +294,6 @@ impl Fft3d {
     }
 }
 
-#[derive(Clone, Copy)]
-enum Direction {
-    Forward,
-    Inverse,
-}
-
 /// The inverse y pass of one plane (`sp`, h values per row, `my` rows) and the c2r x pass
 /// of each row, row y to `sink(y, row)`.
 fn inverse_plane(sp: &mut [Complex64], my: usize, mx: usize, c2r: &dyn ComplexToReal<f64>, inv: &dyn Fft<f64>, w: &mut Work, mut sink: impl FnMut(usize, &[f64])) {
@@ -318,19 +339,20 @@ fn split_planes<A: Send, B: Send>(a: &mut [A], a_plane: usize, b: &mut [B], b_pl
     rayon::join(|| split_planes(a0, a_plane, b0, b_plane, p0, w0, pass), || split_planes(a1, a_plane, b1, b_plane, p1, w1, pass));
 }
 
-/// [`columns`] on the columns `range` of the rows × cols matrix at `data`, in blocks of
-/// [`BLOCK`] from `range.start`.
+/// `op(block, c0, scratch)` on the columns `range` of the rows × cols matrix at `data`, in
+/// blocks of [`BLOCK`] from `range.start`, each gathered into `line` (column c0 + c at
+/// c·rows) and scattered back (the z pass; [`columns`] with an FFT as `op`).
 ///
 /// # Safety
 /// `data` points to rows × cols values that no one else touches in the columns `range`
 /// during the call.
-unsafe fn columns_raw(data: *mut Complex64, rows: usize, cols: usize, range: std::ops::Range<usize>, fft: &dyn Fft<f64>, line: &mut [Complex64], scratch: &mut [Complex64]) {
+unsafe fn columns_raw(data: *mut Complex64, rows: usize, cols: usize, range: std::ops::Range<usize>, op: &(dyn Fn(&mut [Complex64], usize, &mut [Complex64]) + Sync), line: &mut [Complex64], scratch: &mut [Complex64]) {
     let mut c0 = range.start;
     while c0 < range.end {
         let bw = BLOCK.min(range.end - c0);
         let buf = &mut line[..bw * rows];
         transpose_raw(data.add(c0), cols, buf.as_mut_ptr(), rows, rows, bw);
-        fft.process_with_scratch(buf, scratch);
+        op(buf, c0, scratch);
         transpose_raw(buf.as_ptr(), rows, data.add(c0), cols, bw, rows);
         c0 += bw;
     }
@@ -422,6 +444,7 @@ mod tests {
             // Garbage in the spectrum buffer must not leak through the skipped planes.
             let mut spec = vec![Complex64::new(1e3, -7.0); f.spectrum_len()];
             f.forward(&mut data, &mut spec, &planes);
+            assert!(data.iter().all(|&v| v.to_bits() == 0), "{m:?}: the forward transform leaves the real mesh zero");
             let tp = 2.0 * std::f64::consts::PI;
             for kz in 0..m[2] {
                 for ky in 0..m[1] {
@@ -460,6 +483,32 @@ mod tests {
                     } else {
                         assert_eq!(part[i], -5.0);
                     }
+                }
+            }
+        }
+    }
+
+    /// The fused z pass gives the bits of the forward z pass, the product and the inverse z
+    /// pass, on one thread and on a pool (odd and even sizes, a partial last block).
+    #[test]
+    fn convolve_z_gives_the_bits_of_the_three_passes() {
+        for m in [[6usize, 40, 12], [9, 7, 5]] {
+            for threads in [None, Some(2)] {
+                let mut f = Fft3d::new(m);
+                f.set_pool(threads.map(|t| Arc::new(rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap())));
+                let len = f.spectrum_len();
+                let spec: Vec<Complex64> = (0..len).map(|i| Complex64::new(((i * 31) % 11) as f64 - 5.3, ((i * 17) % 7) as f64 - 3.1)).collect();
+                let g: Vec<f64> = (0..len).map(|i| 1.0 / (1.0 + ((i * 13) % 29) as f64)).collect();
+                let mut three = spec.clone();
+                f.forward_z(&mut three);
+                for (v, &w) in three.iter_mut().zip(&g) {
+                    *v = *v * w;
+                }
+                f.inverse_z(&mut three);
+                let mut fused = spec.clone();
+                f.convolve_z(&mut fused, &g);
+                for (k, (a, b)) in three.iter().zip(&fused).enumerate() {
+                    assert!(a.re.to_bits() == b.re.to_bits() && a.im.to_bits() == b.im.to_bits(), "{m:?} {threads:?} at {k}: {a} vs {b}");
                 }
             }
         }

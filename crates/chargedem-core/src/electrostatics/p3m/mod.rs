@@ -236,8 +236,11 @@ struct MeshSetup {
     planes: Vec<bool>,
     /// Index tables of [`assignment::wrap_table`] for x, y, z.
     wrap: [Vec<usize>; 3],
-    /// Real charge mesh (the forward FFT leaves garbage in it).
+    /// Real charge mesh (the forward FFT leaves it zero).
     rho_r: Vec<f64>,
+    /// Whether `rho_r` may hold charge: set from the assignment until the forward FFT has
+    /// cleared it (an evaluation that stopped in between, by a panic, leaves it set).
+    rho_r_used: bool,
     /// ik: (E_x, E_y, E_z) per mesh point (unnormalised, as the inverse FFT leaves them);
     /// empty for analytical differentiation.
     field: Vec<[f64; 3]>,
@@ -421,6 +424,7 @@ impl P3m {
             planes: vec![false; mesh[2]],
             wrap: [wrap_table(mesh[0], 1), wrap_table(mesh[1], mesh[0]), wrap_table(mesh[2], mesh[0] * mesh[1])],
             rho_r: vec![0.0; total],
+            rho_r_used: false,
             // Only the mesh that the differentiation in use fills.
             field: if ad { Vec::new() } else { vec![[0.0; 3]; total] },
             pot: if ad { vec![0.0; total] } else { Vec::new() },
@@ -664,7 +668,10 @@ impl P3m {
         let t1 = std::time::Instant::now();
         // Charge assignment in mesh-row order (the stencils, sized for the order, are kept for
         // the interpolation).
-        for_chunks_mut(self.pool.as_deref(), &mut st.rho_r, 1 << 16, |_, c| c.fill(0.0));
+        if st.rho_r_used {
+            for_chunks_mut(self.pool.as_deref(), &mut st.rho_r, 1 << 16, |_, c| c.fill(0.0));
+        }
+        st.rho_r_used = true;
         for b in st.planes.iter_mut() {
             *b = false;
         }
@@ -684,10 +691,15 @@ impl P3m {
         // image sums are gathered, and its image terms added, in the mixed representation
         // between the z and the y passes.
         st.fft.forward_planes(&mut st.rho_r, &mut st.rho, &st.planes);
+        st.rho_r_used = false;
         if let Some(im) = &mut st.images {
             im.gather(&st.rho, &st.planes, pool);
         }
-        st.fft.forward_z(&mut st.rho);
+        // ad without the energy: the z pass is fused with the product below.
+        let fused = ad && !energy;
+        if !fused {
+            st.fft.forward_z(&mut st.rho);
+        }
         let len = st.rho.len();
         let (rho, gw) = (&st.rho[..], &st.infl.g_energy_w[..len]);
         let mut ek: f64 = if energy { rho.iter().zip(gw).map(|(r, &g)| g * r.norm_sqr()).sum() } else { f64::NAN };
@@ -699,15 +711,23 @@ impl P3m {
         let q2: f64 = q.iter().map(|x| x * x).sum();
         let t3;
         if ad {
-            let spec = &mut st.spec_e[..len];
             let g_ad = &st.infl.g_ad[..len];
-            for_chunks_mut(pool, spec, SPECTRUM_CHUNK, |lo, s| {
-                for ((s, r), &g) in s.iter_mut().zip(&rho[lo..]).zip(&g_ad[lo..]) {
-                    *s = r * g;
-                }
-            });
+            let spec = if fused {
+                // Forces only: ρ̂ is not needed after the product, so the z transforms and
+                // the product run in one pass, in place (fft3d::Fft3d::convolve_z).
+                st.fft.convolve_z(&mut st.rho, g_ad);
+                &mut st.rho[..]
+            } else {
+                let spec = &mut st.spec_e[..len];
+                for_chunks_mut(pool, spec, SPECTRUM_CHUNK, |lo, s| {
+                    for ((s, r), &g) in s.iter_mut().zip(&rho[lo..]).zip(&g_ad[lo..]) {
+                        *s = r * g;
+                    }
+                });
+                st.fft.inverse_z(spec);
+                spec
+            };
             let pot = &mut st.pot;
-            st.fft.inverse_z(spec);
             if let Some(im) = &mut st.images {
                 im.add(spec, &st.planes, None, pool);
             }
