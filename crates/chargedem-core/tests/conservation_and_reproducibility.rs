@@ -60,9 +60,10 @@ fn same_trajectory_with_one_and_two_threads_and_after_snapshot() {
 /// A bed large enough that a step uses the pool (`system::PARALLEL_MIN_PARTICLES`) and the
 /// threaded passes split their work (more than `integrate::CHUNK` particles and
 /// `contact::TOUCH_CHUNK` near pairs): the same bits with 1 and 2 threads (the threaded
-/// scatter sums by owner of the grains, the serial one in pair order).
+/// scatter sums by owner of the grains, the serial one in pair order; three threads split the
+/// grains at two boundaries).
 #[test]
-fn large_bed_same_trajectory_with_one_and_two_threads() {
+fn large_bed_same_trajectory_with_one_two_and_three_threads() {
     use chargedem_core::contact::TOUCH_CHUNK;
     use chargedem_core::integrate::CHUNK;
     let bed = |threads: usize| {
@@ -74,14 +75,16 @@ fn large_bed_same_trajectory_with_one_and_two_threads() {
         sys.set_wall_velocity(1, [0.01, 0.0, -5e-3]);
         sys
     };
-    let (mut one, mut two) = (bed(1), bed(2));
+    let (mut one, mut two, mut three) = (bed(1), bed(2), bed(3));
     one.step(400).unwrap();
     two.step(400).unwrap();
+    three.step(400).unwrap();
     assert!(one.state.len() > 2 * CHUNK && one.state.len() >= chargedem_core::system::PARALLEL_MIN_PARTICLES, "{} particles", one.state.len());
     let near = one.neighbor_list().near().len();
     assert!(near > 2 * TOUCH_CHUNK, "{near} near pairs");
     assert!(one.contact_count() > 1000, "the bed must be in contact ({})", one.contact_count());
     assert_same(&one, &two);
+    assert_same(&one, &three);
 }
 
 /// The same with charges and the slab P3M term under the extrapolated update: the threaded
