@@ -127,7 +127,7 @@ pub struct System {
     history: ContactHistory,
     coulomb: Option<CoulombTerm>,
     touching: Vec<u32>,
-    pair_buffer: Vec<Option<PairForce>>,
+    pair_buffer: Vec<PairForce>,
     touching_runs: Vec<Vec<u32>>,
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
     /// Simulated time [s].
@@ -529,7 +529,7 @@ impl System {
                 // Every slot is written below: grow the buffer, but do not clear it each step
                 // (5 MB of stores at N = 10⁵, on one thread).
                 if self.pair_buffer.len() < touching.len() {
-                    self.pair_buffer.resize(touching.len(), None);
+                    self.pair_buffer.resize(touching.len(), PairForce::APART);
                 }
                 let buffer = &mut self.pair_buffer[..touching.len()];
                 let shared: &ParticleState = state;
@@ -540,11 +540,12 @@ impl System {
                         // SAFETY: `touching` is strictly increasing (a subsequence of the near
                         // list), so no two tasks get the same pair.
                         let (dm, xi) = unsafe { hist.pair(k) };
-                        *out = if SHEARED {
+                        let p = if SHEARED {
                             evaluate_pair_sheared(k, list, shared, &normal, &law, dt, u, dm, xi)
                         } else {
                             evaluate_pair(k, list, shared, &normal, &law, dt, dm, xi)
                         };
+                        *out = p.unwrap_or(PairForce::APART);
                     });
                 });
                 // Each grain sums its own pairs in pair order: the bits of the serial scatter.
@@ -628,14 +629,15 @@ fn scatter(state: &mut ParticleState, i: usize, j: usize, p: &PairForce) {
     fj[0] -= p.force[0];
     fj[1] -= p.force[1];
     fj[2] -= p.force[2];
+    let (tau_i, tau_j) = (p.torque_first(), p.torque_second());
     let ti = &mut state.torque[i];
-    ti[0] += p.torque_first[0];
-    ti[1] += p.torque_first[1];
-    ti[2] += p.torque_first[2];
+    ti[0] += tau_i[0];
+    ti[1] += tau_i[1];
+    ti[2] += tau_i[2];
     let tj = &mut state.torque[j];
-    tj[0] += p.torque_second[0];
-    tj[1] += p.torque_second[1];
-    tj[2] += p.torque_second[2];
+    tj[0] += tau_j[0];
+    tj[1] += tau_j[1];
+    tj[2] += tau_j[2];
 }
 
 fn validate_state(s: &ParticleState) -> Result<()> {

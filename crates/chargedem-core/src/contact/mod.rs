@@ -144,15 +144,41 @@ impl ContactHistory {
     }
 }
 
-/// Force on the first grain and the torques of one pair in contact.
+/// Force on the first grain and the torques of one pair in contact: 64 bytes, since the
+/// threaded pair loop stores one per touching pair (`owner_scatter`).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct PairForce {
     /// Force on the first grain [N] (the second gets its negative).
     pub force: [f64; 3],
-    /// Torque on the first grain [N m].
-    pub torque_first: [f64; 3],
-    /// Torque on the second grain [N m].
-    pub torque_second: [f64; 3],
+    /// n × F_t [N], the factor the two torques share.
+    pub n_cross_ft: [f64; 3],
+    /// Lever arms [l_i, l_j] = R − δ/2 of the two grains [m]; NaN in [`PairForce::APART`].
+    pub lever: [f64; 2],
+}
+
+impl PairForce {
+    /// The result slot of a pair found apart (the threaded loop's stand-in for `None`).
+    pub const APART: PairForce = PairForce { force: [0.0; 3], n_cross_ft: [0.0; 3], lever: [f64::NAN; 2] };
+
+    /// Whether this is [`PairForce::APART`].
+    #[inline(always)]
+    pub fn is_apart(&self) -> bool {
+        self.lever[0].is_nan()
+    }
+
+    /// Torque on the first grain, −l_i n × F_t [N m].
+    #[inline(always)]
+    pub fn torque_first(&self) -> [f64; 3] {
+        let l = -self.lever[0];
+        [l * self.n_cross_ft[0], l * self.n_cross_ft[1], l * self.n_cross_ft[2]]
+    }
+
+    /// Torque on the second grain, −l_j n × F_t [N m].
+    #[inline(always)]
+    pub fn torque_second(&self) -> [f64; 3] {
+        let l = -self.lever[1];
+        [l * self.n_cross_ft[0], l * self.n_cross_ft[1], l * self.n_cross_ft[2]]
+    }
 }
 
 #[inline(always)]
@@ -376,7 +402,7 @@ fn pair_kernel<T: TangentialLaw, const SHEARED: bool>(
     let nxf = cross(n, ft);
     Some(PairForce {
         force: [f_n * n[0] + ft[0], f_n * n[1] + ft[1], f_n * n[2] + ft[2]],
-        torque_first: [-li * nxf[0], -li * nxf[1], -li * nxf[2]],
-        torque_second: [-lj * nxf[0], -lj * nxf[1], -lj * nxf[2]],
+        n_cross_ft: nxf,
+        lever: [li, lj],
     })
 }

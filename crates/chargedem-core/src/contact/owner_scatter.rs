@@ -18,10 +18,10 @@ use crate::neighbor::VerletList;
 use crate::state::ParticleState;
 
 /// Adds the results `results` of the pairs `touching` (increasing pair indices of `list`;
-/// `None` for a pair the kernel found apart) to the forces and torques of `state`, split into
+/// [`PairForce::APART`] for a pair the kernel found apart) to the forces and torques of `state`, split into
 /// one range of grains per thread of `pool`: the same bits as the serial scatter in pair order
 /// (module docs), whatever the number of threads.
-pub fn scatter_by_owner(list: &VerletList, touching: &[u32], results: &[Option<PairForce>], state: &mut ParticleState, pool: &rayon::ThreadPool) {
+pub fn scatter_by_owner(list: &VerletList, touching: &[u32], results: &[PairForce], state: &mut ParticleState, pool: &rayon::ThreadPool) {
     use rayon::prelude::*;
     assert_eq!(touching.len(), results.len(), "one result per touching pair");
     let n = state.len();
@@ -39,21 +39,25 @@ pub fn scatter_by_owner(list: &VerletList, touching: &[u32], results: &[Option<P
                 let (oi, oj) = (i.wrapping_sub(lo), j.wrapping_sub(lo));
                 // The grains first, the result only for a pair of this task's: with the
                 // particles sorted in space most pairs of the other tasks are skipped without
-                // reading their 80-byte results.
+                // reading their 64-byte results.
                 if oi >= len && oj >= len {
                     continue;
                 }
-                let Some(p) = r else { continue };
+                if r.is_apart() {
+                    continue;
+                }
                 if oi < len {
+                    let tau = r.torque_first();
                     for a in 0..3 {
-                        f[oi][a] += p.force[a];
-                        t[oi][a] += p.torque_first[a];
+                        f[oi][a] += r.force[a];
+                        t[oi][a] += tau[a];
                     }
                 }
                 if oj < len {
+                    let tau = r.torque_second();
                     for a in 0..3 {
-                        f[oj][a] -= p.force[a];
-                        t[oj][a] += p.torque_second[a];
+                        f[oj][a] -= r.force[a];
+                        t[oj][a] += tau[a];
                     }
                 }
             }
