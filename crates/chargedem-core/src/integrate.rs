@@ -83,11 +83,14 @@ pub const CHUNK: usize = 2048;
 /// With a `pool`, runs of [`CHUNK`] particles go to its threads (the same bits: nothing is
 /// summed across particles, and the stale flags are ORed).
 ///
-/// With `body = Some(g)` the same pass then sets, once a particle's kicks have used them, its
-/// force to the body force of the next evaluation, F = m g + F_ext for free grains and 0 for
-/// wall grains (gravity g (3,) [m/s²]), and its torque to 0: the bits of the separate pass that
-/// `System` otherwise runs before the contacts, without a second trip through the force
+/// With `body = Some(load)` the same pass then sets, once a particle's kicks have used them,
+/// its force to the body force of the next evaluation, F = m g + F_ext for free grains and 0
+/// for wall grains (gravity g (3,) [m/s²]), and its torque to 0: the bits of the separate pass
+/// that `System` otherwise runs before the contacts, without a second trip through the force
 /// arrays. Only for loads that do not depend on the velocity (no drag).
+/// [`BodyLoad::external`] false promises that every F_ext is zero: the pass then does not read
+/// them (24 bytes per particle; the same bits, since the sum is taken after a leading `0.0 +`,
+/// which gives a zero the same sign either way).
 #[allow(clippy::too_many_arguments)]
 pub fn kick_drift_check<const KICKS: usize>(
     state: &mut ParticleState,
@@ -98,7 +101,7 @@ pub fn kick_drift_check<const KICKS: usize>(
     list_limit2: f64,
     near_ref: &[[f64; 3]],
     near_limit2: f64,
-    body: Option<[f64; 3]>,
+    body: Option<BodyLoad>,
     pool: Option<&rayon::ThreadPool>,
 ) -> Stale {
     use rayon::prelude::*;
@@ -155,12 +158,29 @@ pub fn body_force(kind: Kind, mass: f64, g: [f64; 3], external: [f64; 3]) -> [f6
     }
 }
 
+/// The body load that [`kick_drift_check`] sets for the next evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyLoad {
+    /// Gravity g (3,) [m/s²].
+    pub gravity: [f64; 3],
+    /// Whether some grain has a non-zero constant external force (false: all are zero and
+    /// are not read).
+    pub external: bool,
+}
+
+impl BodyLoad {
+    /// The load of gravity `g` [m/s²] and the external forces of `state`, checked once.
+    pub fn of(g: [f64; 3], state: &ParticleState) -> BodyLoad {
+        BodyLoad { gravity: g, external: state.external_force.iter().any(|f| f.iter().any(|&v| v != 0.0)) }
+    }
+}
+
 struct KickDrift {
     half_dt: f64,
     dt: f64,
     wv: [[f64; 3]; 2],
-    /// Gravity [m/s²] when the pass sets the body forces.
-    body: Option<[f64; 3]>,
+    /// The load when the pass sets the body forces.
+    body: Option<BodyLoad>,
 }
 
 struct Inputs<'a> {
@@ -216,8 +236,9 @@ fn kick_drift_rows<const KICKS: usize>(
             w[2] += b * t[2];
         }
         omega[i] = w;
-        if let Some(g) = c.body {
-            force[i] = body_force(kind[i], mass[i], g, external[i]);
+        if let Some(load) = c.body {
+            let e = if load.external { external[i] } else { [0.0; 3] };
+            force[i] = body_force(kind[i], mass[i], load.gravity, e);
             torque[i] = [0.0; 3];
         }
         match kind[i] {
@@ -300,7 +321,7 @@ mod tests {
         }
         for p in [None, Some(&pool)] {
             let (mut st, mut dm) = (s.clone(), d.clone());
-            kick_drift_check::<2>(&mut st, &mut dm, half, dt, &reference, l_list, &reference, l_near, Some(g), p);
+            kick_drift_check::<2>(&mut st, &mut dm, half, dt, &reference, l_list, &reference, l_near, Some(BodyLoad::of(g, &s)), p);
             assert_eq!(st.position, serial.0.position);
             assert_eq!(st.velocity, serial.0.velocity);
             assert_eq!(st.omega, serial.0.omega);
@@ -309,6 +330,22 @@ mod tests {
                 assert_eq!(st.torque[i], [0.0; 3]);
             }
             assert!(st.force.iter().zip(&s.kind).all(|(f, k)| (*k == Kind::Free) == (f[2] != 0.0)));
+        }
+        // Zero external forces, of either sign, not read: the bits of the full sum, including
+        // the sign of every zero component (a gravity with a negative zero).
+        let g = [0.0, -0.0, -9.81];
+        for (i, f) in s.external_force.iter_mut().enumerate() {
+            *f = if i % 2 == 0 { [0.0; 3] } else { [-0.0; 3] };
+        }
+        let load = BodyLoad::of(g, &s);
+        assert!(!load.external);
+        for p in [None, Some(&pool)] {
+            let (mut st, mut dm) = (s.clone(), d.clone());
+            kick_drift_check::<2>(&mut st, &mut dm, half, dt, &reference, l_list, &reference, l_near, Some(load), p);
+            for i in 0..n {
+                let want = body_force(s.kind[i], s.mass[i], g, s.external_force[i]);
+                assert_eq!(st.force[i].map(f64::to_bits), want.map(f64::to_bits), "force {i}");
+            }
         }
     }
 

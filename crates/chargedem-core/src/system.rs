@@ -291,6 +291,10 @@ impl System {
         let half = 0.5 * dt;
         // The closing half kick of one step and the opening one of the next run in the same
         // pass as the drift (bit-identical to separate passes, see integrate::kick_drift_check).
+        // Without drag the body forces do not depend on the velocities: the kick–drift pass
+        // sets them once its kicks have used the old forces (the external forces, fixed during
+        // the call, checked for zeros once).
+        let load = self.params.drag_time.is_none().then(|| integrate::BodyLoad::of(self.params.gravity, &self.state));
         for s in 0..n {
             let t0 = Instant::now();
             let (list_ref, near_ref) = (&self.list.reference, self.list.near_reference());
@@ -303,9 +307,7 @@ impl System {
                 }
             };
             let pool = active(&self.pool, self.state.len());
-            // Without drag the body forces do not depend on the velocities: the kick–drift
-            // pass sets them once its kicks have used the old forces.
-            let body = self.params.drag_time.is_none().then_some(self.params.gravity);
+            let body = load;
             let stale = if s == 0 {
                 integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, body, pool)
             } else {
