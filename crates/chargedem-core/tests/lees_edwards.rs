@@ -49,7 +49,7 @@ fn listed(list: &VerletList, pos: &[[f64; 3]]) -> Vec<(u32, u32, [f64; 3], i32)>
         .map(|k| {
             let (i, j) = (list.first()[k] as usize, list.second()[k] as usize);
             let s = list.shift(k);
-            (i as u32, j as u32, [pos[i][0] - pos[j][0] + s[0], pos[i][1] - pos[j][1] + s[1], pos[i][2] - pos[j][2] + s[2]], list.z_image()[k] as i32)
+            (i as u32, j as u32, [pos[i][0] - pos[j][0] + s[0], pos[i][1] - pos[j][1] + s[1], pos[i][2] - pos[j][2] + s[2]], list.z_image(k) as i32)
         })
         .collect();
     v.sort_by_key(|p| (p.0, p.1));

@@ -332,7 +332,7 @@ pub fn evaluate_pair<T: TangentialLaw>(
 }
 
 /// [`evaluate_pair`] in a Lees–Edwards box: the second grain is the image displaced by n a3
-/// (n = `list.z_image()[k]`), so the relative velocity gets v_x −= n `image_velocity`
+/// (n = `list.z_image(k)`), so the relative velocity gets v_x −= n `image_velocity`
 /// (γ̇ L_z [m/s]). The separation already includes the shear through `list.shift()`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -393,7 +393,7 @@ fn pair_kernel<T: TangentialLaw, const SHEARED: bool>(
     let (vi, vj) = (state.velocity[i], state.velocity[j]);
     let mut vc = [vi[0] - vj[0] - wxn[0], vi[1] - vj[1] - wxn[1], vi[2] - vj[2] - wxn[2]];
     if SHEARED {
-        vc[0] -= list.z_image()[k] as f64 * image_velocity;
+        vc[0] -= list.z_image(k) as f64 * image_velocity;
     }
     let vn = vc[0] * n[0] + vc[1] * n[1] + vc[2] * n[2];
     let vt = [vc[0] - vn * n[0], vc[1] - vn * n[1], vc[2] - vn * n[2]];

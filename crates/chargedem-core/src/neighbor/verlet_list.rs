@@ -52,8 +52,6 @@ pub struct VerletList {
     near_reference: Vec<[f64; 3]>,
     /// Number of near-list selections so far.
     pub near_builds: u64,
-    /// z image n of each pair (Lees–Edwards; 0 for every pair of an unsheared build).
-    z_image: Vec<i8>,
     /// Lees–Edwards offset Δ [m] at the last build.
     build_offset: f64,
     /// Offset Δ [m] the shifts are set for now.
@@ -159,7 +157,7 @@ fn code_z_image(code: usize) -> i8 {
 impl VerletList {
     /// An empty list with the given skin [m].
     pub fn new(skin: f64) -> Self {
-        VerletList { skin, first: Vec::new(), second: Vec::new(), image: Vec::new(), images: [[0.0; 3]; IMAGE_CODES], periods: [0.0; 3], sheared: false, reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reference: Vec::new(), near_builds: 0, z_image: Vec::new(), build_offset: 0.0, offset: 0.0, near_offset: 0.0, runs: Vec::new(), near_runs: Vec::new() }
+        VerletList { skin, first: Vec::new(), second: Vec::new(), image: Vec::new(), images: [[0.0; 3]; IMAGE_CODES], periods: [0.0; 3], sheared: false, reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reference: Vec::new(), near_builds: 0, build_offset: 0.0, offset: 0.0, near_offset: 0.0, runs: Vec::new(), near_runs: Vec::new() }
     }
 
     /// First particle index of each pair.
@@ -192,11 +190,16 @@ impl VerletList {
         self.images[image_index(self.image[k])]
     }
 
-    /// z image n of each pair: the pair vector is to the image of the second grain displaced
-    /// by n a3 = (nΔ, 0, nL_z) (Lees–Edwards); its velocity is offset by n γ̇ L_z along x.
+    /// z image n of pair `k`: the pair vector is to the image of the second grain displaced
+    /// by n a3 = (nΔ, 0, nL_z) (Lees–Edwards; from the z digit of its image code); its
+    /// velocity is offset by n γ̇ L_z along x. 0 for every pair of an unsheared build.
     #[inline]
-    pub fn z_image(&self) -> &[i8] {
-        &self.z_image
+    pub fn z_image(&self, k: usize) -> i8 {
+        if self.sheared {
+            code_z_image(image_index(self.image[k]))
+        } else {
+            0
+        }
     }
 
     /// Lees–Edwards offset Δ [m] at the last build.
@@ -285,7 +288,6 @@ impl VerletList {
         self.first.clear();
         self.second.clear();
         self.image.clear();
-        self.z_image.clear();
         let delta = domain.shear_offset();
         self.build_offset = delta;
         self.offset = delta;
@@ -327,7 +329,7 @@ impl VerletList {
             let pi = positions[i];
             let ri = radius[i];
             let wi = kind[i].is_wall();
-            let (first, second, image, z_image) = (&mut self.first, &mut self.second, &mut self.image, &mut self.z_image);
+            let (first, second, image) = (&mut self.first, &mut self.second, &mut self.image);
             let (skin, periods) = (self.skin, self.periods);
             self.grid.for_each_sheared_candidate(i, pi[0], delta, |j, s, n| {
                 // Full stencil: take each pair from its first particle only.
@@ -340,11 +342,11 @@ impl VerletList {
                 let reach = ri + radius[j] + skin;
                 if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
                     let code = image_code(s, periods);
-                    debug_assert_eq!(code_z_image(code as usize), n);
+                    // The z image is read back from the code (`z_image`).
+                    assert_eq!(code_z_image(code as usize), n, "the z digit of the image code gives the z image");
                     first.push(i as u32);
                     second.push(j as u32);
                     image.push(code);
-                    z_image.push(n);
                 }
             });
         }
@@ -369,7 +371,6 @@ impl VerletList {
             }
             _ => plain_rows(grid, positions, radius, kind, skin, periods, 0..n, &mut self.first, &mut self.second, &mut self.image),
         }
-        self.z_image.resize(self.first.len(), 0);
     }
 
     /// Indices (into the pairs) of the near pairs, increasing.

@@ -33,6 +33,10 @@ use std::sync::Arc;
 /// Columns gathered into one batch of the strided passes.
 const BLOCK: usize = 16;
 
+/// What the z pass does to each block of gathered columns: `op(block, c0, scratch)`, column
+/// c0 + c of the matrix at c·rows of `block`.
+type ColumnOp<'a> = dyn Fn(&mut [Complex64], usize, &mut [Complex64]) + Sync + 'a;
+
 /// One worker's buffers: a block of gathered lines, one real x row (inverse output) and the
 /// FFT scratch.
 struct Work {
@@ -186,7 +190,7 @@ impl Fft3d {
             // buf holds column c0 + c at c·m_z + k_z; its g is at k_z h m_y + c0 + c.
             for (c, col) in buf.chunks_exact_mut(mz).enumerate() {
                 for (kz, v) in col.iter_mut().enumerate() {
-                    *v = *v * g[kz * hplane + c0 + c];
+                    *v *= g[kz * hplane + c0 + c];
                 }
             }
             inv.process_with_scratch(buf, scratch);
@@ -205,7 +209,7 @@ impl Fft3d {
     /// The z pass: `op(block, c0, scratch)` on each block of [`BLOCK`] columns of the
     /// rows × cols matrix `data`, gathered (column c0 + c at c·rows) and scattered back,
     /// the columns split in whole blocks between the workers of `pool`.
-    fn columns_on_pool(work: &mut [Work], pool: Option<&rayon::ThreadPool>, data: &mut [Complex64], rows: usize, cols: usize, op: &(dyn Fn(&mut [Complex64], usize, &mut [Complex64]) + Sync)) {
+    fn columns_on_pool(work: &mut [Work], pool: Option<&rayon::ThreadPool>, data: &mut [Complex64], rows: usize, cols: usize, op: &ColumnOp) {
         assert_eq!(data.len(), rows * cols);
         let at = crate::parallel::SharedMut::new(data);
         match pool {
@@ -346,7 +350,7 @@ fn split_planes<A: Send, B: Send>(a: &mut [A], a_plane: usize, b: &mut [B], b_pl
 /// # Safety
 /// `data` points to rows × cols values that no one else touches in the columns `range`
 /// during the call.
-unsafe fn columns_raw(data: *mut Complex64, rows: usize, cols: usize, range: std::ops::Range<usize>, op: &(dyn Fn(&mut [Complex64], usize, &mut [Complex64]) + Sync), line: &mut [Complex64], scratch: &mut [Complex64]) {
+unsafe fn columns_raw(data: *mut Complex64, rows: usize, cols: usize, range: std::ops::Range<usize>, op: &ColumnOp, line: &mut [Complex64], scratch: &mut [Complex64]) {
     let mut c0 = range.start;
     while c0 < range.end {
         let bw = BLOCK.min(range.end - c0);
@@ -361,34 +365,14 @@ unsafe fn columns_raw(data: *mut Complex64, rows: usize, cols: usize, range: std
 /// Transforms every column of the row-major `rows × cols` matrix `data` (length-`rows` FFT).
 fn columns(data: &mut [Complex64], rows: usize, cols: usize, fft: &dyn Fft<f64>, line: &mut [Complex64], scratch: &mut [Complex64]) {
     assert_eq!(data.len(), rows * cols);
-    let mut c0 = 0;
-    while c0 < cols {
-        let bw = BLOCK.min(cols - c0);
-        let buf = &mut line[..bw * rows];
-        transpose(&data[c0..], cols, buf, rows, rows, bw);
-        fft.process_with_scratch(buf, scratch);
-        transpose(buf, rows, &mut data[c0..], cols, bw, rows);
-        c0 += bw;
-    }
+    // SAFETY: `data` holds rows × cols values (asserted above), borrowed exclusively.
+    unsafe { columns_raw(data.as_mut_ptr(), rows, cols, 0..cols, &|buf, _, s| fft.process_with_scratch(buf, s), line, scratch) }
 }
 
-/// dst[c·ds + r] = src[r·ss + c] for r < nr, c < nc: the nr × nc block at the start of
-/// `src` (row stride `ss`) into `dst` transposed (row stride `ds`), in 2×2 tiles with the
-/// bounds checked once. In `perf` the checked element loop it replaced took 16 % of an
-/// evaluation, this one 9–11 %; it waits on memory, and 256-bit loads with lane permutes
-/// measured no faster.
-#[inline]
-fn transpose(src: &[Complex64], ss: usize, dst: &mut [Complex64], ds: usize, nr: usize, nc: usize) {
-    if nr == 0 || nc == 0 {
-        return;
-    }
-    assert!(src.len() >= (nr - 1) * ss + nc && dst.len() >= (nc - 1) * ds + nr);
-    // SAFETY: every index read is (r, c) with r < nr, c < nc, i.e. ≤ (nr−1) ss + nc − 1 <
-    // src.len(); every index written ≤ (nc−1) ds + nr − 1 < dst.len() (asserted above).
-    unsafe { transpose_raw(src.as_ptr(), ss, dst.as_mut_ptr(), ds, nr, nc) }
-}
-
-/// [`transpose`] on raw pointers.
+/// dst[c·ds + r] = src[r·ss + c] for r < nr, c < nc: the nr × nc block at `src` (row stride
+/// `ss`) into `dst` transposed (row stride `ds`), in 2×2 tiles. In `perf` the checked element
+/// loop it replaced took 16 % of an evaluation, this one 9–11 %; it waits on memory, and
+/// 256-bit loads with lane permutes measured no faster.
 ///
 /// # Safety
 /// `src` is readable at r·ss + c and `dst` writable at c·ds + r for r < nr, c < nc, and
