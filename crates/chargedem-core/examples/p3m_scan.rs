@@ -31,7 +31,7 @@
 mod common;
 
 use chargedem_core::electrostatics::ewald2d::Ewald2d;
-use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams, Timings};
+use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams, Precision, Timings};
 use chargedem_core::electrostatics::tune::{estimated_cost, predicted_error, tune, tune_slab_spanning, Accuracy};
 use chargedem_core::domain::{wrap_coordinate, Domain};
 use chargedem_core::neighbor::VerletList;
@@ -145,11 +145,15 @@ fn main() {
         let order = VerletList::new(sys.params().skin).cell_order(&wrapped, &vec![r_max; pos.len()], &domain).expect("cells").to_vec();
         (pos, q) = (order.iter().map(|&i| pos[i as usize]).collect(), order.iter().map(|&i| q[i as usize]).collect());
     }
-    let rep = if span > 0.0 {
+    let mut rep = if span > 0.0 {
         tune_slab_spanning(Accuracy::Relative(acc), &pos, &q, lx, ly, span).expect("tune")
     } else {
         tune(Accuracy::Relative(acc), &pos, &q, &Geometry::slab(lx, ly)).expect("tune")
     };
+    // P3M_PRECISION=single|double: the tuned setting's mesh precision overridden.
+    if let Ok(v) = std::env::var("P3M_PRECISION") {
+        rep.params.precision = Precision::from_name(&v).expect("P3M_PRECISION");
+    }
     println!("tuned: {:?}\n  geometry {:?}\n  predicted {:.2e} (real {:.2e} k {:.2e} gap {:.2e} N), model cost {:.3} ms", rep.params, rep.geometry, rep.predicted_relative, rep.predicted_real_space_newton, rep.predicted_kspace_newton, rep.predicted_gap_newton, rep.estimated_cost_seconds * 1e3);
     // Pairs within r_c (minimum image in x, y; r_c < L/2): the real-space work.
     let rc = rep.params.r_cut;
@@ -168,7 +172,7 @@ fn main() {
         let v: Vec<f64> = args.get(k + 1).expect("ab needs ORDER,RC_MM,MX,MY,MZ[,LZ_MM]").split(',').map(|x| x.parse().expect("a number")).collect();
         assert!(v.len() == 5 || v.len() == 6, "ab needs ORDER,RC_MM,MX,MY,MZ[,LZ_MM]");
         let rc = v[1] * 1e-3;
-        let other = P3mParams { alpha: rep.params.alpha * rep.params.r_cut / rc, r_cut: rc, mesh: [v[2] as usize, v[3] as usize, v[4] as usize], order: v[0] as usize, differentiation: rep.params.differentiation };
+        let other = P3mParams { alpha: rep.params.alpha * rep.params.r_cut / rc, r_cut: rc, mesh: [v[2] as usize, v[3] as usize, v[4] as usize], order: v[0] as usize, differentiation: rep.params.differentiation, precision: rep.params.precision };
         // LZ_MM: the other setting's box height (default: the tuned one).
         let other_geometry = if v.len() == 6 { Geometry::Slab { lx, ly, lz: Some(v[5] * 1e-3) } } else { rep.geometry };
         let mut solvers = [P3m::new(rep.params, rep.geometry).expect("p3m"), P3m::new(other, other_geometry).expect("p3m")];
@@ -209,7 +213,7 @@ fn main() {
                 let v: Vec<f64> = v.split(',').map(|x| x.parse().expect("a number")).collect();
                 assert_eq!(v.len(), 5, "P3M_SET=ORDER,RC_MM,MX,MY,MZ");
                 let rc = v[1] * 1e-3;
-                let set = P3mParams { alpha: rep.params.alpha * rep.params.r_cut / rc, r_cut: rc, mesh: [v[2] as usize, v[3] as usize, v[4] as usize], order: v[0] as usize, differentiation: rep.params.differentiation };
+                let set = P3mParams { alpha: rep.params.alpha * rep.params.r_cut / rc, r_cut: rc, mesh: [v[2] as usize, v[3] as usize, v[4] as usize], order: v[0] as usize, differentiation: rep.params.differentiation, precision: rep.params.precision };
                 let f_rms = rms(&{
                     let mut f = vec![[0.0; 3]; pos.len()];
                     P3m::new(rep.params, rep.geometry).expect("p3m").compute(&pos, &q, &mut f);

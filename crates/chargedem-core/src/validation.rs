@@ -4,7 +4,7 @@
 
 use crate::contact::{ContactModel, Friction, HaffWerner, WaltonBraun};
 use crate::domain::Domain;
-use crate::electrostatics::p3m::Differentiation;
+use crate::electrostatics::p3m::{Differentiation, Precision};
 use crate::error::Result;
 use crate::state::{Kind, ParticleState};
 use crate::system::{System, SystemParams};
@@ -281,7 +281,7 @@ pub fn madelung_nacl_p3m(origin_frac: [f64; 3], mesh: usize, order: usize) -> Re
     use crate::electrostatics::p3m::{Geometry, P3m, P3mParams};
     let (pos, q, a, charge) = nacl_cell(origin_frac);
     let l = 2.0 * a;
-    let params = P3mParams { alpha: 4.0 / l, r_cut: 1.6 * l, mesh: [mesh; 3], order, differentiation: Differentiation::Ik };
+    let params = P3mParams { alpha: 4.0 / l, r_cut: 1.6 * l, mesh: [mesh; 3], order, differentiation: Differentiation::Ik, precision: Precision::Double };
     let mut p3m = P3m::new(params, Geometry::cubic(l)).map_err(crate::Error::Setup)?;
     let mut f = vec![[0.0; 3]; 8];
     let e = p3m.try_compute(&pos, &q, &mut f).map_err(crate::Error::Setup)?;

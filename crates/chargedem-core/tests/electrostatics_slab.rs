@@ -5,7 +5,7 @@
 //! +2q with q = 0.05 pC, random positions at least 1.2R̄ apart (fixed seeds).
 
 use chargedem_core::electrostatics::ewald2d::Ewald2d;
-use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams};
+use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams, Precision};
 use chargedem_core::electrostatics::tune::{predicted_error, tune, Accuracy};
 use chargedem_core::units::EPSILON_0;
 use rand::{Rng, SeedableRng};
@@ -123,7 +123,7 @@ fn p3m_tuned_matches_ewald2d_n1000() {
 #[test]
 fn production_setting_accuracy_n1000() {
     let r = REF1000.get_or_init(|| reference(1000));
-    let params = P3mParams { alpha: 0.5 / RBAR, r_cut: 5.0 * RBAR, mesh: [20, 20, 48], order: 5, differentiation: Differentiation::Ik };
+    let params = P3mParams { alpha: 0.5 / RBAR, r_cut: 5.0 * RBAR, mesh: [20, 20, 48], order: 5, differentiation: Differentiation::Ik, precision: Precision::Double };
     let mut p3m = P3m::new(params, Geometry::slab(L, L)).unwrap();
     let mut f = vec![[0.0; 3]; r.pos.len()];
     let e = p3m.compute(&r.pos, &r.q, &mut f);
@@ -152,7 +152,7 @@ fn p3m_invariances_and_momentum() {
     let settings = [(0.6, 2.2, 0.0), (0.75, 2.2, 0.0), (0.6, 3.0, 0.0), (0.6, 2.2, 3.7e-3), (0.6, 2.2, -11.0e-3), (0.6, 0.7, 0.0), (0.75, 0.7, 2.1e-3)];
     for (diff, (alpha, gap, shift)) in [Differentiation::Ik, Differentiation::Analytical].into_iter().flat_map(|d| settings.map(|s| (d, s))) {
         let lz = hw + gap * L;
-        let params = P3mParams { alpha: alpha / RBAR, r_cut: 7.0 * RBAR, mesh: [40, 40, (40.0 * lz / L) as usize / 2 * 2 + 2], order: 7, differentiation: diff };
+        let params = P3mParams { alpha: alpha / RBAR, r_cut: 7.0 * RBAR, mesh: [40, 40, (40.0 * lz / L) as usize / 2 * 2 + 2], order: 7, differentiation: diff, precision: Precision::Double };
         let geom = Geometry::Slab { lx: L, ly: L, lz: Some(lz) };
         let mut p3m = P3m::new(params, geom).unwrap();
         let shifted: Vec<[f64; 3]> = pos.iter().map(|p| [p[0], p[1], p[2] + shift]).collect();
@@ -179,7 +179,7 @@ fn forces_are_minus_energy_gradient() {
     let n = 150;
     let (pos, q) = random_slab(n, 19.0 * RBAR * 0.15, 1.2 * RBAR, 5);
     let ew = Ewald2d::with_tolerance(L, L, 1e-14).unwrap();
-    let params = P3mParams { alpha: 0.6 / RBAR, r_cut: 7.0 * RBAR, mesh: [40, 40, 80], order: 7, differentiation: Differentiation::Ik };
+    let params = P3mParams { alpha: 0.6 / RBAR, r_cut: 7.0 * RBAR, mesh: [40, 40, 80], order: 7, differentiation: Differentiation::Ik, precision: Precision::Double };
     let mut p3m = P3m::new(params, Geometry::Slab { lx: L, ly: L, lz: Some(2.0 * L) }).unwrap();
     let mut fe = vec![[0.0; 3]; n];
     let mut fp = vec![[0.0; 3]; n];
@@ -326,7 +326,7 @@ fn random_slab_binned_mean_field() {
 fn wrapping_determinism_and_refit() {
     let n = 200;
     let (pos, q) = random_slab(n, 19.0 * RBAR, 1.2 * RBAR, 9);
-    let params = P3mParams { alpha: 0.5 / RBAR, r_cut: 5.0 * RBAR, mesh: [20, 20, 32], order: 5, differentiation: Differentiation::Ik };
+    let params = P3mParams { alpha: 0.5 / RBAR, r_cut: 5.0 * RBAR, mesh: [20, 20, 32], order: 5, differentiation: Differentiation::Ik, precision: Precision::Double };
     let mut p3m = P3m::new(params, Geometry::slab(L, L)).unwrap();
     let mut f1 = vec![[0.0; 3]; n];
     let mut f2 = vec![[0.0; 3]; n];

@@ -4,7 +4,7 @@
 //! wraps round the mesh.
 
 use chargedem_core::electrostatics::p3m::fft3d::Fft3d;
-use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams};
+use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams, Precision};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rustfft::num_complex::Complex64;
@@ -51,7 +51,7 @@ fn threaded_p3m_gives_the_serial_bits() {
     ];
     for (k, &(l, order, mesh, differentiation, slab)) in cases.iter().enumerate() {
         let (pos, q) = charges(2500, l, if slab { 0.6 * l } else { l }, 11 + k as u64);
-        let params = P3mParams { alpha: 900.0, r_cut: 2.5e-3, mesh, order, differentiation };
+        let params = P3mParams { alpha: 900.0, r_cut: 2.5e-3, mesh, order, differentiation, precision: Precision::Double };
         let geometry = if slab { Geometry::slab(l, l) } else { Geometry::cubic(l) };
         let (f1, e1, fo1) = forces_and_energy(params, geometry, &pos, &q, None);
         assert!(f1.iter().all(|f| f.iter().all(|x| x.is_finite())) && e1.is_finite());

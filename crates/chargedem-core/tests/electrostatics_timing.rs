@@ -1,7 +1,7 @@
 //! Timing harness (ignored by default): ms per P3M evaluation for the 1000-charge bed.
 //! Run with `cargo test --release -p chargedem-core --test electrostatics_timing -- --ignored --nocapture`.
 
-use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams};
+use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams, Precision};
 use chargedem_core::electrostatics::tune::{tune, Accuracy};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -69,7 +69,7 @@ fn time(label: &str, params: P3mParams, geom: Geometry, pos: &[[f64; 3]], q: &[f
 #[ignore = "timing harness; run explicitly with --release"]
 fn p3m_bed_timing() {
     let (pos, q) = bed(1000, 7);
-    let prod = P3mParams { alpha: 0.5 / RBAR, r_cut: 5.0 * RBAR, mesh: [20, 20, 48], order: 5, differentiation: Differentiation::Ik };
+    let prod = P3mParams { alpha: 0.5 / RBAR, r_cut: 5.0 * RBAR, mesh: [20, 20, 48], order: 5, differentiation: Differentiation::Ik, precision: Precision::Double };
     time("production (physics.md)", prod, Geometry::slab(L, L), &pos, &q);
     for rel in [1e-3, 1e-4, 1e-5] {
         let t = Instant::now();

@@ -5,7 +5,7 @@ use chargedem_core::contact::WaltonBraun;
 use chargedem_core::observe;
 use chargedem_core::state::ParticleState;
 use chargedem_core::electrostatics::line::Mmm1dParams;
-use chargedem_core::electrostatics::p3m::{Differentiation, P3mParams};
+use chargedem_core::electrostatics::p3m::{Differentiation, P3mParams, Precision};
 use chargedem_core::electrostatics::term::{CoulombState, Extrapolation, Method, UpdatePolicy};
 use chargedem_core::electrostatics::tune::Accuracy;
 use chargedem_core::system::{Snapshot, System};
@@ -159,6 +159,11 @@ impl PySystem {
                             Some(v) => Differentiation::from_name(&v.extract::<String>()?).map_err(|e| PyValueError::new_err(format!("snapshot coulomb: {e}")))?,
                             None => Differentiation::Ik,
                         },
+                        // Snapshots written before single-precision meshes existed used f64.
+                        precision: match c.get_item("mesh_precision")? {
+                            Some(v) => Precision::from_name(&v.extract::<String>()?).map_err(|e| PyValueError::new_err(format!("snapshot coulomb: {e}")))?,
+                            None => Precision::Double,
+                        },
                     },
                     lz: get_f64(&c, "lz")?,
                     policy: match (get_opt_f64(&c, "extrapolation_budget")?, threshold, relative) {
@@ -257,6 +262,7 @@ impl PySystem {
             cd.set_item("mesh", vec_to_py(py, c.params.mesh.iter().map(|&m| m as i64).collect::<Vec<i64>>()))?;
             cd.set_item("order", c.params.order)?;
             cd.set_item("differentiation", c.params.differentiation.name())?;
+            cd.set_item("mesh_precision", c.params.precision.name())?;
             cd.set_item("lz", c.lz)?;
             let (threshold, threshold_z, width) = match c.policy {
                 UpdatePolicy::Displacement(t) => (Some(t), None, None),
@@ -352,6 +358,7 @@ impl PySystem {
         d.set_item("mesh", st.params.mesh.to_vec())?;
         d.set_item("order", st.params.order)?;
         d.set_item("differentiation", st.params.differentiation.name())?;
+        d.set_item("mesh_precision", st.params.precision.name())?;
         d.set_item("lz", st.lz)?;
         d.set_item("evaluations", st.evaluations)?;
         d.set_item("steps", st.steps)?;

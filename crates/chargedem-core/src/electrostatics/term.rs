@@ -99,7 +99,7 @@ use super::ewald2d::Ewald2d;
 use super::ewald3d::Ewald3d;
 use super::line::{Mmm1d, Mmm1dParams};
 use super::p3m::assignment::cubic_weights;
-use super::p3m::{Differentiation, Geometry, P3m, P3mParams};
+use super::p3m::{Differentiation, Geometry, P3m, P3mParams, Precision};
 use super::tune::{tune, tune_slab_spanning, Accuracy, TuneReport};
 use crate::domain::Domain;
 use crate::error::{Error, Result};
@@ -1089,7 +1089,7 @@ fn periodic_box(domain: &Domain) -> Option<PeriodicBox> {
     domain.lz.map(|lz| PeriodicBox([domain.lx, domain.ly, lz]))
 }
 
-const NO_P3M: P3mParams = P3mParams { alpha: 0.0, r_cut: 0.0, mesh: [0; 3], order: 0, differentiation: Differentiation::Ik };
+const NO_P3M: P3mParams = P3mParams { alpha: 0.0, r_cut: 0.0, mesh: [0; 3], order: 0, differentiation: Differentiation::Ik, precision: Precision::Double };
 
 /// Calibration constant of the pair limit of [`auto_policy`].
 pub const AUTO_PAIR: f64 = 0.13;

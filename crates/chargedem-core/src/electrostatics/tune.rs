@@ -1,5 +1,5 @@
-//! Automatic choice of P3M parameters (α, r_c, mesh, order, differentiation) for a target
-//! rms force error.
+//! Automatic choice of P3M parameters (α, r_c, mesh, order, differentiation, mesh
+//! precision) for a target rms force error.
 //!
 //! For each order p ∈ {3…7}, each cutoff r_c on a grid of 25 between 1.5 d and
 //! min(L_min/2, [`R_CUT_MAX_SPACINGS`] d), d = (V_occ/N)^{1/3} the mean spacing, and each
@@ -25,12 +25,16 @@
 //! the lateral period. The returned geometry fixes L_z, so that a solver built from the
 //! report uses the box that was tuned.
 //!
+//! The mesh runs in `f32` for relative targets from [`SINGLE_PRECISION_MIN_RELATIVE`] up
+//! ([`mesh_precision`]; the cost model is that of `f64`, so the other parameters do not
+//! depend on it).
+//!
 //! Estimates: see [`super::p3m::error`]. Units: forces [N], lengths [m].
 
 use super::cell::Cell;
 use super::p3m::error::{kspace_error, kspace_error_numeric, real_space_error};
 use super::p3m::images::slab_gap;
-use super::p3m::{fft_friendly, Differentiation, Geometry, P3m, P3mParams};
+use super::p3m::{fft_friendly, Differentiation, Geometry, P3m, P3mParams, Precision};
 use crate::units::{EPSILON_0, K_E};
 
 /// The accuracy asked for.
@@ -313,7 +317,7 @@ fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f
     let consider = |diff: Differentiation, (p, r_c, alpha, dfr, _): (usize, f64, f64, f64, f64), m: [usize; 3], lz: f64, dfk: f64, best: &mut Option<(P3mParams, f64, f64, f64, f64)>| {
         let c = cost(pr, r_c, p, m, diff);
         if best.as_ref().map_or(true, |b| c < b.4) {
-            *best = Some((P3mParams { alpha, r_cut: r_c, mesh: m, order: p, differentiation: diff }, lz, dfr, dfk, c));
+            *best = Some((P3mParams { alpha, r_cut: r_c, mesh: m, order: p, differentiation: diff, precision: Precision::Double }, lz, dfr, dfk, c));
         }
     };
     for p in 3..=7 {
@@ -424,8 +428,9 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
         return Err(format!("tune: target must be finite and positive, got {target:?} ({target_newton} N)"));
     }
     pr.room = extra;
-    let (params, lz, dfr, dfk, c, count) =
+    let (mut params, lz, dfr, dfk, c, count) =
         search(&pr, target_newton, true).ok_or_else(|| format!("tune: no mesh up to 1024 reaches {target_newton:e} N"))?;
+    params.precision = mesh_precision(target_newton / f_rms);
     let dfg = if pr.slab { gap_error(f_near, params.alpha, lz - pr.h_w - (params.order + 1) as f64 * lz / params.mesh[2] as f64) } else { 0.0 };
     let pred = (dfr * dfr + dfk * dfk + dfg * dfg).sqrt();
     Ok(TuneReport {
@@ -441,6 +446,23 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
         estimated_cost_seconds: c,
         candidates: count,
     })
+}
+
+/// Loosest relative target at which the mesh stays in `f64`; at this target and looser
+/// targets it runs in `f32` ([`Precision::Single`]). `f32` adds ~3e-7 of the rms force in
+/// quadrature (`examples/p3m_scan` on the bench bed of N = 1000 against the 2D Ewald sum,
+/// f64 → f32: 4.16e-5 → 4.16e-5 at a target of 1e-4, 3.75e-6 → 3.76e-6 at 1e-5,
+/// 5.17e-7 → 5.88e-7 at 1e-6), a hundredth of the error allowed from 1e-5 up.
+pub const SINGLE_PRECISION_MIN_RELATIVE: f64 = 1e-5;
+
+/// The mesh precision for a relative target `relative` (target / rms force): `f32` from
+/// [`SINGLE_PRECISION_MIN_RELATIVE`] up, `f64` below.
+pub fn mesh_precision(relative: f64) -> Precision {
+    if relative >= SINGLE_PRECISION_MIN_RELATIVE {
+        Precision::Single
+    } else {
+        Precision::Double
+    }
 }
 
 /// Predicted rms force error [N] of `params` on this configuration (Kolafa–Perram plus

@@ -21,6 +21,8 @@
 //! Reference: R. W. Hockney, J. W. Eastwood, Computer Simulation Using Particles (1988);
 //! M. Deserno, C. Holm, J. Chem. Phys. 109, 7678 (1998). Order p = 1 … 7.
 
+use super::real::MeshReal;
+
 /// Largest supported assignment order.
 pub const MAX_ORDER: usize = 7;
 
@@ -293,7 +295,7 @@ pub fn row_bounds(counts: &[u32], r: usize) -> (usize, usize) {
 /// mesh value is therefore the sum of its terms in visiting order whatever the number of
 /// workers: the same bits.
 #[allow(clippy::too_many_arguments)]
-pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, st: Option<&mut [Stencil<P>]>, rho: &mut [f64], planes: &mut [bool], derivatives: bool) {
+pub fn assign<const P: usize, T: MeshReal>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, st: Option<&mut [Stencil<P>]>, rho: &mut [T], planes: &mut [bool], derivatives: bool) {
     use rayon::prelude::*;
     let n = u.len();
     assert_eq!(q.len(), n, "a charge per visit");
@@ -313,7 +315,7 @@ pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], 
         let rows = my * t / workers..my * (t + 1) / workers;
         // SAFETY: the workers' rows partition the mesh rows: each writes only the mesh rows,
         // and the stencils of the charges, of its own rows.
-        unsafe { assign_rows::<P>(u, q, counts, mesh, wrap, sc, st_all.as_ref(), &rho_all, rows, derivatives) };
+        unsafe { assign_rows::<P, T>(u, q, counts, mesh, wrap, sc, st_all.as_ref(), &rho_all, rows, derivatives) };
     };
     match pool {
         Some(pool) if workers > 1 => pool.install(|| scratch[..workers].par_iter_mut().enumerate().for_each(|(t, sc)| work(t, sc))),
@@ -334,7 +336,7 @@ pub fn assign<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], 
 /// rows, during the call.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], sc: &mut AssignScratch, st: Option<&crate::parallel::SharedMut<Stencil<P>>>, rho: &crate::parallel::SharedMut<f64>, rows: std::ops::Range<usize>, derivatives: bool) {
+unsafe fn assign_rows<const P: usize, T: MeshReal>(u: &[[f64; 3]], q: &[f64], counts: &[u32], mesh: [usize; 3], wrap: &[Vec<usize>; 3], sc: &mut AssignScratch, st: Option<&crate::parallel::SharedMut<Stencil<P>>>, rho: &crate::parallel::SharedMut<T>, rows: std::ops::Range<usize>, derivatives: bool) {
     let [mx, my, mz] = mesh;
     let plane_len = mx * my;
     let (ya, yb) = (rows.start, rows.end);
@@ -351,7 +353,7 @@ unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32],
                 None => &mut sc.block.slots::<P>(nb)[..],
             };
             stencils::<P>(&u[start..start + nb], wrap, &mut sc.weights, sts, derivatives);
-            deposit_raw::<P, false>(&q[start..start + nb], sts, rho.as_ptr(), rho.len(), &mut sc.planes, plane_len, 0..0);
+            deposit_raw::<P, false, T>(&q[start..start + nb], sts, rho.as_ptr(), rho.len(), &mut sc.planes, plane_len, 0..0);
         }
         return;
     }
@@ -390,7 +392,7 @@ unsafe fn assign_rows<const P: usize>(u: &[[f64; 3]], q: &[f64], counts: &[u32],
                         _ => &mut sc.block.slots::<P>(nb)[..],
                     };
                     stencils::<P>(&u[start..start + nb], wrap, &mut sc.weights, sts, derivatives);
-                    deposit_raw::<P, true>(&q[start..start + nb], sts, rho.as_ptr(), rho.len(), &mut sc.planes, plane_len, own.clone());
+                    deposit_raw::<P, true, T>(&q[start..start + nb], sts, rho.as_ptr(), rho.len(), &mut sc.planes, plane_len, own.clone());
                 }
             }
         }
@@ -459,7 +461,7 @@ fn stencils<const P: usize>(u: &[[f64; 3]], wrap: &[Vec<usize>; 3], ws: &mut Wei
 /// the rows `own` of every plane).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-unsafe fn deposit_raw<const P: usize, const OWNED: bool>(q: &[f64], sts: &[Stencil<P>], rho: *mut f64, len: usize, planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
+unsafe fn deposit_raw<const P: usize, const OWNED: bool, T: MeshReal>(q: &[f64], sts: &[Stencil<P>], rho: *mut T, len: usize, planes: &mut [bool], plane_len: usize, own: std::ops::Range<u32>) {
     for (&qi, s) in q.iter().zip(sts.iter()) {
         // Local copies: the stores into rho would otherwise force reloads of the stencil.
         let (w, idx) = (s.w, s.idx);
@@ -482,13 +484,13 @@ unsafe fn deposit_raw<const P: usize, const OWNED: bool>(q: &[f64], sts: &[Stenc
                     assert!(base + x0 + P <= len, "stencil outside the mesh");
                     let row = std::slice::from_raw_parts_mut(rho.add(base + x0), P);
                     for a in 0..P {
-                        row[a] += wyz * wx[a];
+                        row[a] += T::of(wyz * wx[a]);
                     }
                 } else {
                     for a in 0..P {
                         let k = base + idx[0][a] as usize;
                         assert!(k < len, "stencil outside the mesh");
-                        *rho.add(k) += wyz * wx[a];
+                        *rho.add(k) += T::of(wyz * wx[a]);
                     }
                 }
             }
@@ -507,8 +509,8 @@ const ASSIGN_BLOCK: usize = 256;
 /// `pool` if given (charges in chunks; the same bits). `st[k]` is the stencil of the k-th
 /// visit, as [`assign`] left them, `q` [C] and `out` in the same visiting order
 /// ([`scatter_visits`] takes `out` back to the particles).
-pub fn interpolate<const P: usize>(pool: Option<&rayon::ThreadPool>, st: &[Stencil<P>], q: &[f64], scale: f64, field: &[[f64; 3]], out: &mut [[f64; 3]]) {
-    in_chunks(pool, st, q, out, |s, q, o| interpolate_with::<P>(s, q, scale, field, o));
+pub fn interpolate<const P: usize, T: MeshReal>(pool: Option<&rayon::ThreadPool>, st: &[Stencil<P>], q: &[f64], scale: f64, field: &[[T; 3]], out: &mut [[f64; 3]]) {
+    in_chunks(pool, st, q, out, |s, q, o| interpolate_with::<P, T>(s, q, scale, field, o));
 }
 
 /// Runs `run(stencils, charges, out)` on matching chunks of the visits, on `pool` if given.
@@ -558,16 +560,16 @@ fn at_visits<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], w
 /// [`interpolate`] with the stencils computed again from the visits' mesh coordinates `u`
 /// (an [`assign`] that did not keep them); `wrap` and `scratch` as for [`assign`].
 #[allow(clippy::too_many_arguments)]
-pub fn interpolate_at<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, q: &[f64], scale: f64, field: &[[f64; 3]], out: &mut [[f64; 3]]) {
-    at_visits::<P>(pool, u, wrap, scratch, false, q, out, |s, q, o| interpolate_with::<P>(s, q, scale, field, o));
+pub fn interpolate_at<const P: usize, T: MeshReal>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, q: &[f64], scale: f64, field: &[[T; 3]], out: &mut [[f64; 3]]) {
+    at_visits::<P>(pool, u, wrap, scratch, false, q, out, |s, q, o| interpolate_with::<P, T>(s, q, scale, field, o));
 }
 
 /// [`interpolate_gradient`] with the stencils computed again from the visits' mesh
 /// coordinates `u` (an [`assign`] that did not keep them); `wrap` and `scratch` as for
 /// [`assign`].
 #[allow(clippy::too_many_arguments)]
-pub fn interpolate_gradient_at<const P: usize>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], out: &mut [[f64; 3]]) {
-    at_visits::<P>(pool, u, wrap, scratch, true, q, out, |s, q, o| interpolate_gradient_with::<P>(s, q, scale, grad_map, pot, o));
+pub fn interpolate_gradient_at<const P: usize, T: MeshReal>(pool: Option<&rayon::ThreadPool>, u: &[[f64; 3]], wrap: &[Vec<usize>; 3], scratch: &mut Vec<AssignScratch>, q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[T], out: &mut [[f64; 3]]) {
+    at_visits::<P>(pool, u, wrap, scratch, true, q, out, |s, q, o| interpolate_gradient_with::<P, T>(s, q, scale, grad_map, pot, o));
 }
 
 /// The force rows that the chunks of [`scatter_visits`] write, each row from one chunk.
@@ -598,11 +600,13 @@ fn add3(f: &mut [f64; 3], v: [f64; 3]) {
 }
 
 #[inline(always)]
-fn interpolate_with<const P: usize>(st: &[Stencil<P>], q: &[f64], scale: f64, field: &[[f64; 3]], out: &mut [[f64; 3]]) {
+fn interpolate_with<const P: usize, T: MeshReal>(st: &[Stencil<P>], q: &[f64], scale: f64, field: &[[T; 3]], out: &mut [[f64; 3]]) {
     for ((s, &qi), o) in st.iter().zip(q).zip(out) {
         let (mut fx, mut fy, mut fz) = (0.0, 0.0, 0.0);
         let x0 = s.idx[0][0] as usize;
         let contiguous = s.idx[0][P - 1] as usize == x0 + P - 1;
+        // The sums along x in the mesh's type, as for the gradient.
+        let wx: [T; P] = std::array::from_fn(|a| T::of(s.w[0][a]));
         for c in 0..P {
             let oz = s.idx[2][c] as usize;
             for b in 0..P {
@@ -611,13 +615,13 @@ fn interpolate_with<const P: usize>(st: &[Stencil<P>], q: &[f64], scale: f64, fi
                 // Same products and sums in the same order on both paths (same bits).
                 let [sx, sy, sz] = if contiguous {
                     let row = &field[base + x0..base + x0 + P];
-                    row_sum::<P>(&s.w[0], |a| row[a])
+                    row_sum::<P, T>(&wx, |a| row[a])
                 } else {
-                    row_sum::<P>(&s.w[0], |a| field[base + s.idx[0][a] as usize])
+                    row_sum::<P, T>(&wx, |a| field[base + s.idx[0][a] as usize])
                 };
-                fx += wyz * sx;
-                fy += wyz * sy;
-                fz += wyz * sz;
+                fx += wyz * sx.f64();
+                fy += wyz * sy.f64();
+                fz += wyz * sz.f64();
             }
         }
         let k = qi * scale;
@@ -632,36 +636,40 @@ fn interpolate_with<const P: usize>(st: &[Stencil<P>], q: &[f64], scale: f64, fi
 /// weights and derivative weights ([`assign`] with `derivatives`); visiting order as for
 /// [`interpolate`].
 #[allow(clippy::too_many_arguments)]
-pub fn interpolate_gradient<const P: usize>(pool: Option<&rayon::ThreadPool>, st: &[Stencil<P>], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], out: &mut [[f64; 3]]) {
-    in_chunks(pool, st, q, out, |s, q, o| interpolate_gradient_with::<P>(s, q, scale, grad_map, pot, o));
+pub fn interpolate_gradient<const P: usize, T: MeshReal>(pool: Option<&rayon::ThreadPool>, st: &[Stencil<P>], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[T], out: &mut [[f64; 3]]) {
+    in_chunks(pool, st, q, out, |s, q, o| interpolate_gradient_with::<P, T>(s, q, scale, grad_map, pot, o));
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn interpolate_gradient_with<const P: usize>(st: &[Stencil<P>], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[f64], out: &mut [[f64; 3]]) {
+fn interpolate_gradient_with<const P: usize, T: MeshReal>(st: &[Stencil<P>], q: &[f64], scale: f64, grad_map: [[f64; 3]; 3], pot: &[T], out: &mut [[f64; 3]]) {
     for ((s, &qi), o) in st.iter().zip(q).zip(out) {
         let (mut gx, mut gy, mut gz) = (0.0, 0.0, 0.0);
         let x0 = s.idx[0][0] as usize;
         let contiguous = s.idx[0][P - 1] as usize == x0 + P - 1;
+        // The sums along x run in the mesh's type (for f32, in vector lanes without a
+        // conversion per point: the run's value is itself rounded to f32); the rest in f64.
+        let (wx, dwx): ([T; P], [T; P]) = (std::array::from_fn(|a| T::of(s.w[0][a])), std::array::from_fn(|a| T::of(s.dw[0][a])));
         for c in 0..P {
             let oz = s.idx[2][c] as usize;
             let (wz, dz) = (s.w[2][c], s.dw[2][c]);
             for b in 0..P {
                 let base = oz + s.idx[1][b] as usize;
-                let (mut s0, mut s1) = (0.0, 0.0);
+                let (mut s0, mut s1) = (T::zero(), T::zero());
                 if contiguous {
                     let row = &pot[base + x0..base + x0 + P];
                     for a in 0..P {
-                        s0 += s.w[0][a] * row[a];
-                        s1 += s.dw[0][a] * row[a];
+                        s0 += wx[a] * row[a];
+                        s1 += dwx[a] * row[a];
                     }
                 } else {
                     for a in 0..P {
                         let v = pot[base + s.idx[0][a] as usize];
-                        s0 += s.w[0][a] * v;
-                        s1 += s.dw[0][a] * v;
+                        s0 += wx[a] * v;
+                        s1 += dwx[a] * v;
                     }
                 }
+                let (s0, s1) = (s0.f64(), s1.f64());
                 let (wy, dy) = (s.w[1][b], s.dw[1][b]);
                 gx += wz * wy * s1;
                 gy += wz * dy * s0;
@@ -675,8 +683,8 @@ fn interpolate_gradient_with<const P: usize>(st: &[Stencil<P>], q: &[f64], scale
 
 /// Σ_a w_a E(a) over the P points of one x run, E(a) the field at its a-th point.
 #[inline(always)]
-fn row_sum<const P: usize>(w: &[f64; P], e: impl Fn(usize) -> [f64; 3]) -> [f64; 3] {
-    let mut s = [0.0; 3];
+fn row_sum<const P: usize, T: MeshReal>(w: &[T; P], e: impl Fn(usize) -> [T; 3]) -> [T; 3] {
+    let mut s = [T::zero(); 3];
     for a in 0..P {
         let (e, w) = (e(a), w[a]);
         s[0] += w * e[0];
@@ -784,18 +792,18 @@ mod tests {
                 let mut store = StencilStore::default();
                 let (mut rho_kept, mut rho_dropped) = (vec![0.0; len], vec![0.0; len]);
                 let (mut planes_kept, mut planes_dropped) = (vec![false; m[2]], vec![false; m[2]]);
-                assign::<P>(pl, &u, &qv, &counts, m, &wrap, &mut scratch, Some(store.slots::<P>(n)), &mut rho_kept, &mut planes_kept, true);
-                assign::<P>(pl, &u, &qv, &counts, m, &wrap, &mut scratch, None, &mut rho_dropped, &mut planes_dropped, true);
+                assign::<P, f64>(pl, &u, &qv, &counts, m, &wrap, &mut scratch, Some(store.slots::<P>(n)), &mut rho_kept, &mut planes_kept, true);
+                assign::<P, f64>(pl, &u, &qv, &counts, m, &wrap, &mut scratch, None, &mut rho_dropped, &mut planes_dropped, true);
                 assert!(rho_kept.iter().zip(&rho_dropped).all(|(a, b)| a.to_bits() == b.to_bits()), "order {P}: the same mesh");
                 assert_eq!(planes_kept, planes_dropped);
                 assert!(rho_kept.iter().any(|&x| x != 0.0));
                 let (mut a, mut b) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
-                interpolate_gradient::<P>(pl, store.slots::<P>(n), &qv, 0.7, grad_map, &pot, &mut a);
-                interpolate_gradient_at::<P>(pl, &u, &wrap, &mut scratch, &qv, 0.7, grad_map, &pot, &mut b);
+                interpolate_gradient::<P, f64>(pl, store.slots::<P>(n), &qv, 0.7, grad_map, &pot, &mut a);
+                interpolate_gradient_at::<P, f64>(pl, &u, &wrap, &mut scratch, &qv, 0.7, grad_map, &pot, &mut b);
                 assert!(a.iter().zip(&b).all(|(x, y)| x.map(f64::to_bits) == y.map(f64::to_bits)), "order {P}: the same gradient");
                 assert!(a.iter().any(|f| f[0] != 0.0));
-                interpolate::<P>(pl, store.slots::<P>(n), &qv, 0.7, &field, &mut a);
-                interpolate_at::<P>(pl, &u, &wrap, &mut scratch, &qv, 0.7, &field, &mut b);
+                interpolate::<P, f64>(pl, store.slots::<P>(n), &qv, 0.7, &field, &mut a);
+                interpolate_at::<P, f64>(pl, &u, &wrap, &mut scratch, &qv, 0.7, &field, &mut b);
                 assert!(a.iter().zip(&b).all(|(x, y)| x.map(f64::to_bits) == y.map(f64::to_bits)), "order {P}: the same field");
             }
         }

@@ -25,8 +25,9 @@
 //! buffer and scratch. Every line is transformed by the same plan in the same block as on one
 //! thread, so the result is the same bit for bit whatever the thread count.
 
+use super::real::MeshReal;
 use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
-use rustfft::num_complex::Complex64;
+use rustfft::num_complex::Complex;
 use rustfft::{Fft, FftPlanner};
 use std::sync::Arc;
 
@@ -35,44 +36,45 @@ const BLOCK: usize = 16;
 
 /// What the z pass does to each block of gathered columns: `op(block, c0, scratch)`, column
 /// c0 + c of the matrix at c·rows of `block`.
-type ColumnOp<'a> = dyn Fn(&mut [Complex64], usize, &mut [Complex64]) + Sync + 'a;
+type ColumnOp<'a, T> = dyn Fn(&mut [Complex<T>], usize, &mut [Complex<T>]) + Sync + 'a;
 
 /// One worker's buffers: a block of gathered lines, one real x row (inverse output) and the
 /// FFT scratch.
-struct Work {
-    line: Vec<Complex64>,
-    row: Vec<f64>,
-    scratch: Vec<Complex64>,
+struct Work<T> {
+    line: Vec<Complex<T>>,
+    row: Vec<T>,
+    scratch: Vec<Complex<T>>,
 }
 
-/// A planned 3D real-to-complex FFT of fixed shape `[m_x, m_y, m_z]`.
-pub struct Fft3d {
+/// A planned 3D real-to-complex FFT of fixed shape `[m_x, m_y, m_z]`, in `T` (`f64` or
+/// `f32`).
+pub struct Fft3d<T: MeshReal = f64> {
     m: [usize; 3],
     /// Half length along x: m_x/2 + 1.
     h: usize,
-    r2c: Arc<dyn RealToComplex<f64>>,
-    c2r: Arc<dyn ComplexToReal<f64>>,
+    r2c: Arc<dyn RealToComplex<T>>,
+    c2r: Arc<dyn ComplexToReal<T>>,
     /// Complex plans along y and z: forward, inverse.
-    fwd: [Arc<dyn Fft<f64>>; 2],
-    inv: [Arc<dyn Fft<f64>>; 2],
+    fwd: [Arc<dyn Fft<T>>; 2],
+    inv: [Arc<dyn Fft<T>>; 2],
     /// One set of buffers per worker of `pool` (one without a pool).
-    work: Vec<Work>,
+    work: Vec<Work<T>>,
     pool: Option<Arc<rayon::ThreadPool>>,
 }
 
-impl std::fmt::Debug for Fft3d {
+impl<T: MeshReal> std::fmt::Debug for Fft3d<T> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "Fft3d({:?})", self.m)
     }
 }
 
-impl Fft3d {
+impl<T: MeshReal> Fft3d<T> {
     /// Plans the transforms for mesh `m = [m_x, m_y, m_z]`.
-    pub fn new(m: [usize; 3]) -> Fft3d {
-        let mut rplanner = RealFftPlanner::<f64>::new();
+    pub fn new(m: [usize; 3]) -> Fft3d<T> {
+        let mut rplanner = RealFftPlanner::<T>::new();
         let r2c = rplanner.plan_fft_forward(m[0]);
         let c2r = rplanner.plan_fft_inverse(m[0]);
-        let mut planner = FftPlanner::<f64>::new();
+        let mut planner = FftPlanner::<T>::new();
         let fwd = [planner.plan_fft_forward(m[1]), planner.plan_fft_forward(m[2])];
         let inv = [planner.plan_fft_inverse(m[1]), planner.plan_fft_inverse(m[2])];
         let scratch_len = fwd
@@ -87,9 +89,9 @@ impl Fft3d {
         f
     }
 
-    fn new_work(&self, scratch_len: usize) -> Work {
-        let zero = Complex64::new(0.0, 0.0);
-        Work { line: vec![zero; BLOCK * self.m[1].max(self.m[2]).max(1)], row: vec![0.0; self.m[0]], scratch: vec![zero; scratch_len] }
+    fn new_work(&self, scratch_len: usize) -> Work<T> {
+        let zero = Complex::new(T::zero(), T::zero());
+        Work { line: vec![zero; BLOCK * self.m[1].max(self.m[2]).max(1)], row: vec![T::zero(); self.m[0]], scratch: vec![zero; scratch_len] }
     }
 
     /// Runs the transforms on the workers of `pool` (`None`: on the calling thread). The
@@ -123,7 +125,7 @@ impl Fft3d {
     /// Forward transform of the real mesh `data` (length m_x m_y m_z; all zero afterwards,
     /// ready for the next charge assignment) into the half spectrum `spec`. Planes z with
     /// `!planes[z]` must be all zero on input (they are not read).
-    pub fn forward(&mut self, data: &mut [f64], spec: &mut [Complex64], planes: &[bool]) {
+    pub fn forward(&mut self, data: &mut [T], spec: &mut [Complex<T>], planes: &[bool]) {
         self.forward_planes(data, spec, planes);
         self.forward_z(spec);
     }
@@ -132,14 +134,14 @@ impl Fft3d {
     /// `spec` in the mixed representation (k_x, k_y, z) ([z][k_y][k_x] order, as the spectrum)
     /// and `data` all zero. (Each row is cleared while it is in cache after its r2c, which
     /// uses it as scratch: cheaper than a separate pass over the mesh before the assignment.)
-    pub fn forward_planes(&mut self, data: &mut [f64], spec: &mut [Complex64], planes: &[bool]) {
+    pub fn forward_planes(&mut self, data: &mut [T], spec: &mut [Complex<T>], planes: &[bool]) {
         let [mx, my, mz] = self.m;
         let h = self.h;
         assert_eq!(data.len(), mx * my * mz);
         assert_eq!(spec.len(), h * my * mz);
         assert_eq!(planes.len(), mz);
         let (r2c, fwd) = (&*self.r2c, &*self.fwd[0]);
-        let pass = |data: &mut [f64], spec: &mut [Complex64], planes: &[bool], w: &mut Work| {
+        let pass = |data: &mut [T], spec: &mut [Complex<T>], planes: &[bool], w: &mut Work<T>| {
             let (plane, hplane) = (mx * my, h * my);
             for (z, &full) in planes.iter().enumerate() {
                 let sp = &mut spec[z * hplane..(z + 1) * hplane];
@@ -148,11 +150,11 @@ impl Fft3d {
                     for (r, s) in rp.chunks_exact_mut(mx).zip(sp.chunks_exact_mut(h)) {
                         // Lengths match by construction, so this cannot fail.
                         r2c.process_with_scratch(r, s, &mut w.scratch).expect("r2c lengths");
-                        r.fill(0.0);
+                        r.fill(T::zero());
                     }
                     columns(sp, my, h, fwd, &mut w.line, &mut w.scratch);
                 } else {
-                    sp.fill(Complex64::new(0.0, 0.0));
+                    sp.fill(Complex::new(T::zero(), T::zero()));
                 }
             }
         };
@@ -166,7 +168,7 @@ impl Fft3d {
 
     /// The second half of [`Fft3d::forward`]: the z pass, from the mixed representation of
     /// [`Fft3d::forward_planes`] to the half spectrum.
-    pub fn forward_z(&mut self, spec: &mut [Complex64]) {
+    pub fn forward_z(&mut self, spec: &mut [Complex<T>]) {
         let hplane = self.h * self.m[1];
         assert_eq!(spec.len(), hplane * self.m[2]);
         let fft = &*self.fwd[1];
@@ -174,12 +176,12 @@ impl Fft3d {
     }
 
     /// [`Fft3d::forward_z`], the product with the real `g` (half-spectrum order, length
-    /// [`Fft3d::spectrum_len`]) and [`Fft3d::inverse_z`] in one pass over the columns: from
+    /// [`Fft3d::spectrum_len`]; rounded to `T`) and [`Fft3d::inverse_z`] in one pass over the columns: from
     /// the mixed representation of ρ to that of the inverse z transform of g ρ̂, each block of
     /// columns transformed, multiplied and transformed back while in cache. The same bits as
     /// the three passes (each column meets the same plans and products), with two trips
     /// through the spectrum instead of six.
-    pub fn convolve_z(&mut self, spec: &mut [Complex64], g: &[f64]) {
+    pub fn convolve_z(&mut self, spec: &mut [Complex<T>], g: &[f64]) {
         let hplane = self.h * self.m[1];
         let mz = self.m[2];
         assert_eq!(spec.len(), hplane * mz);
@@ -190,7 +192,7 @@ impl Fft3d {
             // buf holds column c0 + c at c·m_z + k_z; its g is at k_z h m_y + c0 + c.
             for (c, col) in buf.chunks_exact_mut(mz).enumerate() {
                 for (kz, v) in col.iter_mut().enumerate() {
-                    *v *= g[kz * hplane + c0 + c];
+                    *v *= T::of(g[kz * hplane + c0 + c]);
                 }
             }
             inv.process_with_scratch(buf, scratch);
@@ -199,7 +201,7 @@ impl Fft3d {
 
     /// The first half of [`Fft3d::inverse_rows`]: the z pass (unnormalised), from the half
     /// spectrum to the mixed representation (k_x, k_y, z).
-    pub fn inverse_z(&mut self, spec: &mut [Complex64]) {
+    pub fn inverse_z(&mut self, spec: &mut [Complex<T>]) {
         let hplane = self.h * self.m[1];
         assert_eq!(spec.len(), hplane * self.m[2]);
         let fft = &*self.inv[1];
@@ -209,7 +211,7 @@ impl Fft3d {
     /// The z pass: `op(block, c0, scratch)` on each block of [`BLOCK`] columns of the
     /// rows × cols matrix `data`, gathered (column c0 + c at c·rows) and scattered back,
     /// the columns split in whole blocks between the workers of `pool`.
-    fn columns_on_pool(work: &mut [Work], pool: Option<&rayon::ThreadPool>, data: &mut [Complex64], rows: usize, cols: usize, op: &ColumnOp) {
+    fn columns_on_pool(work: &mut [Work<T>], pool: Option<&rayon::ThreadPool>, data: &mut [Complex<T>], rows: usize, cols: usize, op: &ColumnOp<T>) {
         assert_eq!(data.len(), rows * cols);
         let at = crate::parallel::SharedMut::new(data);
         match pool {
@@ -237,7 +239,7 @@ impl Fft3d {
     /// Inverse transform (unnormalised) of the half spectrum `spec` (used as scratch: its
     /// contents are garbage afterwards). Only planes z with `planes[z]` are completed: for
     /// each of their rows, `sink(z m_y + y, row)` receives the m_x real values of row (z, y).
-    pub fn inverse_rows(&mut self, spec: &mut [Complex64], planes: &[bool], sink: impl FnMut(usize, &[f64])) {
+    pub fn inverse_rows(&mut self, spec: &mut [Complex<T>], planes: &[bool], sink: impl FnMut(usize, &[T])) {
         self.inverse_z(spec);
         self.inverse_planes_rows(spec, planes, sink);
     }
@@ -245,7 +247,7 @@ impl Fft3d {
     /// The second half of [`Fft3d::inverse_rows`]: the y and x passes of the planes z with
     /// `planes[z]`, from the mixed representation of [`Fft3d::inverse_z`], each row to `sink`.
     /// On the calling thread.
-    pub fn inverse_planes_rows(&mut self, spec: &mut [Complex64], planes: &[bool], mut sink: impl FnMut(usize, &[f64])) {
+    pub fn inverse_planes_rows(&mut self, spec: &mut [Complex<T>], planes: &[bool], mut sink: impl FnMut(usize, &[T])) {
         let [mx, my, mz] = self.m;
         assert_eq!(spec.len(), self.h * my * mz);
         assert_eq!(planes.len(), mz);
@@ -260,15 +262,15 @@ impl Fft3d {
     }
 
     /// As [`Fft3d::inverse_planes_rows`], on the pool's workers: the rows of the real mesh
-    /// `out` (m_x values of `T` per row, [z][y] order) of the planes with `planes[z]` receive
+    /// `out` (m_x values of `U` per row, [z][y] order) of the planes with `planes[z]` receive
     /// `write(out_row, row)`; the others are left as they were.
-    pub fn inverse_planes_into<T: Send>(&mut self, spec: &mut [Complex64], planes: &[bool], out: &mut [T], write: impl Fn(&mut [T], &[f64]) + Sync) {
+    pub fn inverse_planes_into<U: Send>(&mut self, spec: &mut [Complex<T>], planes: &[bool], out: &mut [U], write: impl Fn(&mut [U], &[T]) + Sync) {
         let [mx, my, mz] = self.m;
         assert_eq!(spec.len(), self.h * my * mz);
         assert_eq!(out.len(), mx * my * mz);
         assert_eq!(planes.len(), mz);
         let (c2r, inv) = (&*self.c2r, &*self.inv[0]);
-        let pass = |out: &mut [T], spec: &mut [Complex64], planes: &[bool], w: &mut Work| {
+        let pass = |out: &mut [U], spec: &mut [Complex<T>], planes: &[bool], w: &mut Work<T>| {
             let (plane, hplane) = (mx * my, self.h * my);
             for (z, &need) in planes.iter().enumerate() {
                 if need {
@@ -291,7 +293,7 @@ impl Fft3d {
 
     /// As [`Fft3d::inverse_rows`], into the real mesh `out` (length m_x m_y m_z; planes z
     /// with `!planes[z]` are left as they were).
-    pub fn inverse(&mut self, spec: &mut [Complex64], out: &mut [f64], planes: &[bool]) {
+    pub fn inverse(&mut self, spec: &mut [Complex<T>], out: &mut [T], planes: &[bool]) {
         let mx = self.m[0];
         assert_eq!(out.len(), mx * self.m[1] * self.m[2]);
         self.inverse_rows(spec, planes, |r, row| out[r * mx..(r + 1) * mx].copy_from_slice(row));
@@ -300,15 +302,15 @@ impl Fft3d {
 
 /// The inverse y pass of one plane (`sp`, h values per row, `my` rows) and the c2r x pass
 /// of each row, row y to `sink(y, row)`.
-fn inverse_plane(sp: &mut [Complex64], my: usize, mx: usize, c2r: &dyn ComplexToReal<f64>, inv: &dyn Fft<f64>, w: &mut Work, mut sink: impl FnMut(usize, &[f64])) {
+fn inverse_plane<T: MeshReal>(sp: &mut [Complex<T>], my: usize, mx: usize, c2r: &dyn ComplexToReal<T>, inv: &dyn Fft<T>, w: &mut Work<T>, mut sink: impl FnMut(usize, &[T])) {
     let h = sp.len() / my;
     let nyquist = mx % 2 == 0;
     columns(sp, my, h, inv, &mut w.line, &mut w.scratch);
     for (y, s) in sp.chunks_exact_mut(h).enumerate() {
         // Real for a Hermitian spectrum; c2r would ignore them anyway (module docs).
-        s[0].im = 0.0;
+        s[0].im = T::zero();
         if nyquist {
-            s[h - 1].im = 0.0;
+            s[h - 1].im = T::zero();
         }
         c2r.process_with_scratch(s, &mut w.row, &mut w.scratch).expect("c2r lengths");
         sink(y, &w.row);
@@ -319,7 +321,7 @@ fn inverse_plane(sp: &mut [Complex64], my: usize, mx: usize, c2r: &dyn ComplexTo
 /// (`work.len()` of them, by recursive halving on the current pool): `a` holds `a_plane`
 /// values per plane, `b` `b_plane`. The groups hold equal numbers of planes with
 /// `planes[z]` (the others cost next to nothing).
-fn split_planes<A: Send, B: Send>(a: &mut [A], a_plane: usize, b: &mut [B], b_plane: usize, planes: &[bool], work: &mut [Work], pass: &(impl Fn(&mut [A], &mut [B], &[bool], &mut Work) + Sync)) {
+fn split_planes<A: Send, B: Send, T: Send>(a: &mut [A], a_plane: usize, b: &mut [B], b_plane: usize, planes: &[bool], work: &mut [Work<T>], pass: &(impl Fn(&mut [A], &mut [B], &[bool], &mut Work<T>) + Sync)) {
     if work.len() == 1 || planes.len() < 2 {
         return pass(a, b, planes, &mut work[0]);
     }
@@ -350,7 +352,7 @@ fn split_planes<A: Send, B: Send>(a: &mut [A], a_plane: usize, b: &mut [B], b_pl
 /// # Safety
 /// `data` points to rows × cols values that no one else touches in the columns `range`
 /// during the call.
-unsafe fn columns_raw(data: *mut Complex64, rows: usize, cols: usize, range: std::ops::Range<usize>, op: &ColumnOp, line: &mut [Complex64], scratch: &mut [Complex64]) {
+unsafe fn columns_raw<T: MeshReal>(data: *mut Complex<T>, rows: usize, cols: usize, range: std::ops::Range<usize>, op: &ColumnOp<T>, line: &mut [Complex<T>], scratch: &mut [Complex<T>]) {
     let mut c0 = range.start;
     while c0 < range.end {
         let bw = BLOCK.min(range.end - c0);
@@ -363,7 +365,7 @@ unsafe fn columns_raw(data: *mut Complex64, rows: usize, cols: usize, range: std
 }
 
 /// Transforms every column of the row-major `rows × cols` matrix `data` (length-`rows` FFT).
-fn columns(data: &mut [Complex64], rows: usize, cols: usize, fft: &dyn Fft<f64>, line: &mut [Complex64], scratch: &mut [Complex64]) {
+fn columns<T: MeshReal>(data: &mut [Complex<T>], rows: usize, cols: usize, fft: &dyn Fft<T>, line: &mut [Complex<T>], scratch: &mut [Complex<T>]) {
     assert_eq!(data.len(), rows * cols);
     // SAFETY: `data` holds rows × cols values (asserted above), borrowed exclusively.
     unsafe { columns_raw(data.as_mut_ptr(), rows, cols, 0..cols, &|buf, _, s| fft.process_with_scratch(buf, s), line, scratch) }
@@ -378,7 +380,7 @@ fn columns(data: &mut [Complex64], rows: usize, cols: usize, fft: &dyn Fft<f64>,
 /// `src` is readable at r·ss + c and `dst` writable at c·ds + r for r < nr, c < nc, and
 /// nothing else touches those values during the call.
 #[inline]
-unsafe fn transpose_raw(src: *const Complex64, ss: usize, dst: *mut Complex64, ds: usize, nr: usize, nc: usize) {
+unsafe fn transpose_raw<T: Copy>(src: *const Complex<T>, ss: usize, dst: *mut Complex<T>, ds: usize, nr: usize, nc: usize) {
     let (r2, c2) = (nr & !1, nc & !1);
     for r in (0..r2).step_by(2) {
         for c in (0..c2).step_by(2) {
@@ -404,6 +406,7 @@ unsafe fn transpose_raw(src: *const Complex64, ss: usize, dst: *mut Complex64, d
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rustfft::num_complex::Complex64;
 
     /// Forward against the naive DFT (half spectrum, every stored value), then the inverse
     /// back to the input, with zero planes skipped on the way in and unneeded planes skipped
@@ -422,7 +425,7 @@ mod tests {
                 data[z * plane..(z + 1) * plane].fill(0.0);
             }
             let orig = data.clone();
-            let mut f = Fft3d::new(m);
+            let mut f = Fft3d::<f64>::new(m);
             let h = f.half_x();
             assert_eq!(h, m[0] / 2 + 1);
             // Garbage in the spectrum buffer must not leak through the skipped planes.
@@ -478,7 +481,7 @@ mod tests {
     fn convolve_z_gives_the_bits_of_the_three_passes() {
         for m in [[6usize, 40, 12], [9, 7, 5]] {
             for threads in [None, Some(2)] {
-                let mut f = Fft3d::new(m);
+                let mut f = Fft3d::<f64>::new(m);
                 f.set_pool(threads.map(|t| Arc::new(rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap())));
                 let len = f.spectrum_len();
                 let spec: Vec<Complex64> = (0..len).map(|i| Complex64::new(((i * 31) % 11) as f64 - 5.3, ((i * 17) % 7) as f64 - 3.1)).collect();
@@ -503,7 +506,7 @@ mod tests {
     #[test]
     fn inverse_ignores_imaginary_edge_values() {
         let m = [6usize, 4, 3];
-        let mut f = Fft3d::new(m);
+        let mut f = Fft3d::<f64>::new(m);
         let h = f.half_x();
         let len = f.spectrum_len();
         let spec: Vec<Complex64> = (0..len).map(|i| Complex64::new(((i * 31) % 11) as f64 - 5.0, ((i * 17) % 7) as f64 - 3.0)).collect();

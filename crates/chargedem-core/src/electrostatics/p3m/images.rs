@@ -33,8 +33,9 @@
 //! spectrum per transform instead of O(N) per mode. Units: lengths [m], k [1/m], c_k in the
 //! units of the influence function (`influence`), [m³/(F/m)] per mesh normalisation.
 
+use super::real::MeshReal;
 use crate::units::EPSILON_0;
-use rustfft::num_complex::Complex64;
+use rustfft::num_complex::{Complex, Complex64};
 use std::f64::consts::PI;
 
 /// Smallest distance between a mesh plane and any z-image of another, in units of 1/α:
@@ -170,10 +171,10 @@ impl ImageCorrection {
     }
 
     /// The image sums A, B of every mode from the mixed representation `mixed` of the mesh
-    /// charge ([z][k_y][k_x], after the x and y passes); planes with `!planes[a]` are zero.
-    /// With `pool`, the modes are split between its workers (each mode's sums are formed as
-    /// on one thread: the same bits).
-    pub fn gather(&mut self, mixed: &[Complex64], planes: &[bool], pool: Option<&rayon::ThreadPool>) {
+    /// charge ([z][k_y][k_x], after the x and y passes; sums in f64 whatever `T`); planes with
+    /// `!planes[a]` are zero. With `pool`, the modes are split between its workers (each
+    /// mode's sums are formed as on one thread: the same bits).
+    pub fn gather<T: MeshReal>(&mut self, mixed: &[Complex<T>], planes: &[bool], pool: Option<&rayon::ThreadPool>) {
         let plane = self.plane;
         assert_eq!(mixed.len(), self.mz * plane);
         assert_eq!(planes.len(), self.mz);
@@ -184,7 +185,7 @@ impl ImageCorrection {
                 Self::sweep(step, run, planes, up, |z, e| {
                     let row = &mixed[z * plane..(z + 1) * plane];
                     for ((s, &j), &x) in acc.iter_mut().zip(at.iter()).zip(e) {
-                        *s += row[j] * x;
+                        *s += Complex64::new(row[j].re.f64(), row[j].im.f64()) * x;
                     }
                 });
             }
@@ -209,8 +210,9 @@ impl ImageCorrection {
     /// Adds the image potential φ_c (component `None`) or its field E_c along x, y, z
     /// (`Some(0 | 1 | 2)`) to `mixed`, the mixed representation after the inverse z pass,
     /// on the planes with `planes[a]`. With `pool`, the modes are split between its workers
-    /// (each writes its own modes' values: the same bits).
-    pub fn add(&mut self, mixed: &mut [Complex64], planes: &[bool], component: Option<usize>, pool: Option<&rayon::ThreadPool>) {
+    /// (each writes its own modes' values: the same bits). Each term is formed in f64 and
+    /// rounded to `T` as it is added.
+    pub fn add<T: MeshReal>(&mut self, mixed: &mut [Complex<T>], planes: &[bool], component: Option<usize>, pool: Option<&rayon::ThreadPool>) {
         let plane = self.plane;
         assert_eq!(mixed.len(), self.mz * plane);
         assert_eq!(planes.len(), self.mz);
@@ -234,7 +236,9 @@ impl ImageCorrection {
                     for ((&c, &j), &x) in f.iter().zip(at.iter()).zip(e) {
                         // SAFETY: each mode has its own place j in a plane (distinct over the
                         // modes), and each mode one worker.
-                        *unsafe { out.get(z * plane + j) } += c * x;
+                        let (o, v) = (unsafe { out.get(z * plane + j) }, c * x);
+                        o.re += T::of(v.re);
+                        o.im += T::of(v.im);
                     }
                 });
             }

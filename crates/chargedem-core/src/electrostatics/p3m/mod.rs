@@ -47,6 +47,7 @@ pub mod error;
 pub mod fft3d;
 pub mod images;
 pub mod influence;
+pub mod real;
 pub mod real_space;
 
 use super::cell::{wrap_unit, Cell};
@@ -58,7 +59,8 @@ use fft3d::Fft3d;
 use images::{slab_gap, ImageCorrection};
 use influence::Influence;
 use real_space::{PairGeometry, RealSpace};
-use rustfft::num_complex::Complex64;
+use real::MeshReal;
+use rustfft::num_complex::Complex;
 
 /// Charges per task of the threaded per-charge loops.
 const ROW_CHUNK: usize = 4096;
@@ -90,6 +92,42 @@ pub struct P3mParams {
     pub order: usize,
     /// How the mesh forces are differentiated.
     pub differentiation: Differentiation,
+    /// Floating-point type of the mesh passes.
+    pub precision: Precision,
+}
+
+/// Floating-point type of the mesh passes ([`real`]): the charge mesh, its spectrum, the
+/// potential or field mesh and the FFTs. Per-charge quantities are `f64` in both.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Precision {
+    /// `f64` throughout.
+    #[default]
+    Double,
+    /// `f32` mesh values and FFTs: half the memory traffic of the mesh passes and twice the
+    /// vector width of the FFTs; a rounding of ~1e-7 of the mesh force ([`real`]).
+    Single,
+}
+
+impl Precision {
+    /// "double" or "single".
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::Double => "double",
+            Precision::Single => "single",
+        }
+    }
+
+    /// From "double" or "single".
+    ///
+    /// # Errors
+    /// Any other name.
+    pub fn from_name(name: &str) -> Result<Precision, String> {
+        match name {
+            "double" => Ok(Precision::Double),
+            "single" => Ok(Precision::Single),
+            other => Err(format!("P3M mesh precision must be \"double\" or \"single\", got {other:?}")),
+        }
+    }
 }
 
 /// Differentiation of the mesh part of P3M.
@@ -228,24 +266,75 @@ struct MeshSetup {
     infl: Influence,
     /// Slab only: the removal of the z-images on the mesh ([`images`]).
     images: Option<ImageCorrection>,
-    fft: Fft3d,
-    /// Half spectra ([`fft3d`]) of ρ and of one field component at a time (one buffer for
-    /// E_x, E_y, E_z in turn: less memory to bring back into cache at each evaluation).
-    rho: Vec<Complex64>,
-    spec_e: Vec<Complex64>,
     planes: Vec<bool>,
     /// Index tables of [`assignment::wrap_table`] for x, y, z.
     wrap: [Vec<usize>; 3],
+    /// The meshes and FFTs, in the precision of the parameters.
+    buffers: Buffers,
+}
+
+/// The meshes in `f64` or `f32` ([`Precision`]).
+enum Buffers {
+    Double(MeshBuffers<f64>),
+    Single(MeshBuffers<f32>),
+}
+
+/// The meshes and FFT plans of one setup, in `T`.
+struct MeshBuffers<T: MeshReal> {
+    fft: Fft3d<T>,
+    /// Half spectra ([`fft3d`]) of ρ and of one field component at a time (one buffer for
+    /// E_x, E_y, E_z in turn: less memory to bring back into cache at each evaluation).
+    rho: Vec<Complex<T>>,
+    spec_e: Vec<Complex<T>>,
     /// Real charge mesh (the forward FFT leaves it zero).
-    rho_r: Vec<f64>,
+    rho_r: Vec<T>,
     /// Whether `rho_r` may hold charge: set from the assignment until the forward FFT has
     /// cleared it (an evaluation that stopped in between, by a panic, leaves it set).
     rho_r_used: bool,
     /// ik: (E_x, E_y, E_z) per mesh point (unnormalised, as the inverse FFT leaves them);
     /// empty for analytical differentiation.
-    field: Vec<[f64; 3]>,
+    field: Vec<[T; 3]>,
     /// Analytical differentiation: the mesh potential (unnormalised); empty for ik.
-    pot: Vec<f64>,
+    pot: Vec<T>,
+}
+
+impl<T: MeshReal> MeshBuffers<T> {
+    /// Plans the FFTs of `mesh` on `pool` and sizes the meshes that differentiation `ad` (or
+    /// ik) fills.
+    fn new(mesh: [usize; 3], ad: bool, pool: Option<std::sync::Arc<rayon::ThreadPool>>) -> MeshBuffers<T> {
+        let mut fft = Fft3d::<T>::new(mesh);
+        fft.set_pool(pool);
+        let (half, total) = (fft.spectrum_len(), mesh[0] * mesh[1] * mesh[2]);
+        let zero = Complex::new(T::zero(), T::zero());
+        MeshBuffers {
+            fft,
+            rho: vec![zero; half],
+            spec_e: vec![zero; half],
+            rho_r: vec![T::zero(); total],
+            rho_r_used: false,
+            // Only the mesh that the differentiation in use fills.
+            field: if ad { Vec::new() } else { vec![[T::zero(); 3]; total] },
+            pot: if ad { vec![T::zero(); total] } else { Vec::new() },
+        }
+    }
+}
+
+/// Per-visit state of the mesh passes (the charges in mesh-row order), reused between calls.
+#[derive(Default)]
+struct Visits {
+    /// Mesh-row visiting order of the charges and its counting-sort scratch.
+    order: Vec<u32>,
+    counts: Vec<u32>,
+    keys: Vec<u32>,
+    /// Per visit: mesh coordinates, charge [C], mesh force [N].
+    u: Vec<[f64; 3]>,
+    q: Vec<f64>,
+    f: Vec<[f64; 3]>,
+    stencil: StencilStore,
+    /// Per-worker scratch of the threaded assignment.
+    scratch: Vec<assignment::AssignScratch>,
+    /// Analytical differentiation: the mesh forces before the net-force removal [N].
+    mesh_forces: Vec<[f64; 3]>,
 }
 
 /// The P3M solver. Owns its FFT plans, influence functions and all scratch, so that a
@@ -260,21 +349,9 @@ pub struct P3m {
     cart: Vec<[f64; 3]>,
     frac: Vec<[f64; 3]>,
     cellc: Vec<[f64; 3]>,
-    /// Per visit (mesh-row order): mesh coordinates, charge [C], mesh force [N].
-    visit_u: Vec<[f64; 3]>,
-    visit_q: Vec<f64>,
-    visit_f: Vec<[f64; 3]>,
-    stencil: StencilStore,
-    /// Mesh-row visiting order of the charges and its counting-sort scratch.
-    order: Vec<u32>,
-    order_counts: Vec<u32>,
-    order_keys: Vec<u32>,
-    /// Per-worker scratch of the threaded assignment.
-    assign_scratch: Vec<assignment::AssignScratch>,
+    visits: Visits,
     /// Workers for the mesh passes and the per-charge loops ([`P3m::set_pool`]).
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
-    /// Analytical differentiation: the mesh forces before the net-force removal [N].
-    mesh_forces: Vec<[f64; 3]>,
     parts: EnergyParts,
     timings: Timings,
 }
@@ -314,7 +391,7 @@ impl P3m {
     /// If a parameter is out of range (α, r_c not finite and positive; order not in 1…7;
     /// a mesh size below the order) or the geometry is degenerate.
     pub fn new(params: P3mParams, geometry: Geometry) -> Result<P3m, String> {
-        let P3mParams { alpha, r_cut, mesh, order, differentiation } = params;
+        let P3mParams { alpha, r_cut, mesh, order, differentiation, .. } = params;
         if !(alpha.is_finite() && alpha > 0.0) {
             return Err(format!("P3M: alpha must be finite and positive, got {alpha}"));
         }
@@ -362,16 +439,8 @@ impl P3m {
             cart: Vec::new(),
             frac: Vec::new(),
             cellc: Vec::new(),
-            visit_u: Vec::new(),
-            visit_q: Vec::new(),
-            visit_f: Vec::new(),
-            stencil: StencilStore::default(),
-            order: Vec::new(),
-            order_counts: Vec::new(),
-            order_keys: Vec::new(),
-            assign_scratch: Vec::new(),
+            visits: Visits::default(),
             pool: None,
-            mesh_forces: Vec::new(),
             parts: EnergyParts::default(),
             timings: Timings::default(),
         };
@@ -393,7 +462,6 @@ impl P3m {
         if ad {
             infl.coef = Vec::new();
         }
-        let total = mesh[0] * mesh[1] * mesh[2];
         // Slab: the z-images of the lateral modes are removed on the mesh. The planes of
         // charge span at most the covered height plus one stencil.
         let images = match self.geometry {
@@ -404,10 +472,10 @@ impl P3m {
             }
             Geometry::Periodic { .. } => None,
         };
-        let mut fft = Fft3d::new(mesh);
-        fft.set_pool(self.pool.clone());
-        let half = fft.spectrum_len();
-        let zero = Complex64::new(0.0, 0.0);
+        let buffers = match self.params.precision {
+            Precision::Double => Buffers::Double(MeshBuffers::new(mesh, ad, self.pool.clone())),
+            Precision::Single => Buffers::Single(MeshBuffers::new(mesh, ad, self.pool.clone())),
+        };
         if self.first.is_none() {
             self.first = Some((mesh, lz));
         }
@@ -418,16 +486,9 @@ impl P3m {
             h_cover,
             infl,
             images,
-            fft,
-            rho: vec![zero; half],
-            spec_e: vec![zero; half],
             planes: vec![false; mesh[2]],
             wrap: [wrap_table(mesh[0], 1), wrap_table(mesh[1], mesh[0]), wrap_table(mesh[2], mesh[0] * mesh[1])],
-            rho_r: vec![0.0; total],
-            rho_r_used: false,
-            // Only the mesh that the differentiation in use fills.
-            field: if ad { Vec::new() } else { vec![[0.0; 3]; total] },
-            pot: if ad { vec![0.0; total] } else { Vec::new() },
+            buffers,
         });
     }
 
@@ -485,7 +546,10 @@ impl P3m {
     /// serial passes.
     pub fn set_pool(&mut self, pool: Option<std::sync::Arc<rayon::ThreadPool>>) {
         if let Some(s) = &mut self.setup {
-            s.fft.set_pool(pool.clone());
+            match &mut s.buffers {
+                Buffers::Double(b) => b.fft.set_pool(pool.clone()),
+                Buffers::Single(b) => b.fft.set_pool(pool.clone()),
+            }
         }
         self.real.set_pool(pool.clone());
         self.pool = pool;
@@ -666,120 +730,13 @@ impl P3m {
         });
 
         let t1 = std::time::Instant::now();
-        // Charge assignment in mesh-row order (the stencils, sized for the order, are kept for
-        // the interpolation).
-        if st.rho_r_used {
-            for_chunks_mut(self.pool.as_deref(), &mut st.rho_r, 1 << 16, |_, c| c.fill(0.0));
-        }
-        st.rho_r_used = true;
-        for b in st.planes.iter_mut() {
-            *b = false;
-        }
-        assignment::mesh_order(&self.frac, m, &mut self.order_counts, &mut self.order_keys, &mut self.order);
-        assignment::gather_visits(pool, &self.order, &self.frac, q, m, &mut self.visit_u, &mut self.visit_q);
-        let (vu, vq) = (&self.visit_u[..], &self.visit_q[..]);
-        // The stencils are kept for the interpolation while they fit in cache; beyond, reading
-        // them back from memory costs more than computing them again.
-        let keep = n * assignment::stencil_bytes(p) <= KEEP_STENCIL_BYTES;
-        with_order!(p, P => assignment::assign::<P>(pool, vu, vq, &self.order_counts, m, &st.wrap, &mut self.assign_scratch, keep.then(|| self.stencil.slots::<P>(n)), &mut st.rho_r, &mut st.planes, ad));
-        self.visit_f.resize(n, [0.0; 3]);
-
-        let t2 = std::time::Instant::now();
-        // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w); for ad the potential
-        // φ̂ = G_ad ρ̂ and one c2r inverse FFT; for ik the
-        // fields Ê_d = −i G_F D_d ρ̂ on the half spectrum, three c2r inverse FFTs. A slab's
-        // image sums are gathered, and its image terms added, in the mixed representation
-        // between the z and the y passes.
-        st.fft.forward_planes(&mut st.rho_r, &mut st.rho, &st.planes);
-        st.rho_r_used = false;
-        if let Some(im) = &mut st.images {
-            im.gather(&st.rho, &st.planes, pool);
-        }
-        // ad without the energy: the z pass is fused with the product below.
-        let fused = ad && !energy;
-        if !fused {
-            st.fft.forward_z(&mut st.rho);
-        }
-        let len = st.rho.len();
-        let (rho, gw) = (&st.rho[..], &st.infl.g_energy_w[..len]);
-        let mut ek: f64 = if energy { rho.iter().zip(gw).map(|(r, &g)| g * r.norm_sqr()).sum() } else { f64::NAN };
-        if let (true, Some(im)) = (energy, &st.images) {
-            ek += im.energy_sum();
-        }
-        let e_kspace = ek / (2.0 * v);
-        let inv_v = 1.0 / v;
+        let MeshSetup { cell, infl, images, planes, wrap, buffers, .. } = st;
+        let mesh = MeshParts { cell, infl, images, planes, wrap: &*wrap, mesh: m };
         let q2: f64 = q.iter().map(|x| x * x).sum();
-        let t3;
-        if ad {
-            let g_ad = &st.infl.g_ad[..len];
-            let spec = if fused {
-                // Forces only: ρ̂ is not needed after the product, so the z transforms and
-                // the product run in one pass, in place (fft3d::Fft3d::convolve_z).
-                st.fft.convolve_z(&mut st.rho, g_ad);
-                &mut st.rho[..]
-            } else {
-                let spec = &mut st.spec_e[..len];
-                for_chunks_mut(pool, spec, SPECTRUM_CHUNK, |lo, s| {
-                    for ((s, r), &g) in s.iter_mut().zip(&rho[lo..]).zip(&g_ad[lo..]) {
-                        *s = r * g;
-                    }
-                });
-                st.fft.inverse_z(spec);
-                spec
-            };
-            let pot = &mut st.pot;
-            if let Some(im) = &mut st.images {
-                im.add(spec, &st.planes, None, pool);
-            }
-            st.fft.inverse_planes_into(spec, &st.planes, pot, |out, row| out.copy_from_slice(row));
-            let b = st.cell.b;
-            let grad_map: [[f64; 3]; 3] = std::array::from_fn(|d| b[d].map(|x| x * m[d] as f64));
-            t3 = std::time::Instant::now();
-            // The mesh forces apart, so that their net part can be removed.
-            self.mesh_forces.resize(n, [0.0; 3]);
-            match keep {
-                true => with_order!(p, P => assignment::interpolate_gradient::<P>(pool, self.stencil.slots::<P>(n), &self.visit_q, inv_v, grad_map, &st.pot, &mut self.visit_f)),
-                false => with_order!(p, P => assignment::interpolate_gradient_at::<P>(pool, &self.visit_u, &st.wrap, &mut self.assign_scratch, &self.visit_q, inv_v, grad_map, &st.pot, &mut self.visit_f)),
-            }
-            assignment::scatter_visits::<false>(pool, &self.order, &self.visit_f, &mut self.mesh_forces);
-            let net: [f64; 3] = std::array::from_fn(|d| self.mesh_forces.iter().map(|f| f[d]).sum::<f64>());
-            let share = if q2 > 0.0 { net.map(|x| x / q2) } else { [0.0; 3] };
-            let mesh_forces = &self.mesh_forces[..];
-            for_chunks_mut(pool, forces, ROW_CHUNK, |lo, c| {
-                for ((f, m), &qi) in c.iter_mut().zip(&mesh_forces[lo..]).zip(&q[lo..]) {
-                    let w = qi * qi;
-                    for d in 0..3 {
-                        f[d] += m[d] - w * share[d];
-                    }
-                }
-            });
-        } else {
-            for d in 0..3 {
-                let spec = &mut st.spec_e[..len];
-                let coef = &st.infl.coef[..len];
-                for_chunks_mut(pool, spec, SPECTRUM_CHUNK, |lo, s| {
-                    for ((s, r), c) in s.iter_mut().zip(&rho[lo..]).zip(&coef[lo..]) {
-                        *s = Complex64::new(c[d] * r.im, -c[d] * r.re);
-                    }
-                });
-                let field = &mut st.field;
-                st.fft.inverse_z(spec);
-                if let Some(im) = &mut st.images {
-                    im.add(spec, &st.planes, Some(d), pool);
-                }
-                st.fft.inverse_planes_into(spec, &st.planes, field, |out, row| {
-                    for (f, &e) in out.iter_mut().zip(row) {
-                        f[d] = e;
-                    }
-                });
-            }
-            t3 = std::time::Instant::now();
-            match keep {
-                true => with_order!(p, P => assignment::interpolate::<P>(pool, self.stencil.slots::<P>(n), &self.visit_q, inv_v, &st.field, &mut self.visit_f)),
-                false => with_order!(p, P => assignment::interpolate_at::<P>(pool, &self.visit_u, &st.wrap, &mut self.assign_scratch, &self.visit_q, inv_v, &st.field, &mut self.visit_f)),
-            }
-            assignment::scatter_visits::<true>(pool, &self.order, &self.visit_f, forces);
-        }
+        let (e_kspace, t2, t3) = match buffers {
+            Buffers::Double(b) => mesh_pass(mesh, b, &mut self.visits, &self.frac, q, q2, forces, pool, p, ad, energy),
+            Buffers::Single(b) => mesh_pass(mesh, b, &mut self.visits, &self.frac, q, q2, forces, pool, p, ad, energy),
+        };
 
         // Self, background and slab terms.
         let qt: f64 = q.iter().sum();
@@ -814,6 +771,141 @@ impl P3m {
         self.parts = if energy { EnergyParts { real: K_E * e_real, kspace: e_kspace, self_energy: e_self, background: e_bg, slab: e_slab } } else { EnergyParts { real: f64::NAN, kspace: f64::NAN, self_energy: f64::NAN, background: f64::NAN, slab: f64::NAN } };
         Ok(if energy { K_E * e_real + e_kspace + e_self + e_bg + e_slab } else { f64::NAN })
     }
+}
+
+/// The setup's parts that the mesh passes read ([`mesh_pass`]).
+struct MeshParts<'a> {
+    cell: &'a Cell,
+    infl: &'a Influence,
+    images: &'a mut Option<ImageCorrection>,
+    planes: &'a mut Vec<bool>,
+    wrap: &'a [Vec<usize>; 3],
+    mesh: [usize; 3],
+}
+
+/// The mesh part of an evaluation in precision `T`: assignment of the charges `q` [C] at
+/// fractional coordinates `frac`, FFTs and influence function (the slab's image terms
+/// between), interpolation of the mesh forces, added to `forces` [N/K_E units as the real
+/// space leaves them: SI after the caller's K_E]; order `p`, differentiation `ad`. Returns the
+/// k-space energy [J] (NaN without `energy`) and the end times of the assignment and the FFT
+/// stages.
+#[allow(clippy::too_many_arguments)]
+fn mesh_pass<T: MeshReal>(mut g: MeshParts<'_>, b: &mut MeshBuffers<T>, vis: &mut Visits, frac: &[[f64; 3]], q: &[f64], q2: f64, forces: &mut [[f64; 3]], pool: Option<&rayon::ThreadPool>, p: usize, ad: bool, energy: bool) -> (f64, std::time::Instant, std::time::Instant) {
+    let (n, m) = (q.len(), g.mesh);
+    // Charge assignment in mesh-row order (the stencils, sized for the order, are kept for
+    // the interpolation).
+    if b.rho_r_used {
+        for_chunks_mut(pool, &mut b.rho_r, 1 << 16, |_, c| c.fill(T::zero()));
+    }
+    b.rho_r_used = true;
+    for b in g.planes.iter_mut() {
+        *b = false;
+    }
+    assignment::mesh_order(&frac, m, &mut vis.counts, &mut vis.keys, &mut vis.order);
+    assignment::gather_visits(pool, &vis.order, &frac, q, m, &mut vis.u, &mut vis.q);
+    let (vu, vq) = (&vis.u[..], &vis.q[..]);
+    // The stencils are kept for the interpolation while they fit in cache; beyond, reading
+    // them back from memory costs more than computing them again.
+    let keep = n * assignment::stencil_bytes(p) <= KEEP_STENCIL_BYTES;
+    with_order!(p, P => assignment::assign::<P, _>(pool, vu, vq, &vis.counts, m, &g.wrap, &mut vis.scratch, keep.then(|| vis.stencil.slots::<P>(n)), &mut b.rho_r, &mut g.planes, ad));
+    vis.f.resize(n, [0.0; 3]);
+
+    let t2 = std::time::Instant::now();
+    // Mesh: forward r2c FFT, energy (Hermitian weights in g_energy_w); for ad the potential
+    // φ̂ = G_ad ρ̂ and one c2r inverse FFT; for ik the
+    // fields Ê_d = −i G_F D_d ρ̂ on the half spectrum, three c2r inverse FFTs. A slab's
+    // image sums are gathered, and its image terms added, in the mixed representation
+    // between the z and the y passes.
+    b.fft.forward_planes(&mut b.rho_r, &mut b.rho, &g.planes);
+    b.rho_r_used = false;
+    if let Some(im) = &mut g.images {
+        im.gather(&b.rho, &g.planes, pool);
+    }
+    // ad without the energy: the z pass is fused with the product below.
+    let fused = ad && !energy;
+    if !fused {
+        b.fft.forward_z(&mut b.rho);
+    }
+    let len = b.rho.len();
+    let (rho, gw) = (&b.rho[..], &g.infl.g_energy_w[..len]);
+    let mut ek: f64 = if energy { rho.iter().zip(gw).map(|(r, &g)| g * r.norm_sqr().f64()).sum() } else { f64::NAN };
+    if let (true, Some(im)) = (energy, &g.images) {
+        ek += im.energy_sum();
+    }
+    let e_kspace = ek / (2.0 * g.cell.volume);
+    let inv_v = 1.0 / g.cell.volume;
+    let t3;
+    if ad {
+        let g_ad = &g.infl.g_ad[..len];
+        let spec = if fused {
+            // Forces only: ρ̂ is not needed after the product, so the z transforms and
+            // the product run in one pass, in place (fft3d::Fft3d::convolve_z).
+            b.fft.convolve_z(&mut b.rho, g_ad);
+            &mut b.rho[..]
+        } else {
+            let spec = &mut b.spec_e[..len];
+            for_chunks_mut(pool, spec, SPECTRUM_CHUNK, |lo, s| {
+                for ((s, r), &g) in s.iter_mut().zip(&rho[lo..]).zip(&g_ad[lo..]) {
+                    *s = r * T::of(g);
+                }
+            });
+            b.fft.inverse_z(spec);
+            spec
+        };
+        let pot = &mut b.pot;
+        if let Some(im) = &mut g.images {
+            im.add(spec, &g.planes, None, pool);
+        }
+        b.fft.inverse_planes_into(spec, &g.planes, pot, |out, row| out.copy_from_slice(row));
+        let basis = g.cell.b;
+        let grad_map: [[f64; 3]; 3] = std::array::from_fn(|d| basis[d].map(|x| x * m[d] as f64));
+        t3 = std::time::Instant::now();
+        // The mesh forces apart, so that their net part can be removed.
+        vis.mesh_forces.resize(n, [0.0; 3]);
+        match keep {
+            true => with_order!(p, P => assignment::interpolate_gradient::<P, _>(pool, vis.stencil.slots::<P>(n), &vis.q, inv_v, grad_map, &b.pot, &mut vis.f)),
+            false => with_order!(p, P => assignment::interpolate_gradient_at::<P, _>(pool, &vis.u, &g.wrap, &mut vis.scratch, &vis.q, inv_v, grad_map, &b.pot, &mut vis.f)),
+        }
+        assignment::scatter_visits::<false>(pool, &vis.order, &vis.f, &mut vis.mesh_forces);
+        let net: [f64; 3] = std::array::from_fn(|d| vis.mesh_forces.iter().map(|f| f[d]).sum::<f64>());
+        let share = if q2 > 0.0 { net.map(|x| x / q2) } else { [0.0; 3] };
+        let mesh_forces = &vis.mesh_forces[..];
+        for_chunks_mut(pool, forces, ROW_CHUNK, |lo, c| {
+            for ((f, m), &qi) in c.iter_mut().zip(&mesh_forces[lo..]).zip(&q[lo..]) {
+                let w = qi * qi;
+                for d in 0..3 {
+                    f[d] += m[d] - w * share[d];
+                }
+            }
+        });
+    } else {
+        for d in 0..3 {
+            let spec = &mut b.spec_e[..len];
+            let coef = &g.infl.coef[..len];
+            for_chunks_mut(pool, spec, SPECTRUM_CHUNK, |lo, s| {
+                for ((s, r), c) in s.iter_mut().zip(&rho[lo..]).zip(&coef[lo..]) {
+                    *s = Complex::new(T::of(c[d] * r.im.f64()), T::of(-c[d] * r.re.f64()));
+                }
+            });
+            let field = &mut b.field;
+            b.fft.inverse_z(spec);
+            if let Some(im) = &mut g.images {
+                im.add(spec, &g.planes, Some(d), pool);
+            }
+            b.fft.inverse_planes_into(spec, &g.planes, field, |out, row| {
+                for (f, &e) in out.iter_mut().zip(row) {
+                    f[d] = e;
+                }
+            });
+        }
+        t3 = std::time::Instant::now();
+        match keep {
+            true => with_order!(p, P => assignment::interpolate::<P, _>(pool, vis.stencil.slots::<P>(n), &vis.q, inv_v, &b.field, &mut vis.f)),
+            false => with_order!(p, P => assignment::interpolate_at::<P, _>(pool, &vis.u, &g.wrap, &mut vis.scratch, &vis.q, inv_v, &b.field, &mut vis.f)),
+        }
+        assignment::scatter_visits::<true>(pool, &vis.order, &vis.f, forces);
+    }
+    (e_kspace, t2, t3)
 }
 
 /// (min z, max z) of the positions (0, 0 if empty).
