@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import h5py
 import numpy as np
 import pytest
 
@@ -101,8 +102,9 @@ def test_sort_reorders_the_arrays_and_the_frames_stay_in_id_order(prepared, tmp_
 
 
 def test_checkpoint_keeps_the_coulomb_solver_and_continues_bit_identically(tmp_path):
-    """With Coulomb forces on (the small bed tunes to analytical differentiation at 1e-4), the
-    checkpoint carries the solver's setting, and the continuation has the same bits."""
+    """With Coulomb forces on (the small bed tunes to analytical differentiation and an f32
+    mesh at 1e-4), the checkpoint carries the solver's setting, and the continuation has the
+    same bits. A checkpoint written before f32 meshes existed continues in f64."""
     cfg = small_config().with_updates(**{"electrostatics.enabled": True, "electrostatics.accuracy": 1e-4})
     a = Simulation(cfg)
     a.prepare(phi=0.55)
@@ -110,18 +112,27 @@ def test_checkpoint_keeps_the_coulomb_solver_and_continues_bit_identically(tmp_p
     q = np.where(a.free, 1e-13, 0.0)
     q[np.flatnonzero(a.free)[::2]] = 2e-13
     chosen = a.assign_charges(q)
-    assert chosen["differentiation"] == "ad"
+    assert chosen["differentiation"] == "ad" and chosen["mesh_precision"] == "single"
     a.step(200)
     mid = tmp_path / "mid.h5"
     a.save_checkpoint(mid)
     a.step(300)
     b = Simulation.load_checkpoint(mid)
     info = b.electrostatics_info()
-    for key in ("alpha", "r_cut", "mesh", "order", "differentiation"):
+    for key in ("alpha", "r_cut", "mesh", "order", "differentiation", "mesh_precision"):
         assert info[key] == chosen[key], key
     b.step(300)
     for name in ("positions", "velocities", "forces"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+    legacy = tmp_path / "legacy.h5"
+    legacy.write_bytes(mid.read_bytes())
+    with h5py.File(legacy, "r+") as f:
+        del f["coulomb"].attrs["mesh_precision"]
+    c = Simulation.load_checkpoint(legacy)
+    assert c.electrostatics_info()["mesh_precision"] == "double"
+    c.step(300)
+    assert np.abs(c.positions - a.positions).max() < 1e-9
 
 
 def test_same_seed_same_state_different_seed_different_state():

@@ -6,7 +6,7 @@
 
 use chargedem_core::electrostatics::ewald2d::Ewald2d;
 use chargedem_core::electrostatics::p3m::{Differentiation, Geometry, P3m, P3mParams, Precision};
-use chargedem_core::electrostatics::tune::{predicted_error, tune, Accuracy};
+use chargedem_core::electrostatics::tune::{mesh_precision, SINGLE_PRECISION_MIN_RELATIVE, predicted_error, tune, Accuracy};
 use chargedem_core::units::EPSILON_0;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -118,6 +118,37 @@ fn p3m_tuned_matches_ewald2d_n300() {
 #[test]
 fn p3m_tuned_matches_ewald2d_n1000() {
     check_tuned_accuracy(REF1000.get_or_init(|| reference(1000)));
+}
+
+/// The tuner's mesh precision: `f32` from a relative target of 1e-5 up, `f64` below. On the
+/// tuned settings the `f32` mesh moves the forces from those of the `f64` mesh by less than
+/// a twentieth of the smallest target it is used for (rms over the charges, relative to the
+/// rms force: added in quadrature to an error at that target, +0.13 % at most), the energy by
+/// less than 1e-6 of itself, and both meet the target against the 2D Ewald sum.
+#[test]
+fn single_precision_mesh_rounds_far_below_the_target() {
+    let r = REF1000.get_or_init(|| reference(1000));
+    let geom = Geometry::slab(L, L);
+    let f_rms = rms(&r.forces);
+    assert_eq!(mesh_precision(1e-4), Precision::Single);
+    assert_eq!(mesh_precision(SINGLE_PRECISION_MIN_RELATIVE), Precision::Single);
+    assert_eq!(mesh_precision(0.99 * SINGLE_PRECISION_MIN_RELATIVE), Precision::Double);
+    for rel in [1e-4, 1e-5] {
+        let rep = tune(Accuracy::Relative(rel), &r.pos, &r.q, &geom).unwrap();
+        assert_eq!(rep.params.precision, Precision::Single, "target {rel:e}");
+        let mut double = rep.params;
+        double.precision = Precision::Double;
+        let (mut fs, mut fd) = (vec![[0.0; 3]; r.pos.len()], vec![[0.0; 3]; r.pos.len()]);
+        let es = P3m::new(rep.params, rep.geometry).unwrap().compute(&r.pos, &r.q, &mut fs);
+        let ed = P3m::new(double, rep.geometry).unwrap().compute(&r.pos, &r.q, &mut fd);
+        let (err_s, err_d, apart) = (rms_diff(&fs, &r.forces) / f_rms, rms_diff(&fd, &r.forces) / f_rms, rms_diff(&fs, &fd) / f_rms);
+        println!("target {rel:e} {:?}: error f32 {err_s:.4e}, f64 {err_d:.4e}; f32 − f64 {apart:.2e}; energy {:.2e}", rep.params, (es - ed) / ed.abs());
+        assert!(apart < SINGLE_PRECISION_MIN_RELATIVE / 20.0, "f32 moved the forces by {apart:e} of the rms force");
+        assert!(((es - ed) / ed).abs() < 1e-6, "energy {es} against {ed}");
+        assert!(err_s <= rel && err_d <= rel);
+    }
+    let tight = tune(Accuracy::Relative(1e-6), &r.pos, &r.q, &geom).unwrap();
+    assert_eq!(tight.params.precision, Precision::Double);
 }
 
 #[test]

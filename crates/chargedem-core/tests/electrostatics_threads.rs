@@ -49,22 +49,23 @@ fn threaded_p3m_gives_the_serial_bits() {
         // A wide slab: hundreds of lateral modes carry images (the threaded image sweeps).
         (0.04, 5, [48, 48, 40], Differentiation::Analytical, true),
     ];
-    for (k, &(l, order, mesh, differentiation, slab)) in cases.iter().enumerate() {
+    // Every case in both mesh precisions (the f32 mesh runs the same threaded passes).
+    for (k, &(l, order, mesh, differentiation, slab), precision) in cases.iter().enumerate().flat_map(|(k, c)| [Precision::Double, Precision::Single].map(|p| (k, c, p))) {
         let (pos, q) = charges(2500, l, if slab { 0.6 * l } else { l }, 11 + k as u64);
-        let params = P3mParams { alpha: 900.0, r_cut: 2.5e-3, mesh, order, differentiation, precision: Precision::Double };
+        let params = P3mParams { alpha: 900.0, r_cut: 2.5e-3, mesh, order, differentiation, precision };
         let geometry = if slab { Geometry::slab(l, l) } else { Geometry::cubic(l) };
         let (f1, e1, fo1) = forces_and_energy(params, geometry, &pos, &q, None);
         assert!(f1.iter().all(|f| f.iter().all(|x| x.is_finite())) && e1.is_finite());
         let same = |a: &[[f64; 3]], b: &[[f64; 3]], what: &str| {
             for (i, (a, b)) in a.iter().zip(b).enumerate() {
-                assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "case {k}, {what}, charge {i}: {a:?} vs {b:?}");
+                assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "case {k} {precision:?}, {what}, charge {i}: {a:?} vs {b:?}");
             }
         };
         // The forces-only path gives the forces of the full call.
         same(&fo1, &f1, "forces only, serial");
         for threads in [1, 2, 3] {
             let (ft, et, fot) = forces_and_energy(params, geometry, &pos, &q, Some(threads));
-            assert_eq!(et.to_bits(), e1.to_bits(), "case {k}, {threads} threads: energy {et} vs {e1}");
+            assert_eq!(et.to_bits(), e1.to_bits(), "case {k} {precision:?}, {threads} threads: energy {et} vs {e1}");
             same(&ft, &f1, &format!("{threads} threads"));
             same(&fot, &f1, &format!("{threads} threads, forces only"));
         }

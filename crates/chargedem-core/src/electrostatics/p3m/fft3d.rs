@@ -475,6 +475,32 @@ mod tests {
         }
     }
 
+    /// The f32 transform is the f64 one rounded: forward and back within a few f32 ulps of
+    /// the largest value (the rounding grows as √log M), with the zero planes skipped alike.
+    #[test]
+    fn single_precision_follows_the_double_transform() {
+        for m in [[24usize, 24, 48], [5, 6, 10]] {
+            let n = m[0] * m[1] * m[2];
+            let data: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1013) as f64 / 1013.0 - 0.3).collect();
+            let planes = vec![true; m[2]];
+            let (mut d64, mut d32) = (data.clone(), data.iter().map(|&x| x as f32).collect::<Vec<f32>>());
+            let (mut f64t, mut f32t) = (Fft3d::<f64>::new(m), Fft3d::<f32>::new(m));
+            let mut s64 = vec![Complex64::new(0.0, 0.0); f64t.spectrum_len()];
+            let mut s32 = vec![Complex::<f32>::new(0.0, 0.0); f32t.spectrum_len()];
+            f64t.forward(&mut d64, &mut s64, &planes);
+            f32t.forward(&mut d32, &mut s32, &planes);
+            let big = s64.iter().map(|c| c.norm()).fold(0.0, f64::max);
+            let worst = s64.iter().zip(&s32).map(|(a, b)| (a - Complex64::new(b.re as f64, b.im as f64)).norm()).fold(0.0, f64::max);
+            assert!(worst < 1e-6 * big, "{m:?}: forward differs by {worst:e} of {big:e}");
+            let (mut b64, mut b32) = (vec![0.0f64; n], vec![0.0f32; n]);
+            f64t.inverse(&mut s64, &mut b64, &planes);
+            f32t.inverse(&mut s32, &mut b32, &planes);
+            for i in 0..n {
+                assert!((b32[i] as f64 / n as f64 - data[i]).abs() < 1e-6, "{m:?} at {i}: {} vs {}", b32[i] as f64 / n as f64, data[i]);
+            }
+        }
+    }
+
     /// The fused z pass gives the bits of the forward z pass, the product and the inverse z
     /// pass, on one thread and on a pool (odd and even sizes, a partial last block).
     #[test]
