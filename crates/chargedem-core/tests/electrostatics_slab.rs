@@ -120,7 +120,8 @@ fn p3m_tuned_matches_ewald2d_n1000() {
     check_tuned_accuracy(REF1000.get_or_init(|| reference(1000)));
 }
 
-/// The tuner's mesh precision: `f32` from a relative target of 1e-5 up, `f64` below. On the
+/// The tuner's mesh precision: `f32` from a relative target of 1e-5 up with analytical
+/// differentiation, `f64` below and with ik. On the
 /// tuned settings the `f32` mesh moves the forces from those of the `f64` mesh by less than
 /// a twentieth of the smallest target it is used for (rms over the charges, relative to the
 /// rms force: added in quadrature to an error at that target, +0.13 % at most), the energy by
@@ -130,11 +131,15 @@ fn single_precision_mesh_rounds_far_below_the_target() {
     let r = REF1000.get_or_init(|| reference(1000));
     let geom = Geometry::slab(L, L);
     let f_rms = rms(&r.forces);
-    assert_eq!(mesh_precision(1e-4), Precision::Single);
-    assert_eq!(mesh_precision(SINGLE_PRECISION_MIN_RELATIVE), Precision::Single);
-    assert_eq!(mesh_precision(0.99 * SINGLE_PRECISION_MIN_RELATIVE), Precision::Double);
+    let ad = Differentiation::Analytical;
+    assert_eq!(mesh_precision(1e-4, ad), Precision::Single);
+    assert_eq!(mesh_precision(SINGLE_PRECISION_MIN_RELATIVE, ad), Precision::Single);
+    assert_eq!(mesh_precision(0.99 * SINGLE_PRECISION_MIN_RELATIVE, ad), Precision::Double);
+    // ik conserves momentum only to the mesh's rounding: it stays in f64.
+    assert_eq!(mesh_precision(1e-3, Differentiation::Ik), Precision::Double);
     for rel in [1e-4, 1e-5] {
         let rep = tune(Accuracy::Relative(rel), &r.pos, &r.q, &geom).unwrap();
+        assert_eq!(rep.params.differentiation, Differentiation::Analytical, "target {rel:e}");
         assert_eq!(rep.params.precision, Precision::Single, "target {rel:e}");
         let mut double = rep.params;
         double.precision = Precision::Double;

@@ -25,9 +25,9 @@
 //! the lateral period. The returned geometry fixes L_z, so that a solver built from the
 //! report uses the box that was tuned.
 //!
-//! The mesh runs in `f32` for relative targets from [`SINGLE_PRECISION_MIN_RELATIVE`] up
-//! ([`mesh_precision`]; the cost model is that of `f64`, so the other parameters do not
-//! depend on it).
+//! An analytically differentiated mesh runs in `f32` for relative targets from
+//! [`SINGLE_PRECISION_MIN_RELATIVE`] up ([`mesh_precision`]; the cost model is that of `f64`,
+//! so the other parameters do not depend on it).
 //!
 //! Estimates: see [`super::p3m::error`]. Units: forces [N], lengths [m].
 
@@ -430,7 +430,7 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
     pr.room = extra;
     let (mut params, lz, dfr, dfk, c, count) =
         search(&pr, target_newton, true).ok_or_else(|| format!("tune: no mesh up to 1024 reaches {target_newton:e} N"))?;
-    params.precision = mesh_precision(target_newton / f_rms);
+    params.precision = mesh_precision(target_newton / f_rms, params.differentiation);
     let dfg = if pr.slab { gap_error(f_near, params.alpha, lz - pr.h_w - (params.order + 1) as f64 * lz / params.mesh[2] as f64) } else { 0.0 };
     let pred = (dfr * dfr + dfk * dfk + dfg * dfg).sqrt();
     Ok(TuneReport {
@@ -448,17 +448,21 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
     })
 }
 
-/// Loosest relative target at which the mesh stays in `f64`; at this target and looser
-/// targets it runs in `f32` ([`Precision::Single`]). `f32` adds ~3e-7 of the rms force in
+/// Smallest relative target at which an analytically differentiated mesh runs in `f32`
+/// ([`Precision::Single`]); tighter targets, and ik, keep `f64`. `f32` adds ~3e-7 of the rms force in
 /// quadrature (`examples/p3m_scan` on the bench bed of N = 1000 against the 2D Ewald sum,
 /// f64 → f32: 4.16e-5 → 4.16e-5 at a target of 1e-4, 3.75e-6 → 3.76e-6 at 1e-5,
 /// 5.17e-7 → 5.88e-7 at 1e-6), a hundredth of the error allowed from 1e-5 up.
 pub const SINGLE_PRECISION_MIN_RELATIVE: f64 = 1e-5;
 
-/// The mesh precision for a relative target `relative` (target / rms force): `f32` from
-/// [`SINGLE_PRECISION_MIN_RELATIVE`] up, `f64` below.
-pub fn mesh_precision(relative: f64) -> Precision {
-    if relative >= SINGLE_PRECISION_MIN_RELATIVE {
+/// The mesh precision for a relative target `relative` (target / rms force) and the
+/// differentiation `differentiation`: `f32` from [`SINGLE_PRECISION_MIN_RELATIVE`] up with
+/// analytical differentiation, `f64` otherwise. Analytical differentiation removes the net
+/// mesh force in f64 after the interpolation, so the f32 mesh keeps momentum conserved to
+/// f64 rounding; ik conserves it only as exactly as the mesh is summed (with `f32`, a net
+/// force of ~1e-7 of the rms force per √N), so it keeps `f64`.
+pub fn mesh_precision(relative: f64, differentiation: Differentiation) -> Precision {
+    if relative >= SINGLE_PRECISION_MIN_RELATIVE && differentiation == Differentiation::Analytical {
         Precision::Single
     } else {
         Precision::Double

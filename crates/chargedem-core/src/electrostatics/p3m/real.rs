@@ -6,8 +6,9 @@
 //! FFT's vectors. Its rounding, ~6e-8 of the rms mesh value per operation and growing as
 //! √log M through an FFT, stays three orders below the 1e-4 force accuracy of a run (the
 //! measured error against the 2D Ewald sum is that of f64 to two digits at 1e-4 and 1e-5;
-//! `tests/electrostatics_slab.rs`); the tuner keeps f64 for tighter targets
-//! ([`super::tune`]).
+//! `tests/electrostatics_slab.rs`); the tuner keeps f64 for tighter targets and for ik, whose
+//! momentum conservation is only as exact as the mesh sums
+//! ([`crate::electrostatics::tune::mesh_precision`]).
 
 use rustfft::num_traits::NumAssign;
 use rustfft::FftNum;
