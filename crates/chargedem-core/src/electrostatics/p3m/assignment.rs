@@ -769,10 +769,11 @@ mod tests {
     /// Interpolation from stencils computed again ([`interpolate_at`],
     /// [`interpolate_gradient_at`]) gives the bits of interpolation from the kept ones, and an
     /// assignment that keeps none the same mesh, with and without a pool (more visits than
-    /// one block per worker, so that the parts split blocks differently than the assignment).
+    /// one block per worker, so that the parts split blocks differently than the assignment);
+    /// on f64 meshes and on an f32 one.
     #[test]
     fn stencils_computed_again_give_the_bits_of_kept_ones() {
-        fn check<const P: usize>() {
+        fn check<const P: usize, T: MeshReal>() {
             let m = [12usize, 10, 9];
             let n = 3001;
             let frac: Vec<[f64; 3]> = (0..n).map(|i| [((i * 37) % 101) as f64 / 101.0, ((i * 53) % 97) as f64 / 97.0, 0.25 + 0.5 * ((i * 29) % 89) as f64 / 89.0]).collect();
@@ -783,33 +784,34 @@ mod tests {
             gather_visits(None, &order, &frac, &q, m, &mut u, &mut qv);
             let wrap = [wrap_table(m[0], 1), wrap_table(m[1], m[0]), wrap_table(m[2], m[0] * m[1])];
             let len = m[0] * m[1] * m[2];
-            let pot: Vec<f64> = (0..len).map(|k| ((k * 7919) % 1013) as f64 / 1013.0 - 0.5).collect();
-            let field: Vec<[f64; 3]> = pot.iter().map(|&v| [v, 1.0 - v, v * v]).collect();
+            let pot: Vec<T> = (0..len).map(|k| T::of(((k * 7919) % 1013) as f64 / 1013.0 - 0.5)).collect();
+            let field: Vec<[T; 3]> = pot.iter().map(|&v| [v, T::one() - v, v * v]).collect();
             let grad_map = [[3.0, 0.1, 0.0], [0.0, 2.0, 0.2], [0.3, 0.0, 1.5]];
             let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().expect("pool");
             for pl in [None, Some(&pool)] {
                 let mut scratch = Vec::new();
                 let mut store = StencilStore::default();
-                let (mut rho_kept, mut rho_dropped) = (vec![0.0; len], vec![0.0; len]);
+                let (mut rho_kept, mut rho_dropped) = (vec![T::zero(); len], vec![T::zero(); len]);
                 let (mut planes_kept, mut planes_dropped) = (vec![false; m[2]], vec![false; m[2]]);
-                assign::<P, f64>(pl, &u, &qv, &counts, m, &wrap, &mut scratch, Some(store.slots::<P>(n)), &mut rho_kept, &mut planes_kept, true);
-                assign::<P, f64>(pl, &u, &qv, &counts, m, &wrap, &mut scratch, None, &mut rho_dropped, &mut planes_dropped, true);
-                assert!(rho_kept.iter().zip(&rho_dropped).all(|(a, b)| a.to_bits() == b.to_bits()), "order {P}: the same mesh");
+                assign::<P, T>(pl, &u, &qv, &counts, m, &wrap, &mut scratch, Some(store.slots::<P>(n)), &mut rho_kept, &mut planes_kept, true);
+                assign::<P, T>(pl, &u, &qv, &counts, m, &wrap, &mut scratch, None, &mut rho_dropped, &mut planes_dropped, true);
+                assert!(rho_kept.iter().zip(&rho_dropped).all(|(a, b)| a.f64().to_bits() == b.f64().to_bits()), "order {P}: the same mesh");
                 assert_eq!(planes_kept, planes_dropped);
-                assert!(rho_kept.iter().any(|&x| x != 0.0));
+                assert!(rho_kept.iter().any(|&x| x != T::zero()));
                 let (mut a, mut b) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
-                interpolate_gradient::<P, f64>(pl, store.slots::<P>(n), &qv, 0.7, grad_map, &pot, &mut a);
-                interpolate_gradient_at::<P, f64>(pl, &u, &wrap, &mut scratch, &qv, 0.7, grad_map, &pot, &mut b);
+                interpolate_gradient::<P, T>(pl, store.slots::<P>(n), &qv, 0.7, grad_map, &pot, &mut a);
+                interpolate_gradient_at::<P, T>(pl, &u, &wrap, &mut scratch, &qv, 0.7, grad_map, &pot, &mut b);
                 assert!(a.iter().zip(&b).all(|(x, y)| x.map(f64::to_bits) == y.map(f64::to_bits)), "order {P}: the same gradient");
                 assert!(a.iter().any(|f| f[0] != 0.0));
-                interpolate::<P, f64>(pl, store.slots::<P>(n), &qv, 0.7, &field, &mut a);
-                interpolate_at::<P, f64>(pl, &u, &wrap, &mut scratch, &qv, 0.7, &field, &mut b);
+                interpolate::<P, T>(pl, store.slots::<P>(n), &qv, 0.7, &field, &mut a);
+                interpolate_at::<P, T>(pl, &u, &wrap, &mut scratch, &qv, 0.7, &field, &mut b);
                 assert!(a.iter().zip(&b).all(|(x, y)| x.map(f64::to_bits) == y.map(f64::to_bits)), "order {P}: the same field");
             }
         }
-        check::<3>();
-        check::<5>();
-        check::<7>();
+        check::<3, f64>();
+        check::<5, f64>();
+        check::<7, f64>();
+        check::<5, f32>();
         assert_eq!(std::mem::size_of::<Stencil<3>>(), stencil_bytes(3));
         assert_eq!(std::mem::size_of::<Stencil<4>>(), stencil_bytes(4));
         assert_eq!(std::mem::size_of::<Stencil<7>>(), stencil_bytes(7));

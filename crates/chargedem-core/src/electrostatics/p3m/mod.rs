@@ -731,7 +731,7 @@ impl P3m {
 
         let t1 = std::time::Instant::now();
         let MeshSetup { cell, infl, images, planes, wrap, buffers, .. } = st;
-        let mesh = MeshParts { cell, infl, images, planes, wrap: &*wrap, mesh: m };
+        let mesh = MeshParts { cell, infl, images, planes: &mut planes[..], wrap: &*wrap, mesh: m };
         let q2: f64 = q.iter().map(|x| x * x).sum();
         let (e_kspace, t2, t3) = match buffers {
             Buffers::Double(b) => mesh_pass(mesh, b, &mut self.visits, &self.frac, q, q2, forces, pool, p, ad, energy),
@@ -778,17 +778,17 @@ struct MeshParts<'a> {
     cell: &'a Cell,
     infl: &'a Influence,
     images: &'a mut Option<ImageCorrection>,
-    planes: &'a mut Vec<bool>,
+    planes: &'a mut [bool],
     wrap: &'a [Vec<usize>; 3],
     mesh: [usize; 3],
 }
 
-/// The mesh part of an evaluation in precision `T`: assignment of the charges `q` [C] at
-/// fractional coordinates `frac`, FFTs and influence function (the slab's image terms
-/// between), interpolation of the mesh forces, added to `forces` [N/K_E units as the real
-/// space leaves them: SI after the caller's K_E]; order `p`, differentiation `ad`. Returns the
-/// k-space energy [J] (NaN without `energy`) and the end times of the assignment and the FFT
-/// stages.
+/// The mesh part of an evaluation in precision `T`: assignment of the charges `q` [C] (Σq² =
+/// `q2` [C²]) at fractional coordinates `frac` (n, 3), FFTs and influence function (the slab's
+/// image terms between), interpolation of the mesh forces, added to `forces` (n, 3) [N];
+/// order `p`, differentiation `ad` (its net mesh force removed, shared ∝ q_i²). Returns the
+/// k-space energy [J] (NaN without `energy`) and the end times of the assignment and of the
+/// FFT stage.
 #[allow(clippy::too_many_arguments)]
 fn mesh_pass<T: MeshReal>(mut g: MeshParts<'_>, b: &mut MeshBuffers<T>, vis: &mut Visits, frac: &[[f64; 3]], q: &[f64], q2: f64, forces: &mut [[f64; 3]], pool: Option<&rayon::ThreadPool>, p: usize, ad: bool, energy: bool) -> (f64, std::time::Instant, std::time::Instant) {
     let (n, m) = (q.len(), g.mesh);
@@ -798,16 +798,14 @@ fn mesh_pass<T: MeshReal>(mut g: MeshParts<'_>, b: &mut MeshBuffers<T>, vis: &mu
         for_chunks_mut(pool, &mut b.rho_r, 1 << 16, |_, c| c.fill(T::zero()));
     }
     b.rho_r_used = true;
-    for b in g.planes.iter_mut() {
-        *b = false;
-    }
-    assignment::mesh_order(&frac, m, &mut vis.counts, &mut vis.keys, &mut vis.order);
-    assignment::gather_visits(pool, &vis.order, &frac, q, m, &mut vis.u, &mut vis.q);
+    g.planes.fill(false);
+    assignment::mesh_order(frac, m, &mut vis.counts, &mut vis.keys, &mut vis.order);
+    assignment::gather_visits(pool, &vis.order, frac, q, m, &mut vis.u, &mut vis.q);
     let (vu, vq) = (&vis.u[..], &vis.q[..]);
     // The stencils are kept for the interpolation while they fit in cache; beyond, reading
     // them back from memory costs more than computing them again.
     let keep = n * assignment::stencil_bytes(p) <= KEEP_STENCIL_BYTES;
-    with_order!(p, P => assignment::assign::<P, _>(pool, vu, vq, &vis.counts, m, &g.wrap, &mut vis.scratch, keep.then(|| vis.stencil.slots::<P>(n)), &mut b.rho_r, &mut g.planes, ad));
+    with_order!(p, P => assignment::assign::<P, _>(pool, vu, vq, &vis.counts, m, g.wrap, &mut vis.scratch, keep.then(|| vis.stencil.slots::<P>(n)), &mut b.rho_r, g.planes, ad));
     vis.f.resize(n, [0.0; 3]);
 
     let t2 = std::time::Instant::now();
@@ -816,10 +814,10 @@ fn mesh_pass<T: MeshReal>(mut g: MeshParts<'_>, b: &mut MeshBuffers<T>, vis: &mu
     // fields Ê_d = −i G_F D_d ρ̂ on the half spectrum, three c2r inverse FFTs. A slab's
     // image sums are gathered, and its image terms added, in the mixed representation
     // between the z and the y passes.
-    b.fft.forward_planes(&mut b.rho_r, &mut b.rho, &g.planes);
+    b.fft.forward_planes(&mut b.rho_r, &mut b.rho, g.planes);
     b.rho_r_used = false;
     if let Some(im) = &mut g.images {
-        im.gather(&b.rho, &g.planes, pool);
+        im.gather(&b.rho, g.planes, pool);
     }
     // ad without the energy: the z pass is fused with the product below.
     let fused = ad && !energy;
@@ -854,9 +852,9 @@ fn mesh_pass<T: MeshReal>(mut g: MeshParts<'_>, b: &mut MeshBuffers<T>, vis: &mu
         };
         let pot = &mut b.pot;
         if let Some(im) = &mut g.images {
-            im.add(spec, &g.planes, None, pool);
+            im.add(spec, g.planes, None, pool);
         }
-        b.fft.inverse_planes_into(spec, &g.planes, pot, |out, row| out.copy_from_slice(row));
+        b.fft.inverse_planes_into(spec, g.planes, pot, |out, row| out.copy_from_slice(row));
         let basis = g.cell.b;
         let grad_map: [[f64; 3]; 3] = std::array::from_fn(|d| basis[d].map(|x| x * m[d] as f64));
         t3 = std::time::Instant::now();
@@ -864,7 +862,7 @@ fn mesh_pass<T: MeshReal>(mut g: MeshParts<'_>, b: &mut MeshBuffers<T>, vis: &mu
         vis.mesh_forces.resize(n, [0.0; 3]);
         match keep {
             true => with_order!(p, P => assignment::interpolate_gradient::<P, _>(pool, vis.stencil.slots::<P>(n), &vis.q, inv_v, grad_map, &b.pot, &mut vis.f)),
-            false => with_order!(p, P => assignment::interpolate_gradient_at::<P, _>(pool, &vis.u, &g.wrap, &mut vis.scratch, &vis.q, inv_v, grad_map, &b.pot, &mut vis.f)),
+            false => with_order!(p, P => assignment::interpolate_gradient_at::<P, _>(pool, &vis.u, g.wrap, &mut vis.scratch, &vis.q, inv_v, grad_map, &b.pot, &mut vis.f)),
         }
         assignment::scatter_visits::<false>(pool, &vis.order, &vis.f, &mut vis.mesh_forces);
         let net: [f64; 3] = std::array::from_fn(|d| vis.mesh_forces.iter().map(|f| f[d]).sum::<f64>());
@@ -890,9 +888,9 @@ fn mesh_pass<T: MeshReal>(mut g: MeshParts<'_>, b: &mut MeshBuffers<T>, vis: &mu
             let field = &mut b.field;
             b.fft.inverse_z(spec);
             if let Some(im) = &mut g.images {
-                im.add(spec, &g.planes, Some(d), pool);
+                im.add(spec, g.planes, Some(d), pool);
             }
-            b.fft.inverse_planes_into(spec, &g.planes, field, |out, row| {
+            b.fft.inverse_planes_into(spec, g.planes, field, |out, row| {
                 for (f, &e) in out.iter_mut().zip(row) {
                     f[d] = e;
                 }
@@ -901,7 +899,7 @@ fn mesh_pass<T: MeshReal>(mut g: MeshParts<'_>, b: &mut MeshBuffers<T>, vis: &mu
         t3 = std::time::Instant::now();
         match keep {
             true => with_order!(p, P => assignment::interpolate::<P, _>(pool, vis.stencil.slots::<P>(n), &vis.q, inv_v, &b.field, &mut vis.f)),
-            false => with_order!(p, P => assignment::interpolate_at::<P, _>(pool, &vis.u, &g.wrap, &mut vis.scratch, &vis.q, inv_v, &b.field, &mut vis.f)),
+            false => with_order!(p, P => assignment::interpolate_at::<P, _>(pool, &vis.u, g.wrap, &mut vis.scratch, &vis.q, inv_v, &b.field, &mut vis.f)),
         }
         assignment::scatter_visits::<true>(pool, &vis.order, &vis.f, forces);
     }
