@@ -279,7 +279,8 @@ pub fn row_bounds(counts: &[u32], r: usize) -> (usize, usize) {
 }
 
 /// Computes the stencil of every charge from its mesh coordinates `u` (fractional
-/// coordinate × mesh size) and assigns q W_p onto the real mesh `rho` ([z][y][x], added to);
+/// coordinate × mesh size) and assigns q W_p onto the real mesh `rho` ([z][y][x], added to;
+/// each term formed in f64 and added in the mesh's type `T`);
 /// marks the z-planes touched in `planes`. `wrap` are the tables of [`wrap_table`] for
 /// x, y, z with strides 1, M_x, M_x M_y. The charges `q` [C] and their `u` are in visiting
 /// order ([`gather_visits`] after [`mesh_order`], whose `counts` these are); `st[k]`, if
@@ -505,8 +506,9 @@ unsafe fn deposit_raw<const P: usize, const OWNED: bool, T: MeshReal>(q: &[f64],
 const ASSIGN_BLOCK: usize = 256;
 
 /// Sets `out[k]` = s_k Σ_mesh W_p(r_k) E, s_k = q_k × `scale`, for the three field
-/// components stored together per mesh point (one pass for all three), on the workers of
-/// `pool` if given (charges in chunks; the same bits). `st[k]` is the stencil of the k-th
+/// components stored together per mesh point (one pass for all three; the sums along x in
+/// the mesh's type `T`, the rest in f64), on the workers of `pool` if given (charges in
+/// chunks; the same bits). `st[k]` is the stencil of the k-th
 /// visit, as [`assign`] left them, `q` [C] and `out` in the same visiting order
 /// ([`scatter_visits`] takes `out` back to the particles).
 pub fn interpolate<const P: usize, T: MeshReal>(pool: Option<&rayon::ThreadPool>, st: &[Stencil<P>], q: &[f64], scale: f64, field: &[[T; 3]], out: &mut [[f64; 3]]) {

@@ -1,5 +1,6 @@
 //! 3D real-to-complex FFT on a [z][y][x] mesh (x fastest) as batched 1D transforms:
-//! real-to-complex along x (realfft), complex along y and z (RustFFT).
+//! real-to-complex along x (realfft), complex along y and z (RustFFT), in `f64` or `f32`
+//! ([`super::real::MeshReal`]; RustFFT's AVX kernels for `f32` run twice the lanes).
 //!
 //! The spectrum of a real M_x × M_y × M_z mesh is stored as its half along x: H = M_x/2 + 1
 //! (rounded down) values k_x = 0…H−1 per (k_y, k_z) line, [k_z][k_y][k_x] order (k_x
