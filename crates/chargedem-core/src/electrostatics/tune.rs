@@ -452,15 +452,17 @@ fn tune_with_room(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geom
 /// ([`Precision::Single`]); tighter targets, and ik, keep `f64`. `f32` adds ~3e-7 of the rms force in
 /// quadrature (`examples/p3m_scan` on the bench bed of N = 1000 against the 2D Ewald sum,
 /// f64 → f32: 4.16e-5 → 4.16e-5 at a target of 1e-4, 3.75e-6 → 3.76e-6 at 1e-5,
-/// 5.17e-7 → 5.88e-7 at 1e-6), a hundredth of the error allowed from 1e-5 up.
+/// 5.17e-7 → 5.88e-7 at 1e-6): added in quadrature to an error at a target of 1e-5 or
+/// looser, it changes it by well under 1 %.
 pub const SINGLE_PRECISION_MIN_RELATIVE: f64 = 1e-5;
 
 /// The mesh precision for a relative target `relative` (target / rms force) and the
 /// differentiation `differentiation`: `f32` from [`SINGLE_PRECISION_MIN_RELATIVE`] up with
 /// analytical differentiation, `f64` otherwise. Analytical differentiation removes the net
 /// mesh force in f64 after the interpolation, so the f32 mesh keeps momentum conserved to
-/// f64 rounding; ik conserves it only as exactly as the mesh is summed (with `f32`, a net
-/// force of ~1e-7 of the rms force per √N), so it keeps `f64`.
+/// f64 rounding; ik conserves it only as exactly as the mesh is summed (with `f32`, the tuned
+/// ik slab of the Python test `test_p3m_matches_ewald2d_to_the_accuracy_asked` failed its
+/// net-force check, |ΣF| < 1e-9 F_rms N), so it keeps `f64`.
 pub fn mesh_precision(relative: f64, differentiation: Differentiation) -> Precision {
     if relative >= SINGLE_PRECISION_MIN_RELATIVE && differentiation == Differentiation::Analytical {
         Precision::Single
