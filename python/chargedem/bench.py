@@ -19,7 +19,7 @@ import numpy as np
 
 from chargedem import _core
 from chargedem.config import Config
-from chargedem.simulation import Simulation
+from chargedem.simulation import SOLVER_KEYS, Simulation
 
 
 def cache_dir() -> Path:
@@ -192,7 +192,7 @@ def run_bench(
     }
     if model == "full":
         result["update"] = update
-        result["electrostatics"] = {k: info[k] for k in ("method", "alpha", "r_cut", "mesh", "order", "differentiation", "mesh_precision", "lz", "predicted_relative") if k in info}
+        result["electrostatics"] = {k: info[k] for k in (*SOLVER_KEYS, "predicted_relative") if k in info}
         result["electrostatics_evaluations"] = evaluations
         # One evaluation: real space, mesh, corrections, gathering the charges and the policy's
         # bookkeeping at an evaluation. The policy's work on the steps between (the fresh mean

@@ -49,7 +49,7 @@ from chargedem import observables as obs
 from chargedem.config import Config, ConfigError
 from chargedem.io import atomic_path, atomic_write_text
 from chargedem.output import TYPE_WALL, OutputError, TimeSeries, Trajectory, read_timeseries
-from chargedem.simulation import CheckpointError, Simulation
+from chargedem.simulation import SOLVER_KEYS, CheckpointError, Simulation
 
 CONFIG_FILE = "config.toml"
 TIMESERIES_FILE = "timeseries.h5"
@@ -593,7 +593,7 @@ class Run:
         n_strong = int(np.count_nonzero(st.labels))
         self.rep.log(f"charged: {n_strong} strong (+{ch.strong:g}q) and {n_free - n_strong} weak (+{ch.weak:g}q) grains, q = {ch.q:.3g} C; t = 0")
         if info:
-            self.rep.log("Coulomb forces: " + ", ".join(f"{k} = {v}" for k, v in info.items() if k in ("method", "alpha", "r_cut", "mesh", "order", "differentiation", "mesh_precision", "lz")))
+            self.rep.log("Coulomb forces: " + ", ".join(f"{k} = {v}" for k, v in info.items() if k in SOLVER_KEYS))
         else:
             self.rep.log("Coulomb forces: off (electrostatics.enabled = false); the energies are still sampled")
         self._events(0)

@@ -40,6 +40,10 @@ KIND_WALL_TOP = 2
 CHECKPOINT_FORMAT = "chargedem-checkpoint"
 CHECKPOINT_VERSION = 1
 
+#: Keys of ``electrostatics_info()`` that name the Coulomb solver's setting (logged by runs,
+#: reported by benches).
+SOLVER_KEYS = ("method", "alpha", "r_cut", "mesh", "order", "differentiation", "mesh_precision", "lz")
+
 ProgressFn = Callable[[str, float, float], None]
 """Called as ``progress(phase, done, total)`` during long protocol steps."""
 

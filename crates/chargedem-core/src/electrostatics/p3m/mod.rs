@@ -104,7 +104,9 @@ pub enum Precision {
     #[default]
     Double,
     /// `f32` mesh values and FFTs: half the memory traffic of the mesh passes and twice the
-    /// vector width of the FFTs; a rounding of ~1e-7 of the mesh force ([`real`]).
+    /// vector width of the FFTs; a rounding of ~1e-7 of the mesh force ([`real`]). With ik the
+    /// net force is then zero only to that rounding (analytical differentiation removes it in
+    /// f64), which is why the tuner gives `f32` to analytical differentiation only.
     Single,
 }
 

@@ -1,6 +1,7 @@
 //! The floating-point type of the P3M mesh: the charge mesh, its spectrum, the potential or
-//! field mesh and the FFTs run in `f64` or in `f32` ([`super::Precision`]); everything per
-//! charge (positions, weights, sums over a stencil, forces) stays in `f64`.
+//! field mesh and the FFTs run in `f64` or in `f32` ([`super::Precision`]); the sums along a
+//! stencil's x runs in the mesh's type, everything else per charge (positions, weights, the
+//! rest of the stencil sums, forces) in `f64`.
 //!
 //! Single precision halves the bytes that the mesh passes move and doubles the width of the
 //! FFT's vectors. Its rounding, ~6e-8 of the rms mesh value per operation and growing as
@@ -14,7 +15,7 @@ use rustfft::num_traits::NumAssign;
 use rustfft::FftNum;
 
 /// A mesh scalar: `f64` or `f32`.
-pub trait MeshReal: FftNum + NumAssign + Default {
+pub trait MeshReal: FftNum + NumAssign {
     /// The nearest value of this type to `x`.
     fn of(x: f64) -> Self;
     /// The value as `f64` (exact).
