@@ -117,6 +117,7 @@ class ElectrostaticsConfig(_Section):
     accuracy: float = Field(1e-4, gt=0, lt=1, description="target rms force error relative to the rms Coulomb force [1]")
     update: Literal["adaptive", "extrapolated", "every-step"] = Field("extrapolated", description="adaptive: recompute when the charges moved enough relative to each other (or more than displacement_threshold) and hold the forces in between; extrapolated: recompute at intervals set by the measured error of a quadratic extrapolation in time (through the last three evaluations) of the forces between evaluations; every-step")
     displacement_threshold: Optional[float] = Field(None, gt=0, description="adaptive update threshold [m]; none: chosen from the accuracy so that the staleness stays below half of it")
+    mesh_precision: Literal["auto", "double"] = Field("auto", description="floating-point type of the P3M mesh: auto: single precision with analytical differentiation at accuracy >= 1e-5 (it adds ~3e-7 of the rms force, physics.md §4), double otherwise; double: always (the other methods always compute in double)")
 
     @model_validator(mode="after")
     def _threshold_needs_adaptive(self) -> "ElectrostaticsConfig":

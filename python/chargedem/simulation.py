@@ -331,7 +331,7 @@ class Simulation:
             self._system.disable_coulomb()
             return None
         threshold = es.displacement_threshold if es.update == "adaptive" else None
-        return dict(self._system.enable_coulomb(self.config.coulomb_method, es.accuracy, es.update, threshold))
+        return dict(self._system.enable_coulomb(self.config.coulomb_method, es.accuracy, es.update, threshold, es.mesh_precision))
 
     def electrostatics_info(self) -> dict:
         """The Coulomb term in use: method, α [1/m], r_cut [m], mesh, order, L_z [m],

@@ -123,3 +123,12 @@ def test_sort_interval_reaches_the_core_and_is_checked():
         Config.from_dict({"integrator": {"sort_interval": -5}})
     msg = str(e.value)
     assert "integrator.sort_interval = -5" in msg and "greater than or equal to 0" in msg and "\n" not in msg
+
+
+def test_mesh_precision_allows_auto_and_double_only():
+    assert Config().electrostatics.mesh_precision == "auto"
+    assert Config.from_dict({"electrostatics": {"mesh_precision": "double"}}).electrostatics.mesh_precision == "double"
+    with pytest.raises(ConfigError) as e:
+        Config.from_dict({"electrostatics": {"mesh_precision": "single"}})
+    msg = str(e.value)
+    assert "electrostatics.mesh_precision = 'single'" in msg and "'auto'" in msg and "'double'" in msg and "\n" not in msg

@@ -135,6 +135,37 @@ def test_checkpoint_keeps_the_coulomb_solver_and_continues_bit_identically(tmp_p
     assert np.abs(c.positions - a.positions).max() < 1e-9
 
 
+def test_mesh_precision_double_keeps_the_tuned_setting_in_f64(tmp_path):
+    """electrostatics.mesh_precision = "double" overrides the tuner's f32 mesh (the small bed
+    at 1e-4 tunes to analytical differentiation, which takes f32 under "auto") and nothing
+    else: the same α, r_cut, mesh, order and L_z, Coulomb forces that differ from the f32
+    mesh's by its rounding only, and a checkpoint that keeps the choice."""
+    base = small_config().with_updates(**{"electrostatics.enabled": True, "electrostatics.accuracy": 1e-4})
+    runs = {}
+    for precision in ("auto", "double"):
+        sim = Simulation(base.with_updates(**{"electrostatics.mesh_precision": precision}))
+        sim.prepare(phi=0.55)
+        sim.start_shear()
+        q = np.where(sim.free, 1e-13, 0.0)
+        q[np.flatnonzero(sim.free)[::2]] = 2e-13
+        runs[precision] = (sim, sim.assign_charges(q))
+    (auto, chosen), (double, forced) = runs["auto"], runs["double"]
+    assert chosen["mesh_precision"] == "single" and forced["mesh_precision"] == "double"
+    for key in ("alpha", "r_cut", "mesh", "order", "differentiation", "lz"):
+        assert forced[key] == chosen[key], key
+    assert np.array_equal(auto.positions, double.positions)
+    # The f32 mesh moves the forces by ~2e-7 of their rms (tests/electrostatics_slab.rs
+    # bounds it by 5e-7), far below the 1e-4 target.
+    f_auto, f_double = auto._system.coulomb_staleness()[0], double._system.coulomb_staleness()[0]
+    f_rms = np.sqrt(np.mean(np.sum(f_double**2, axis=1)))
+    moved = np.sqrt(np.mean(np.sum((f_auto - f_double) ** 2, axis=1))) / f_rms
+    assert 0 < moved < 5e-7, moved
+    double.save_checkpoint(tmp_path / "double.h5")
+    again = Simulation.load_checkpoint(tmp_path / "double.h5")
+    assert again.config.electrostatics.mesh_precision == "double"
+    assert again.electrostatics_info()["mesh_precision"] == "double"
+
+
 def test_same_seed_same_state_different_seed_different_state():
     a = Simulation(small_config(seed=3))
     b = Simulation(small_config(seed=3))

@@ -31,6 +31,7 @@ use rayon::prelude::*;
 use crate::contact::owner_scatter::scatter_by_owner;
 use crate::contact::{evaluate_pair, evaluate_pair_sheared, find_touching, ContactHistory, ContactModel, Friction, PairForce, SharedHistory, TangentialLaw};
 use crate::domain::Domain;
+use crate::electrostatics::p3m::Precision;
 use crate::electrostatics::term::{CoulombState, CoulombTerm, Method, UpdatePolicy};
 use crate::electrostatics::tune::Accuracy;
 use crate::error::{Error, Result};
@@ -421,8 +422,17 @@ impl System {
     /// # Errors
     /// No charges, a method that does not fit the domain, or a tuning failure.
     pub fn enable_coulomb(&mut self, method: Method, accuracy: Accuracy, policy: UpdatePolicy) -> Result<()> {
+        self.enable_coulomb_with(method, accuracy, policy, None)
+    }
+
+    /// [`System::enable_coulomb`] with the P3M mesh's floating-point type set
+    /// (`mesh_precision`; `None`: the tuner's choice, see [`crate::electrostatics::tune::mesh_precision`]).
+    ///
+    /// # Errors
+    /// As [`System::enable_coulomb`].
+    pub fn enable_coulomb_with(&mut self, method: Method, accuracy: Accuracy, policy: UpdatePolicy, mesh_precision: Option<Precision>) -> Result<()> {
         self.coulomb = None;
-        let mut term = CoulombTerm::new(method, accuracy, policy, &self.state, &self.domain)?;
+        let mut term = CoulombTerm::new(method, accuracy, policy, mesh_precision, &self.state, &self.domain)?;
         term.set_pool(self.coulomb_pool());
         self.coulomb = Some(term);
         self.compute_forces()

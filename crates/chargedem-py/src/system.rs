@@ -320,9 +320,14 @@ impl PySystem {
     }
 
     /// Switch Coulomb forces on for the charges now set; returns what the tuner chose.
-    #[pyo3(signature = (method, accuracy, update, threshold=None))]
-    fn enable_coulomb<'py>(&mut self, py: Python<'py>, method: &str, accuracy: f64, update: &str, threshold: Option<f64>) -> PyResult<Bound<'py, PyDict>> {
+    #[pyo3(signature = (method, accuracy, update, threshold=None, mesh_precision="auto"))]
+    fn enable_coulomb<'py>(&mut self, py: Python<'py>, method: &str, accuracy: f64, update: &str, threshold: Option<f64>, mesh_precision: &str) -> PyResult<Bound<'py, PyDict>> {
         let m = parse_method(method)?;
+        let precision = match mesh_precision {
+            "auto" => None,
+            "double" => Some(Precision::Double),
+            other => return Err(PyValueError::new_err(format!("electrostatics.mesh_precision = '{other}' is not allowed: use 'auto' or 'double'"))),
+        };
         let policy = match (update, threshold) {
             ("every-step", _) => UpdatePolicy::EveryStep,
             ("adaptive", Some(t)) => UpdatePolicy::Displacement(t),
@@ -335,7 +340,7 @@ impl PySystem {
             return Err(PyValueError::new_err(format!("electrostatics.accuracy = {accuracy} is not allowed: a relative rms force error in (0, 1)")));
         }
         let inner = &mut self.inner;
-        py.allow_threads(|| inner.enable_coulomb(m, Accuracy::Relative(accuracy), policy)).map_err(to_py)?;
+        py.allow_threads(|| inner.enable_coulomb_with(m, Accuracy::Relative(accuracy), policy, precision)).map_err(to_py)?;
         self.coulomb_info(py)
     }
 

@@ -316,12 +316,14 @@ const EWALD_TOLERANCE: f64 = 1e-12;
 
 impl CoulombTerm {
     /// Make the term for the charges currently in `particles`, tuned for `accuracy`, and
-    /// evaluate the forces once.
+    /// evaluate the forces once. `mesh_precision` sets the P3M mesh's floating-point type;
+    /// `None` leaves it to the tuner ([`super::tune::mesh_precision`]). The other methods
+    /// compute in `f64` whatever it says.
     ///
     /// # Errors
     /// No charged particle, a method that does not fit the domain (Ewald2d and Mmm1d need
     /// walls in z, Ewald3d a periodic z), or a tuning failure.
-    pub fn new(method: Method, accuracy: Accuracy, policy: UpdatePolicy, particles: &ParticleState, domain: &Domain) -> Result<Self> {
+    pub fn new(method: Method, accuracy: Accuracy, policy: UpdatePolicy, mesh_precision: Option<Precision>, particles: &ParticleState, domain: &Domain) -> Result<Self> {
         let charged = charged_indices(particles);
         if charged.is_empty() {
             return Err(Error::Setup("electrostatics needs at least one charged grain; assign charges first".into()));
@@ -367,7 +369,8 @@ impl CoulombTerm {
         let (solver, params, lz, report) = match method {
             Method::P3m if periodic.is_some() => {
                 let b = periodic.expect("checked");
-                let rep = tune_lees_edwards(accuracy, &pos, &q, b.0)?;
+                let mut rep = tune_lees_edwards(accuracy, &pos, &q, b.0)?;
+                rep.params.precision = mesh_precision.unwrap_or(rep.params.precision);
                 let solver = P3m::new(rep.params, Geometry::Periodic { cell: b.cell(domain.shear_offset())?.a }).map_err(Error::Setup)?;
                 (Solver::P3m(Box::new(solver)), rep.params, b.0[2], Some(rep))
             }
@@ -376,7 +379,8 @@ impl CoulombTerm {
                 // The box covers every configuration between the wall planes with the tuned
                 // gap, and the mesh is searched in that box.
                 let h_walls = domain.wall_z[1] - domain.wall_z[0];
-                let rep = tune_slab_spanning(accuracy, &pos, &q, domain.lx, domain.ly, h_walls).map_err(Error::Setup)?;
+                let mut rep = tune_slab_spanning(accuracy, &pos, &q, domain.lx, domain.ly, h_walls).map_err(Error::Setup)?;
+                rep.params.precision = mesh_precision.unwrap_or(rep.params.precision);
                 let lz = match rep.geometry {
                     Geometry::Slab { lz: Some(l), .. } => l,
                     _ => return Err(Error::Setup("tuner returned a slab without L_z".into())),
