@@ -101,17 +101,24 @@ def test_sort_reorders_the_arrays_and_the_frames_stay_in_id_order(prepared, tmp_
     assert np.array_equal(sim.ids, again.ids) and np.array_equal(sim.positions, again.positions)
 
 
+def charged_sheared_bed(**updates):
+    """The small bed prepared at φ = 0.55, sheared, with charges +q/+2q (q = 0.1 pC, every other
+    free grain strong) and Coulomb forces at 1e-4; config ``updates`` on top. Returns the
+    simulation and what the tuner chose."""
+    cfg = small_config().with_updates(**{"electrostatics.enabled": True, "electrostatics.accuracy": 1e-4, **updates})
+    sim = Simulation(cfg)
+    sim.prepare(phi=0.55)
+    sim.start_shear()
+    q = np.where(sim.free, 1e-13, 0.0)
+    q[np.flatnonzero(sim.free)[::2]] = 2e-13
+    return sim, sim.assign_charges(q)
+
+
 def test_checkpoint_keeps_the_coulomb_solver_and_continues_bit_identically(tmp_path):
     """With Coulomb forces on (the small bed tunes to analytical differentiation and an f32
     mesh at 1e-4), the checkpoint carries the solver's setting, and the continuation has the
     same bits. A checkpoint written before f32 meshes existed continues in f64."""
-    cfg = small_config().with_updates(**{"electrostatics.enabled": True, "electrostatics.accuracy": 1e-4})
-    a = Simulation(cfg)
-    a.prepare(phi=0.55)
-    a.start_shear()
-    q = np.where(a.free, 1e-13, 0.0)
-    q[np.flatnonzero(a.free)[::2]] = 2e-13
-    chosen = a.assign_charges(q)
+    a, chosen = charged_sheared_bed()
     assert chosen["differentiation"] == "ad" and chosen["mesh_precision"] == "single"
     a.step(200)
     mid = tmp_path / "mid.h5"
@@ -140,16 +147,7 @@ def test_mesh_precision_double_keeps_the_tuned_setting_in_f64(tmp_path):
     at 1e-4 tunes to analytical differentiation, which takes f32 under "auto") and nothing
     else: the same α, r_cut, mesh, order and L_z, Coulomb forces that differ from the f32
     mesh's by its rounding only, and a checkpoint that keeps the choice."""
-    base = small_config().with_updates(**{"electrostatics.enabled": True, "electrostatics.accuracy": 1e-4})
-    runs = {}
-    for precision in ("auto", "double"):
-        sim = Simulation(base.with_updates(**{"electrostatics.mesh_precision": precision}))
-        sim.prepare(phi=0.55)
-        sim.start_shear()
-        q = np.where(sim.free, 1e-13, 0.0)
-        q[np.flatnonzero(sim.free)[::2]] = 2e-13
-        runs[precision] = (sim, sim.assign_charges(q))
-    (auto, chosen), (double, forced) = runs["auto"], runs["double"]
+    (auto, chosen), (double, forced) = charged_sheared_bed(), charged_sheared_bed(**{"electrostatics.mesh_precision": "double"})
     assert chosen["mesh_precision"] == "single" and forced["mesh_precision"] == "double"
     for key in ("alpha", "r_cut", "mesh", "order", "differentiation", "lz"):
         assert forced[key] == chosen[key], key
