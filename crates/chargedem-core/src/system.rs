@@ -29,7 +29,8 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::contact::owner_scatter::scatter_by_owner;
-use crate::contact::{evaluate_pair, evaluate_pair_sheared, find_touching, ContactHistory, ContactModel, Friction, PairForce, SharedHistory, TangentialLaw};
+use crate::contact::lanes::{evaluate_lanes, prefetch_grains, LANES, PREFETCH_MIN_PARTICLES};
+use crate::contact::{find_touching, ContactHistory, ContactModel, Friction, PairForce, SharedHistory, TangentialLaw};
 use crate::domain::Domain;
 use crate::electrostatics::p3m::Precision;
 use crate::electrostatics::term::{CoulombState, CoulombTerm, Method, UpdatePolicy};
@@ -525,15 +526,21 @@ impl System {
         let touching = &self.touching;
         match pool {
             None => {
-                for &k in touching {
-                    let k = k as usize;
-                    let out = if SHEARED {
-                        evaluate_pair_sheared(k, list, state, &normal, &law, dt, u, &mut history.delta_max[k], &mut history.xi[k])
-                    } else {
-                        evaluate_pair(k, list, state, &normal, &law, dt, &mut history.delta_max[k], &mut history.xi[k])
-                    };
-                    if let Some(p) = out {
-                        scatter(state, list.first()[k] as usize, list.second()[k] as usize, &p);
+                let hist = SharedHistory::new(history, list.len());
+                let mut out = [PairForce::APART; LANES];
+                let prefetch = state.len() >= PREFETCH_MIN_PARTICLES;
+                for (c, ks) in touching.chunks(LANES).enumerate() {
+                    if prefetch {
+                        prefetch_grains(touching.get((c + 1) * LANES..((c + 2) * LANES).min(touching.len())).unwrap_or(&[]), list, state);
+                    }
+                    let out = &mut out[..ks.len()];
+                    // SAFETY: `touching` is strictly increasing, below list.len() = the views'
+                    // length, and `history` is borrowed only through `hist` here.
+                    unsafe { evaluate_lanes::<T, SHEARED>(ks, list, state, &normal, &law, dt, u, hist, out) };
+                    for (&k, p) in ks.iter().zip(out.iter()) {
+                        if !p.is_apart() {
+                            scatter(state, list.first()[k as usize] as usize, list.second()[k as usize] as usize, p);
+                        }
                     }
                 }
             }
@@ -547,17 +554,16 @@ impl System {
                 let shared: &ParticleState = state;
                 let hist = SharedHistory::new(history, list.len());
                 pool.install(|| {
-                    buffer.par_iter_mut().zip(touching.par_iter()).with_min_len(128).for_each(|(out, &k)| {
-                        let k = k as usize;
-                        // SAFETY: `touching` is strictly increasing (a subsequence of the near
-                        // list), so no two tasks get the same pair.
-                        let (dm, xi) = unsafe { hist.pair(k) };
-                        let p = if SHEARED {
-                            evaluate_pair_sheared(k, list, shared, &normal, &law, dt, u, dm, xi)
-                        } else {
-                            evaluate_pair(k, list, shared, &normal, &law, dt, dm, xi)
-                        };
-                        *out = p.unwrap_or(PairForce::APART);
+                    let prefetch = shared.len() >= PREFETCH_MIN_PARTICLES;
+                    buffer.par_chunks_mut(PAIR_RUN).zip(touching.par_chunks(PAIR_RUN)).for_each(|(out, run)| {
+                        for (c, (out, ks)) in out.chunks_mut(LANES).zip(run.chunks(LANES)).enumerate() {
+                            if prefetch {
+                                prefetch_grains(run.get((c + 1) * LANES..((c + 2) * LANES).min(run.len())).unwrap_or(&[]), list, shared);
+                            }
+                            // SAFETY: `touching` is strictly increasing (a subsequence of the
+                            // near list) and below list.len(), so no two tasks get the same pair.
+                            unsafe { evaluate_lanes::<T, SHEARED>(ks, list, shared, &normal, &law, dt, u, hist, out) };
+                        }
                     });
                 });
                 // Each grain sums its own pairs in pair order: the bits of the serial scatter.
@@ -619,6 +625,9 @@ impl System {
         self.history.delta_max.iter().filter(|d| **d > 0.0).count()
     }
 }
+
+/// Touching pairs per task of the threaded pair loop (a multiple of [`LANES`]).
+const PAIR_RUN: usize = 16 * LANES;
 
 /// Fewest particles for which a step uses the thread pool. Below it the threaded passes cost
 /// more than they save (N = 1000 free grains: 13 900 steps/s with 2 threads against 27 000

@@ -16,6 +16,7 @@
 //! Parameters: `mu` μ [1]; `gamma_grain`, `gamma_wall` γ_t [kg/s] for grain–grain and grain–wall
 //! pairs (default 0.2 m_t/dt with m_t = (2/7) m*, so that sticking relaxes in about 5 steps).
 
+use super::lanes::{Lanes, LANES};
 use super::TangentialLaw;
 
 /// Haff–Werner kinetic friction.
@@ -41,6 +42,27 @@ impl TangentialLaw for HaffWerner {
         let magnitude = (gamma * speed).min(self.mu * f_n);
         let s = -magnitude / speed;
         [s * v_t[0], s * v_t[1], s * v_t[2]]
+    }
+
+    const SPRING: bool = false;
+
+    /// [`force`](Self::force) on all lanes at once, branch-free (the zero-speed case by a
+    /// select), so that the square roots and divisions vectorize; the same bits per lane.
+    #[inline(always)]
+    fn force_lanes(&self, v_t: &[Lanes; 3], f_n: &Lanes, _normal: &[Lanes; 3], _xi: &mut [[f64; 3]; LANES], wall_pair: &[bool; LANES], _active: &[bool; LANES], _dt: f64) -> [Lanes; 3] {
+        let mut out = [[0.0; LANES]; 3];
+        for l in 0..LANES {
+            let speed2 = v_t[0][l] * v_t[0][l] + v_t[1][l] * v_t[1][l] + v_t[2][l] * v_t[2][l];
+            let speed = speed2.sqrt();
+            let gamma = if wall_pair[l] { self.gamma_wall } else { self.gamma_grain };
+            let magnitude = (gamma * speed).min(self.mu * f_n[l]);
+            let s = -magnitude / speed;
+            let still = speed2 == 0.0;
+            for a in 0..3 {
+                out[a][l] = if still { 0.0 } else { s * v_t[a][l] };
+            }
+        }
+        out
     }
 }
 

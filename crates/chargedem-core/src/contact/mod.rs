@@ -20,6 +20,7 @@
 
 pub mod cundall_strack;
 pub mod haff_werner;
+pub mod lanes;
 pub mod owner_scatter;
 pub mod walton_braun;
 
@@ -38,6 +39,29 @@ pub trait TangentialLaw: Copy + Send + Sync {
     /// `f_n` [N], unit normal `normal`, spring state `xi` [m], whether one partner is a wall
     /// grain, and the time step `dt` [s].
     fn force(&self, v_t: [f64; 3], f_n: f64, normal: [f64; 3], xi: &mut [f64; 3], wall_pair: bool, dt: f64) -> [f64; 3];
+
+    /// Whether [`force`](Self::force) reads or writes `xi` (if not, the lane kernel leaves
+    /// the springs in memory alone).
+    const SPRING: bool = true;
+
+    /// [`force`](Self::force) for the lanes of [`lanes::evaluate_lanes`]: `v_t` [m/s], `f_n`
+    /// [N], `normal` and `wall_pair` per lane, `xi` [m] the lanes' springs (in and out),
+    /// `active` the lanes to evaluate. Returns F_t [N] per lane (unspecified where inactive).
+    /// Override it with a form that vectorizes, giving the same bits lane by lane.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn force_lanes(&self, v_t: &[lanes::Lanes; 3], f_n: &lanes::Lanes, normal: &[lanes::Lanes; 3], xi: &mut [[f64; 3]; lanes::LANES], wall_pair: &[bool; lanes::LANES], active: &[bool; lanes::LANES], dt: f64) -> [lanes::Lanes; 3] {
+        let mut out = [[0.0; lanes::LANES]; 3];
+        for l in 0..lanes::LANES {
+            if active[l] {
+                let f = self.force([v_t[0][l], v_t[1][l], v_t[2][l]], f_n[l], [normal[0][l], normal[1][l], normal[2][l]], &mut xi[l], wall_pair[l], dt);
+                for a in 0..3 {
+                    out[a][l] = f[a];
+                }
+            }
+        }
+        out
+    }
 }
 
 /// The tangential law in use.
@@ -182,7 +206,7 @@ impl PairForce {
 }
 
 #[inline(always)]
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
