@@ -219,7 +219,9 @@ fn kick_drift_rows<const KICKS: usize>(
     let (force, torque, omega, position) = (&mut force[..m], &mut torque[..m], &mut omega[..m], &mut position[..m]);
     let list = limits.list.map(|(r, l)| (&r[lo..lo + m], l));
     let near = limits.near.map(|(r, l)| (&r[lo..lo + m], l));
-    let (mut far_list, mut far_near) = (false, false);
+    // Largest squared displacements, compared once after the loop: a running maximum stays in
+    // a register, where `far |= d² > l²` went through the stack on every particle.
+    let (mut list_d2, mut near_d2) = (0.0f64, 0.0f64);
     for i in 0..m {
         let a = c.half_dt * inv_mass[i];
         let b = c.half_dt * inv_inertia[i];
@@ -252,18 +254,18 @@ fn kick_drift_rows<const KICKS: usize>(
         x[1] += c.dt * v[1];
         x[2] += c.dt * v[2];
         let x = *x;
-        if let Some((r, l2)) = list {
+        if let Some((r, _)) = list {
             let r = r[i];
             let d = [x[0] - r[0], x[1] - r[1], x[2] - r[2]];
-            far_list |= d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > l2;
+            list_d2 = list_d2.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         }
-        if let Some((r, l2)) = near {
+        if let Some((r, _)) = near {
             let r = r[i];
             let d = [x[0] - r[0], x[1] - r[1], x[2] - r[2]];
-            far_near |= d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > l2;
+            near_d2 = near_d2.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         }
     }
-    (far_list, far_near)
+    (list.is_some_and(|(_, l2)| list_d2 > l2), near.is_some_and(|(_, l2)| near_d2 > l2))
 }
 
 #[cfg(test)]
