@@ -638,7 +638,8 @@ impl PairSum<'_> {
 /// `qi`) within r_c (r² < `rc2`; minimum image in x, y with periods `l`, reciprocals `inv`)
 /// and returns the new fill. Branch-free: every candidate is written, and the fill advances
 /// only for those kept. Eight candidates at a time where the build targets AVX-512
-/// ([`simd::compact`]), otherwise [`compact_scalar`]; both give the same bits.
+/// ([`simd::compact`]), four with AVX2 ([`avx2::compact`]), otherwise [`compact_scalar`]; all
+/// give the same bits.
 ///
 /// # Safety
 /// Every partner < `cart.len()` = `q.len()`; the batch holds at least m + partners.len() +
@@ -648,7 +649,9 @@ impl PairSum<'_> {
 unsafe fn compact(batch: &mut PairBatch, m: usize, xi: [f64; 3], qi: f64, partners: &[u32], cart: &[[f64; 3]], q: &[f64], l: [f64; 2], inv: [f64; 2], rc2: f64) -> usize {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))]
     return simd::compact(batch, m, xi, qi, partners, cart, q, l, inv, rc2);
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl")))]
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2", not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))))]
+    return avx2::compact(batch, m, xi, qi, partners, cart, q, l, inv, rc2);
+    #[cfg(not(any(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"), all(target_arch = "x86_64", target_feature = "avx2", not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))))))]
     return compact_scalar(batch, m, xi, qi, partners, cart, q, l, inv, rc2);
 }
 
@@ -672,7 +675,8 @@ unsafe fn compact_scalar(batch: &mut PairBatch, mut m: usize, xi: [f64; 3], qi: 
 /// Writes to `out` from slot `k` on the candidates j of `js` with j > `i` within `reach2`
 /// (r² of the minimum image from `xi`; the candidates' coordinates in `x`, `y`, `z`, in the
 /// order of `js`) and returns the new fill (the pair-list build). Eight at a time where the
-/// build targets AVX-512 ([`simd::near_partners`]), else [`near_partners_scalar`].
+/// build targets AVX-512 ([`simd::near_partners`]), four with AVX2 ([`avx2::near_partners`]),
+/// else [`near_partners_scalar`].
 ///
 /// # Safety
 /// `x`, `y`, `z` as long as `js`; `out` holds at least k + js.len() + [`LANES`] slots.
@@ -681,7 +685,9 @@ unsafe fn compact_scalar(batch: &mut PairBatch, mut m: usize, xi: [f64; 3], qi: 
 unsafe fn near_partners(out: &mut [u32], k: usize, i: u32, xi: [f64; 3], js: &[u32], x: &[f64], y: &[f64], z: &[f64], l: [f64; 2], inv: [f64; 2], reach2: f64) -> usize {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))]
     return simd::near_partners(out, k, i, xi, js, x, y, z, l, inv, reach2);
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl")))]
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2", not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))))]
+    return avx2::near_partners(out, k, i, xi, js, x, y, z, l, inv, reach2);
+    #[cfg(not(any(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"), all(target_arch = "x86_64", target_feature = "avx2", not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))))))]
     return near_partners_scalar(out, k, i, xi, js, x, y, z, l, inv, reach2);
 }
 
@@ -794,6 +800,143 @@ mod simd {
             c += LANES;
         }
         k
+    }
+}
+
+/// The AVX2 forms of [`compact`] and [`near_partners`] (AVX2 without AVX-512: most AMD and
+/// many Intel CPUs): four candidates at a time, the operations of [`min_image`] and r² in the
+/// same order as the scalar forms, so the same bits. AVX2 has no compress: the kept lanes are
+/// packed by a shuffle looked up from the 4-bit keep mask, and stored whole (the batch's
+/// [`LANES`] spare slots take the overhang); the last 0–3 candidates go to the scalar form.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2", not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))))]
+mod avx2 {
+    use super::PairBatch;
+    use std::arch::x86_64::*;
+
+    const W: usize = 4;
+    const NEAREST: i32 = _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC;
+
+    /// Byte shuffles (`pshufb`) that move the 32-bit lanes set in a 4-bit mask to the front.
+    const PACK32: [[u8; 16]; 16] = {
+        let mut t = [[0x80u8; 16]; 16];
+        let mut mask = 0;
+        while mask < 16 {
+            let (mut lane, mut to) = (0, 0);
+            while lane < 4 {
+                if (mask >> lane) & 1 == 1 {
+                    let mut b = 0;
+                    while b < 4 {
+                        t[mask][4 * to + b] = (4 * lane + b) as u8;
+                        b += 1;
+                    }
+                    to += 1;
+                }
+                lane += 1;
+            }
+            mask += 1;
+        }
+        t
+    };
+
+    /// `vpermd` indices that move the 64-bit lanes set in a 4-bit mask to the front.
+    const PACK64: [[i32; 8]; 16] = {
+        let mut t = [[0i32; 8]; 16];
+        let mut mask = 0;
+        while mask < 16 {
+            let (mut lane, mut to) = (0, 0);
+            while lane < 4 {
+                if (mask >> lane) & 1 == 1 {
+                    t[mask][2 * to] = 2 * lane as i32;
+                    t[mask][2 * to + 1] = 2 * lane as i32 + 1;
+                    to += 1;
+                }
+                lane += 1;
+            }
+            mask += 1;
+        }
+        t
+    };
+
+    #[inline(always)]
+    unsafe fn pack32(v: __m128i, keep: usize) -> __m128i {
+        _mm_shuffle_epi8(v, _mm_loadu_si128(PACK32.get_unchecked(keep).as_ptr() as *const __m128i))
+    }
+
+    #[inline(always)]
+    unsafe fn pack64(v: __m256d, keep: usize) -> __m256d {
+        let p = _mm256_loadu_si256(PACK64.get_unchecked(keep).as_ptr() as *const __m256i);
+        _mm256_castsi256_pd(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(v), p))
+    }
+
+    /// x_i − x_j wrapped to the nearest image (period `l`, reciprocal `inv`), as [`super::min_image`].
+    #[inline(always)]
+    unsafe fn wrap(d: __m256d, l: __m256d, inv: __m256d) -> __m256d {
+        _mm256_sub_pd(d, _mm256_mul_pd(l, _mm256_round_pd::<NEAREST>(_mm256_mul_pd(d, inv))))
+    }
+
+    /// (dx² + dy²) + dz², in the scalar order.
+    #[inline(always)]
+    unsafe fn norm2(dx: __m256d, dy: __m256d, dz: __m256d) -> __m256d {
+        _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz))
+    }
+
+    /// See [`super::compact`].
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub(super) unsafe fn compact(batch: &mut PairBatch, mut m: usize, xi: [f64; 3], qi: f64, partners: &[u32], cart: &[[f64; 3]], q: &[f64], l: [f64; 2], inv: [f64; 2], rc2: f64) -> usize {
+        let [x0, y0, z0] = xi.map(|v| _mm256_set1_pd(v));
+        let (lx, ly, ix, iy) = (_mm256_set1_pd(l[0]), _mm256_set1_pd(l[1]), _mm256_set1_pd(inv[0]), _mm256_set1_pd(inv[1]));
+        let (vq, vrc2) = (_mm256_set1_pd(qi), _mm256_set1_pd(rc2));
+        let mut k = 0;
+        while k + W <= partners.len() {
+            let idx = _mm_loadu_si128(partners.as_ptr().add(k) as *const __m128i);
+            // Element loads, not vgatherdpd: microcoded and slower on Zen 2 and 3.
+            let js = [0, 1, 2, 3].map(|c| *partners.get_unchecked(k + c) as usize);
+            let p = js.map(|j| *cart.get_unchecked(j));
+            let lane = |a: usize| _mm256_set_pd(p[3][a], p[2][a], p[1][a], p[0][a]);
+            let dx = wrap(_mm256_sub_pd(x0, lane(0)), lx, ix);
+            let dy = wrap(_mm256_sub_pd(y0, lane(1)), ly, iy);
+            let dz = _mm256_sub_pd(z0, lane(2));
+            let r2 = norm2(dx, dy, dz);
+            let keep = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, vrc2)) as usize;
+            let qj = js.map(|j| *q.get_unchecked(j));
+            let qq = _mm256_mul_pd(vq, _mm256_set_pd(qj[3], qj[2], qj[1], qj[0]));
+            _mm_storeu_si128(batch.j.as_mut_ptr().add(m) as *mut __m128i, pack32(idx, keep));
+            _mm256_storeu_pd(batch.d[0].as_mut_ptr().add(m), pack64(dx, keep));
+            _mm256_storeu_pd(batch.d[1].as_mut_ptr().add(m), pack64(dy, keep));
+            _mm256_storeu_pd(batch.d[2].as_mut_ptr().add(m), pack64(dz, keep));
+            _mm256_storeu_pd(batch.r2.as_mut_ptr().add(m), pack64(r2, keep));
+            _mm256_storeu_pd(batch.qq.as_mut_ptr().add(m), pack64(qq, keep));
+            m += keep.count_ones() as usize;
+            k += W;
+        }
+        super::compact_scalar(batch, m, xi, qi, &partners[k..], cart, q, l, inv, rc2)
+    }
+
+    /// See [`super::near_partners`]: contiguous coordinates, so plain loads.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub(super) unsafe fn near_partners(out: &mut [u32], mut k: usize, i: u32, xi: [f64; 3], js: &[u32], x: &[f64], y: &[f64], z: &[f64], l: [f64; 2], inv: [f64; 2], reach2: f64) -> usize {
+        let [x0, y0, z0] = xi.map(|v| _mm256_set1_pd(v));
+        let (lx, ly, ix, iy) = (_mm256_set1_pd(l[0]), _mm256_set1_pd(l[1]), _mm256_set1_pd(inv[0]), _mm256_set1_pd(inv[1]));
+        let vr2 = _mm256_set1_pd(reach2);
+        // j > i unsigned, as a signed compare of both with the sign bit flipped.
+        let flip = _mm_set1_epi32(i32::MIN);
+        let vi = _mm_xor_si128(_mm_set1_epi32(i as i32), flip);
+        let mut c = 0;
+        while c + W <= js.len() {
+            let idx = _mm_loadu_si128(js.as_ptr().add(c) as *const __m128i);
+            let dx = wrap(_mm256_sub_pd(x0, _mm256_loadu_pd(x.as_ptr().add(c))), lx, ix);
+            let dy = wrap(_mm256_sub_pd(y0, _mm256_loadu_pd(y.as_ptr().add(c))), ly, iy);
+            let dz = _mm256_sub_pd(z0, _mm256_loadu_pd(z.as_ptr().add(c)));
+            let near = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(norm2(dx, dy, dz), vr2));
+            let after = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpgt_epi32(_mm_xor_si128(idx, flip), vi)));
+            let keep = (near & after) as usize;
+            _mm_storeu_si128(out.as_mut_ptr().add(k) as *mut __m128i, pack32(idx, keep));
+            k += keep.count_ones() as usize;
+            c += W;
+        }
+        super::near_partners_scalar(out, k, i, xi, &js[c..], &x[c..], &y[c..], &z[c..], l, inv, reach2)
     }
 }
 
@@ -1178,7 +1321,7 @@ mod tests {
     /// The AVX-512 compaction and build filter keep the same pairs with the same bits as the
     /// scalar forms, on candidate runs of every length mod 8 and on separations of exactly
     /// half a period (ties of the minimum-image rounding).
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))]
+    #[cfg(any(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"), all(target_arch = "x86_64", target_feature = "avx2", not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl")))))]
     #[test]
     fn simd_compaction_and_build_filter_give_the_bits_of_the_scalar_forms() {
         use rand::{Rng, SeedableRng};
@@ -1197,7 +1340,7 @@ mod tests {
                 let (mut a, mut b) = (PairBatch::default(), PairBatch::default());
                 a.reserve(len + LANES);
                 b.reserve(len + LANES);
-                let ma = unsafe { simd::compact(&mut a, 0, cart[i], q[i], &js, &cart, &q, l, inv, rc2) };
+                let ma = unsafe { compact(&mut a, 0, cart[i], q[i], &js, &cart, &q, l, inv, rc2) };
                 let mb = unsafe { compact_scalar(&mut b, 0, cart[i], q[i], &js, &cart, &q, l, inv, rc2) };
                 assert_eq!(ma, mb);
                 assert_eq!(a.j[..ma], b.j[..mb]);
@@ -1208,7 +1351,7 @@ mod tests {
                 let coord = |d: usize| js.iter().map(|&j| cart[j as usize][d]).collect::<Vec<_>>();
                 let (x, y, z) = (coord(0), coord(1), coord(2));
                 let (mut oa, mut ob) = (vec![0u32; len + LANES], vec![0u32; len + LANES]);
-                let ka = unsafe { simd::near_partners(&mut oa, 0, i as u32, cart[i], &js, &x, &y, &z, l, inv, reach2) };
+                let ka = unsafe { near_partners(&mut oa, 0, i as u32, cart[i], &js, &x, &y, &z, l, inv, reach2) };
                 let kb = unsafe { near_partners_scalar(&mut ob, 0, i as u32, cart[i], &js, &x, &y, &z, l, inv, reach2) };
                 assert_eq!(oa[..ka], ob[..kb], "charge {i}, {len} candidates");
                 if len == 299 && i < 200 {
