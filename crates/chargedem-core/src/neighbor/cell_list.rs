@@ -159,14 +159,25 @@ impl CellGrid {
     /// Half the work of [`for_each_candidate`](Self::for_each_candidate) for building pair lists.
     #[inline]
     pub fn for_each_half_candidate<F: FnMut(usize, [f64; 3])>(&self, i: usize, mut f: F) {
+        self.for_each_half_run(i, |js, shift, own| {
+            for &j in js {
+                if !own || j as usize > i {
+                    f(j as usize, shift);
+                }
+            }
+        });
+    }
+
+    /// [`for_each_half_candidate`](Self::for_each_half_candidate) a cell at a time: `f(js,
+    /// shift, own)` for i's own cell (`own`; only its particles after `i` are candidates) and
+    /// then each forward cell of the stencil, `js` the cell's particles, in the same order. A
+    /// caller's loop over `js` can then be branch-free.
+    #[inline]
+    pub fn for_each_half_run<F: FnMut(&[u32], [f64; 3], bool)>(&self, i: usize, mut f: F) {
         let c = self.particle_cell[i];
         let own = self.flat(c);
         let (a, b) = (self.cell_start[own] as usize, self.cell_start[own + 1] as usize);
-        for &j in &self.cell_particles[a..b] {
-            if j as usize > i {
-                f(j as usize, [0.0; 3]);
-            }
-        }
+        f(&self.cell_particles[a..b], [0.0; 3], true);
         let mut cell = [0usize; 3];
         let mut shift = [0.0f64; 3];
         for ox in 0i64..=1 {
@@ -189,9 +200,7 @@ impl CellGrid {
                     }
                     let fl = self.flat(cell);
                     let (a, b) = (self.cell_start[fl] as usize, self.cell_start[fl + 1] as usize);
-                    for &j in &self.cell_particles[a..b] {
-                        f(j as usize, shift);
-                    }
+                    f(&self.cell_particles[a..b], shift, false);
                 }
             }
         }

@@ -467,6 +467,7 @@ fn fill_runs<'r, R: Default + Send>(pool: &rayon::ThreadPool, n: usize, runs: &'
 /// the `periods` [m].
 #[allow(clippy::too_many_arguments)]
 fn plain_rows(grid: &CellGrid, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], skin: f64, periods: [f64; 3], rows: std::ops::Range<usize>, first: &mut Vec<u32>, second: &mut Vec<u32>, image: &mut Vec<u8>) {
+    assert!(first.len() == second.len() && first.len() == image.len(), "the pair arrays differ in length");
     // The candidates of one cell share their shift: classify it once per change.
     let zero = [0.0f64; 3];
     let mut last = (zero.map(f64::to_bits), image_code(zero, periods), image_code(zero.map(|v| -v), periods));
@@ -474,27 +475,40 @@ fn plain_rows(grid: &CellGrid, positions: &[[f64; 3]], radius: &[f64], kind: &[K
         let pi = positions[i];
         let ri = radius[i];
         let wi = kind[i].is_wall();
-        grid.for_each_half_candidate(i, |j, s| {
-            if j == i || (wi && kind[j].is_wall()) {
-                return;
+        grid.for_each_half_run(i, |js, s, own| {
+            if s.map(f64::to_bits) != last.0 {
+                last = (s.map(f64::to_bits), image_code(s, periods), image_code(s.map(|v| -v), periods));
             }
-            let pj = positions[j];
-            let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
-            let reach = ri + radius[j] + skin;
-            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
+            let (forward, backward) = (last.1, last.2);
+            // Branch-free: every candidate is written to the spare capacity, and the length
+            // advances only for those kept (about one in four, and unpredictable).
+            first.reserve(js.len());
+            second.reserve(js.len());
+            image.reserve(js.len());
+            let mut m = first.len();
+            for &j in js {
+                let ju = j as usize;
+                let pj = positions[ju];
+                let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
+                let reach = ri + radius[ju] + skin;
+                let candidate = (ju != i) & !(wi & kind[ju].is_wall()) & (!own | (ju > i));
+                let keep = candidate & (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach);
                 // Keep first < second; the image shift changes sign with the order.
-                if s.map(f64::to_bits) != last.0 {
-                    last = (s.map(f64::to_bits), image_code(s, periods), image_code(s.map(|v| -v), periods));
+                let (lo, hi, code) = if i < ju { (i as u32, j, forward) } else { (j, i as u32, backward) };
+                // SAFETY: m < first.len() + js.len() <= the capacity reserved above (the three
+                // vectors have equal lengths), and only the slots below m are kept.
+                unsafe {
+                    *first.as_mut_ptr().add(m) = lo;
+                    *second.as_mut_ptr().add(m) = hi;
+                    *image.as_mut_ptr().add(m) = code;
                 }
-                if i < j {
-                    first.push(i as u32);
-                    second.push(j as u32);
-                    image.push(last.1);
-                } else {
-                    first.push(j as u32);
-                    second.push(i as u32);
-                    image.push(last.2);
-                }
+                m += keep as usize;
+            }
+            // SAFETY: slots up to m were written above.
+            unsafe {
+                first.set_len(m);
+                second.set_len(m);
+                image.set_len(m);
             }
         });
     }
