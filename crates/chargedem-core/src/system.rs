@@ -29,7 +29,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::contact::owner_scatter::scatter_by_owner;
-use crate::contact::lanes::{evaluate_lanes, prefetch_grains, LANES, PREFETCH_MIN_PARTICLES};
+use crate::contact::lanes::{evaluate_lanes, lanes_after, prefetch_grains, LANES, PREFETCH_MIN_PARTICLES};
 use crate::contact::{find_touching, ContactHistory, ContactModel, Friction, PairForce, SharedHistory, TangentialLaw};
 use crate::domain::Domain;
 use crate::electrostatics::p3m::Precision;
@@ -531,7 +531,7 @@ impl System {
                 let prefetch = state.len() >= PREFETCH_MIN_PARTICLES;
                 for (c, ks) in touching.chunks(LANES).enumerate() {
                     if prefetch {
-                        prefetch_grains(touching.get((c + 1) * LANES..((c + 2) * LANES).min(touching.len())).unwrap_or(&[]), list, state);
+                        prefetch_grains(lanes_after(touching, c), list, state);
                     }
                     let out = &mut out[..ks.len()];
                     // SAFETY: `touching` is strictly increasing, below list.len() = the views'
@@ -558,7 +558,7 @@ impl System {
                     buffer.par_chunks_mut(PAIR_RUN).zip(touching.par_chunks(PAIR_RUN)).for_each(|(out, run)| {
                         for (c, (out, ks)) in out.chunks_mut(LANES).zip(run.chunks(LANES)).enumerate() {
                             if prefetch {
-                                prefetch_grains(run.get((c + 1) * LANES..((c + 2) * LANES).min(run.len())).unwrap_or(&[]), list, shared);
+                                prefetch_grains(lanes_after(run, c), list, shared);
                             }
                             // SAFETY: `touching` is strictly increasing (a subsequence of the
                             // near list) and below list.len(), so no two tasks get the same pair.

@@ -161,6 +161,14 @@ pub(crate) unsafe fn evaluate_lanes<T: TangentialLaw, const SHEARED: bool>(
 /// 20 000 steps); at N = 10⁵ they save 8–25 % of it (1.23–1.51 → 1.10–1.12 s per 300 steps).
 pub const PREFETCH_MIN_PARTICLES: usize = 10_000;
 
+/// The pairs of chunk `c + 1` of `pairs` cut in chunks of [`LANES`] (empty past the end): what
+/// to prefetch while chunk `c` is evaluated.
+#[inline(always)]
+pub(crate) fn lanes_after(pairs: &[u32], c: usize) -> &[u32] {
+    let lo = ((c + 1) * LANES).min(pairs.len());
+    &pairs[lo..(lo + LANES).min(pairs.len())]
+}
+
 /// Asks the cache for the grain data that [`evaluate_lanes`] and the scatter will read for the
 /// pairs `ks`: at N = 10⁵ the grains outgrow L2, and without it the lanes wait on those loads
 /// in turn. A hint only (no effect on any value); a no-op off x86-64.

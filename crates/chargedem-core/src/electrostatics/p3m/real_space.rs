@@ -803,7 +803,7 @@ mod simd {
     }
 }
 
-/// The AVX2 forms of [`compact`] and [`near_partners`] (AVX2 without AVX-512: most AMD and
+/// The AVX2 forms of [`compact`] and [`near_partners`] (AVX2 without AVX-512, as on AMD Zen 1–3 and
 /// many Intel CPUs): four candidates at a time, the operations of [`min_image`] and r² in the
 /// same order as the scalar forms, so the same bits. AVX2 has no compress: the kept lanes are
 /// packed by a shuffle looked up from the 4-bit keep mask, and stored whole (the batch's
