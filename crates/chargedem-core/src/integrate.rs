@@ -257,12 +257,16 @@ fn kick_drift_rows<const KICKS: usize>(
         if let Some((r, _)) = list {
             let r = r[i];
             let d = [x[0] - r[0], x[1] - r[1], x[2] - r[2]];
-            list_d2 = list_d2.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            // One `maxsd` (a NaN d² is passed over, as `d² > l²` would be): f64::max's NaN
+            // handling put a compare and a blend on the loop-carried chain.
+            list_d2 = if d2 > list_d2 { d2 } else { list_d2 };
         }
         if let Some((r, _)) = near {
             let r = r[i];
             let d = [x[0] - r[0], x[1] - r[1], x[2] - r[2]];
-            near_d2 = near_d2.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            near_d2 = if d2 > near_d2 { d2 } else { near_d2 };
         }
     }
     (list.is_some_and(|(_, l2)| list_d2 > l2), near.is_some_and(|(_, l2)| near_d2 > l2))
