@@ -57,6 +57,7 @@ pub(crate) unsafe fn evaluate_lanes<T: TangentialLaw, const SHEARED: bool>(
     let mut wj: [Lanes; 3] = [[0.0; LANES]; 3];
     let (mut ri, mut rj): (Lanes, Lanes) = ([0.0; LANES], [0.0; LANES]);
     let mut wall = [false; LANES];
+    let mut z_shift: Lanes = [0.0; LANES];
     for l in 0..m {
         let k = ks[l] as usize;
         let i = list.first()[k] as usize;
@@ -74,11 +75,8 @@ pub(crate) unsafe fn evaluate_lanes<T: TangentialLaw, const SHEARED: bool>(
         ri[l] = state.radius[i];
         rj[l] = state.radius[j];
         wall[l] = state.inv_mass[i] == 0.0 || state.inv_mass[j] == 0.0;
-    }
-    let mut z_shift: Lanes = [0.0; LANES];
-    if SHEARED {
-        for l in 0..m {
-            z_shift[l] = list.z_image(ks[l] as usize) as f64 * image_velocity;
+        if SHEARED {
+            z_shift[l] = list.z_image(k) as f64 * image_velocity;
         }
     }
     // Geometry: separation, unit normal, overlap.

@@ -153,25 +153,12 @@ impl CellGrid {
         }
     }
 
-    /// Call `f(j, shift)` once for every unordered candidate pair that involves particle `i`,
-    /// when called for every `i`: the particles after `i` in its own cell, and every particle of
-    /// the 13 cells of the forward half of the stencil (offsets lexicographically after (0,0,0)).
-    /// Half the work of [`for_each_candidate`](Self::for_each_candidate) for building pair lists.
-    #[inline]
-    pub fn for_each_half_candidate<F: FnMut(usize, [f64; 3])>(&self, i: usize, mut f: F) {
-        self.for_each_half_run(i, |js, shift, own| {
-            for &j in js {
-                if !own || j as usize > i {
-                    f(j as usize, shift);
-                }
-            }
-        });
-    }
-
-    /// [`for_each_half_candidate`](Self::for_each_half_candidate) a cell at a time: `f(js,
-    /// shift, own)` for i's own cell (`own`; only its particles after `i` are candidates) and
-    /// then each forward cell of the stencil, `js` the cell's particles, in the same order. A
-    /// caller's loop over `js` can then be branch-free.
+    /// The candidates of particle `i` for building pair lists, a cell at a time: `f(js, shift,
+    /// own)` for i's own cell (`own`: only its particles after `i` are candidates) and then for
+    /// every cell of the 13 of the forward half of the stencil (offsets lexicographically after
+    /// (0,0,0)), `js` the cell's particles. Called for every `i`, this visits each unordered
+    /// candidate pair once: half the work of [`for_each_candidate`](Self::for_each_candidate).
+    /// A caller's loop over `js` can be branch-free.
     #[inline]
     pub fn for_each_half_run<F: FnMut(&[u32], [f64; 3], bool)>(&self, i: usize, mut f: F) {
         let c = self.particle_cell[i];
