@@ -15,6 +15,7 @@ pub mod integrate;
 pub mod neighbor;
 pub mod observe;
 pub mod parallel;
+mod simd;
 pub mod state;
 pub mod system;
 pub mod units;

@@ -221,14 +221,13 @@ pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 /// as without threads (each pair's test is its own).
 pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut ContactHistory, out: &mut Vec<u32>, pool: Option<&rayon::ThreadPool>, runs: &mut Vec<Vec<u32>>) {
     use rayon::prelude::*;
-    let near = list.near();
+    let (near, reach2) = (list.near(), list.near_reach2());
     let n = list.len();
     let pos = &state.position[..];
-    let rad = &state.radius[..];
     let (first, second, image) = (&list.first()[..n], &list.second()[..n], &list.image()[..n]);
-    assert!(pos.len() == rad.len() && list.max_index() <= pos.len(), "neighbor list does not match the particle arrays");
-    assert!(near.last().map_or(true, |&k| (k as usize) < n), "near list does not match the pairs");
-    let pairs = PairArrays { first, second, image, images: list.images(), pos, rad };
+    assert!(list.max_index() <= pos.len(), "neighbor list does not match the particle arrays");
+    assert!(near.last().map_or(true, |&k| (k as usize) < n) && reach2.len() == near.len(), "near list does not match the pairs");
+    let pairs = PairArrays { first, second, image, images: list.images(), pos };
     let history = SharedHistory::new(history, n);
     out.clear();
     match pool {
@@ -238,16 +237,16 @@ pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut Con
                 runs.resize_with(n_runs, Vec::new);
             }
             pool.install(|| {
-                runs[..n_runs].par_iter_mut().zip(near.par_chunks(TOUCH_CHUNK)).for_each(|(run, ks)| {
+                runs[..n_runs].par_iter_mut().zip(near.par_chunks(TOUCH_CHUNK).zip(reach2.par_chunks(TOUCH_CHUNK))).for_each(|(run, (ks, r2))| {
                     // SAFETY: near is strictly increasing, so the runs touch disjoint pair
                     // states, all below n (asserted above).
-                    unsafe { touching_run(&pairs, ks, history, run) };
+                    unsafe { touching_run(&pairs, ks, r2, history, run) };
                 });
             });
             crate::parallel::append_runs(Some(pool), &runs[..n_runs], |r| &r[..], out);
         }
         // SAFETY: the views come from exclusive borrows of length n > every k (asserted above).
-        _ => unsafe { touching_run(&pairs, near, history, out) },
+        _ => unsafe { touching_run(&pairs, near, reach2, history, out) },
     }
 }
 
@@ -264,7 +263,6 @@ struct PairArrays<'a> {
     image: &'a [u8],
     images: &'a [[f64; 3]; crate::neighbor::verlet_list::IMAGE_CODES],
     pos: &'a [[f64; 3]],
-    rad: &'a [f64],
 }
 
 /// Raw views of the pair states δ_max and ξ of the first `len` pairs, shared by the tasks of
@@ -300,28 +298,43 @@ impl SharedHistory {
 unsafe impl Send for SharedHistory {}
 unsafe impl Sync for SharedHistory {}
 
-/// The test of [`find_touching`] for the near pairs `ks`, appending the touching ones to `out`
-/// (cleared first).
+/// The test of [`find_touching`] for the near pairs `ks` (their contact distances² `reach2`,
+/// aligned), appending the touching ones to `out` (cleared first): four at a time with AVX2,
+/// the rest one by one, with the same result.
 ///
 /// # Safety
-/// Every k in `ks` indexes the pair arrays and the history views, and no other thread
-/// accesses the history of these pairs meanwhile.
+/// Every k in `ks` indexes the pair arrays and the history views, `reach2` is as long as
+/// `ks`, and no other thread accesses the history of these pairs meanwhile.
 #[inline(always)]
-unsafe fn touching_run(p: &PairArrays, ks: &[u32], h: SharedHistory, out: &mut Vec<u32>) {
+unsafe fn touching_run(p: &PairArrays, ks: &[u32], reach2: &[f64], h: SharedHistory, out: &mut Vec<u32>) {
     out.clear();
     out.reserve(ks.len());
     let dst = out.as_mut_ptr();
-    let mut count = 0usize;
-    for &k in ks {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    let (count, done) = avx2::touching(p, ks, reach2, h, dst);
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    let (count, done) = (0, 0);
+    let count = touching_scalar(p, &ks[done..], &reach2[done..], h, dst, count);
+    // SAFETY: the first `count` slots were written above.
+    out.set_len(count);
+}
+
+/// The scalar form of [`touching_run`]'s test, for the pairs `ks` (contact distances² `reach2`,
+/// aligned): writes the touching ones to `dst` from slot `count` on and returns the new count.
+///
+/// # Safety
+/// As for [`touching_run`]; `dst` has room for `count + ks.len()` slots.
+#[inline(always)]
+unsafe fn touching_scalar(p: &PairArrays, ks: &[u32], reach2: &[f64], h: SharedHistory, dst: *mut u32, mut count: usize) -> usize {
+    for (c, &k) in ks.iter().enumerate() {
         let k = k as usize;
         // SAFETY: k is a valid pair (caller) and its particle indices are below max_index() <=
-        // pos.len() == rad.len() (asserted by find_touching).
+        // pos.len() (asserted by find_touching).
         let (i, j) = (*p.first.get_unchecked(k) as usize, *p.second.get_unchecked(k) as usize);
         let s = p.images[image_index(*p.image.get_unchecked(k))];
-        let (pi, pj, ri, rj) = (*p.pos.get_unchecked(i), *p.pos.get_unchecked(j), *p.rad.get_unchecked(i), *p.rad.get_unchecked(j));
+        let (pi, pj) = (*p.pos.get_unchecked(i), *p.pos.get_unchecked(j));
         let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
-        let reach = ri + rj;
-        let touching = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach;
+        let touching = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < *reach2.get_unchecked(c);
         // SAFETY: count <= number of pairs seen so far <= capacity.
         *dst.add(count) = k as u32;
         count += touching as usize;
@@ -335,8 +348,67 @@ unsafe fn touching_run(p: &PairArrays, ks: &[u32], h: SharedHistory, out: &mut V
             *xi = [0.0; 3];
         }
     }
-    // SAFETY: the first `count` slots were written above.
-    out.set_len(count);
+    count
+}
+
+/// The AVX2 form of the touching test: four near pairs at a time, with the operations of
+/// [`touching_scalar`] in its order, so the same pairs and the same resets.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+mod avx2 {
+    use super::{image_index, PairArrays, SharedHistory};
+    use crate::simd::pack32;
+    use std::arch::x86_64::*;
+
+    /// The pairs of `ks` four at a time (the rest is left to the scalar form): returns the
+    /// number written to `dst` and the number of pairs tested.
+    ///
+    /// Each pair's separation is formed as one vector, (x_i − x_j) + s with a zero fourth
+    /// lane (masked loads: x_j may be the last particle), squared, and the four pairs'
+    /// components summed as (x² + y²) + (z² + 0) by `vhaddpd`: the scalar r² bit for bit.
+    /// The contact state of the four is read as bits (a −0.0 has state, as in the scalar
+    /// test) and reset where a pair with state no longer touches.
+    ///
+    /// # Safety
+    /// As for [`super::touching_run`]; `dst` has room for `ks.len()` slots.
+    #[inline(always)]
+    pub(super) unsafe fn touching(p: &PairArrays, ks: &[u32], reach2: &[f64], h: SharedHistory, dst: *mut u32) -> (usize, usize) {
+        let xyz = _mm256_set_epi64x(0, -1, -1, -1);
+        let (pos, images) = (p.pos.as_ptr() as *const f64, p.images.as_ptr() as *const f64);
+        let load = |base: *const f64, row: usize| _mm256_maskload_pd(base.add(3 * row), xyz);
+        let mut count = 0;
+        let mut c = 0;
+        while c + 4 <= ks.len() {
+            let kv = _mm_loadu_si128(ks.as_ptr().add(c) as *const __m128i);
+            let k = [0, 1, 2, 3].map(|l| *ks.get_unchecked(c + l) as usize);
+            let sq = k.map(|k| {
+                let (i, j) = (*p.first.get_unchecked(k) as usize, *p.second.get_unchecked(k) as usize);
+                let s = load(images, image_index(*p.image.get_unchecked(k)));
+                let d = _mm256_add_pd(_mm256_sub_pd(load(pos, i), load(pos, j)), s);
+                _mm256_mul_pd(d, d)
+            });
+            let (h01, h23) = (_mm256_hadd_pd(sq[0], sq[1]), _mm256_hadd_pd(sq[2], sq[3]));
+            let r2 = _mm256_add_pd(_mm256_permute2f128_pd::<0x20>(h01, h23), _mm256_permute2f128_pd::<0x31>(h01, h23));
+            let touching = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_loadu_pd(reach2.as_ptr().add(c)))) as usize;
+            _mm_storeu_si128(dst.add(count) as *mut __m128i, pack32(kv, touching));
+            count += touching.count_ones() as usize;
+            let dm = k.map(|k| *h.delta_max.add(k));
+            let state = _mm256_castpd_si256(_mm256_set_pd(dm[3], dm[2], dm[1], dm[0]));
+            let stateless = _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_cmpeq_epi64(state, _mm256_setzero_si256()))) as usize;
+            // One branch, taken only when a contact has just ended.
+            let ended = !(stateless | touching) & 0xF;
+            if ended != 0 {
+                for (l, &k) in k.iter().enumerate() {
+                    if (ended >> l) & 1 == 1 {
+                        let (dm, xi) = h.pair(k);
+                        *dm = 0.0;
+                        *xi = [0.0; 3];
+                    }
+                }
+            }
+            c += 4;
+        }
+        (count, c)
+    }
 }
 
 /// Evaluate pair `k` of `list`. Returns `None` (and clears the pair's state) when not touching.
@@ -429,4 +501,86 @@ fn pair_kernel<T: TangentialLaw, const SHEARED: bool>(
         n_cross_ft: nxf,
         lever: [li, lj],
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::domain::Domain;
+    use crate::state::Kind;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The touching test (four pairs at a time on AVX2 hosts, the tail one by one) against a
+    /// brute-force test of every listed pair: the same pairs in the same order, and the state
+    /// reset on exactly the pairs that had state (any bits but +0.0, so −0.0 too) and no longer
+    /// touch. Dense random beds (a fifth to four fifths of the near pairs touch), slab with walls and
+    /// Lees–Edwards, near lists of every length modulo 4, serial and on a pool.
+    #[test]
+    fn touching_test_matches_brute_force() {
+        const R: f64 = 5e-4;
+        let l = [8e-3, 7e-3, 6e-3];
+        let slab = Domain::slab(l[0], l[1], [0.0, l[2]]).unwrap();
+        let le = Domain::lees_edwards(l[0], l[1], l[2], 3.0, 0.37 * l[0]).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let mut lengths_mod_4 = [false; 4];
+        for (seed, domain) in (0..8u64).zip([&slab, &le].into_iter().cycle()) {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut s = ParticleState::default();
+            let n = 400 + seed as u32;
+            for id in 0..n {
+                let kind = match (domain.lees_edwards.is_none(), id % 10) {
+                    (true, 1) => Kind::WallBottom,
+                    (true, 2) => Kind::WallTop,
+                    _ => Kind::Free,
+                };
+                let x = [rng.gen::<f64>() * l[0], rng.gen::<f64>() * l[1], rng.gen::<f64>() * l[2]];
+                s.push(id, kind, x, [0.0; 3], R * (0.9 + 0.2 * rng.gen::<f64>()), 1e-6, 0.4);
+            }
+            let mut list = VerletList::new(0.3 * R);
+            list.build(&s.position, &s.radius, &s.kind, domain).unwrap();
+            let mut h = ContactHistory::default();
+            h.carry_over(&list, &s.id);
+            for k in 0..list.len() {
+                h.delta_max[k] = match k % 4 {
+                    0 => 0.0,
+                    1 => -0.0,
+                    _ => 1e-6 * rng.gen::<f64>(),
+                };
+                h.xi[k] = [1e-7, -2e-7, 3e-7];
+            }
+            list.build_near(&s.position, &s.radius, &h.delta_max);
+            lengths_mod_4[list.near().len() % 4] = true;
+            // Brute force over every listed pair.
+            let touches = |k: usize| {
+                let (i, j) = (list.first()[k] as usize, list.second()[k] as usize);
+                let sh = list.shift(k);
+                let d = [0, 1, 2].map(|a| s.position[i][a] - s.position[j][a] + sh[a]);
+                let reach = s.radius[i] + s.radius[j];
+                d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach
+            };
+            let want: Vec<u32> = (0..list.len()).filter(|&k| touches(k)).map(|k| k as u32).collect();
+            let mut want_h = h.clone();
+            for &k in list.near() {
+                let k = k as usize;
+                if !touches(k) && want_h.delta_max[k].to_bits() != 0 {
+                    want_h.delta_max[k] = 0.0;
+                    want_h.xi[k] = [0.0; 3];
+                }
+            }
+            let near = list.near().len();
+            assert!(want.len() * 5 > near && want.len() * 5 < near * 4, "{} of {near} near pairs touch", want.len());
+            let ended = (0..list.len()).filter(|&k| h.delta_max[k].to_bits() != want_h.delta_max[k].to_bits()).count();
+            assert!(ended > 50, "only {ended} contacts end");
+            for p in [None, Some(&pool)] {
+                let (mut got_h, mut got, mut runs) = (h.clone(), Vec::new(), Vec::new());
+                find_touching(&list, &s, &mut got_h, &mut got, p, &mut runs);
+                let differ = |a: &[u32], b: &[u32]| a.iter().zip(b).position(|(x, y)| x != y);
+                assert!(got == want, "seed {seed}: {} touching pairs, {} expected, first difference at {:?}", got.len(), want.len(), differ(&got, &want));
+                let wrong = (0..list.len()).find(|&k| got_h.delta_max[k].to_bits() != want_h.delta_max[k].to_bits() || got_h.xi[k] != want_h.xi[k]);
+                assert!(wrong.is_none(), "seed {seed}: pair {wrong:?} has the wrong state");
+            }
+        }
+        assert_eq!(lengths_mod_4, [true; 4], "near-list lengths modulo 4 not all covered");
+    }
 }

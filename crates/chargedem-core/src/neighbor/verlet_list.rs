@@ -12,7 +12,9 @@
 //! with contact state. Until some particle has moved more than s_near/2 since that selection
 //! ([`VerletList::near_limit2`]), a pair left out cannot touch, so testing the near pairs
 //! finds exactly the touching pairs, in pair order: the result is identical whether or not
-//! the near list is used, and whenever it is rebuilt.
+//! the near list is used, and whenever it is rebuilt. The selection also stores each near
+//! pair's (R_i + R_j)² ([`VerletList::near_reach2`]), so that the per-step touching test
+//! streams one bound per pair instead of gathering two radii.
 //!
 //! Image codes. The image shifts of a build take a handful of values: each component is ±0 or
 //! ±L_d (±2L_x across a Lees–Edwards boundary, less the shear part nΔ). A pair stores a
@@ -48,6 +50,8 @@ pub struct VerletList {
     grid: CellGrid,
     max_index: usize,
     near: Vec<u32>,
+    /// (R_i + R_j)² [m²] of each near pair, aligned with `near` (the touching test's bound).
+    near_reach2: Vec<f64>,
     /// Positions at the last near-list selection (n, 3) [m].
     near_reference: Vec<[f64; 3]>,
     /// Number of near-list selections so far.
@@ -60,8 +64,8 @@ pub struct VerletList {
     near_offset: f64,
     /// Per-run pair buffers of the threaded build.
     runs: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)>,
-    /// Per-run buffers of the threaded near selection.
-    near_runs: Vec<Vec<u32>>,
+    /// Per-run buffers of the threaded near selection (pairs and their (R_i + R_j)²).
+    near_runs: Vec<(Vec<u32>, Vec<f64>)>,
 }
 
 /// What the near selection reads.
@@ -77,27 +81,33 @@ struct NearPairs<'a> {
 }
 
 impl NearPairs<'_> {
-    /// The near pairs among `ks` into `out` (cleared first), increasing; branch-free.
+    /// The near pairs among `ks` into `out` (cleared first), increasing, with their
+    /// (R_i + R_j)² into `reach2`; branch-free.
     ///
     /// # Safety
     /// Every k in `ks` indexes the pair arrays and `delta_max`, and every particle index of
     /// the pairs indexes `positions` and `radius`.
-    unsafe fn select(&self, ks: std::ops::Range<usize>, out: &mut Vec<u32>) {
+    unsafe fn select(&self, ks: std::ops::Range<usize>, out: &mut Vec<u32>, reach2: &mut Vec<f64>) {
         out.clear();
         out.reserve(ks.len());
-        let dst = out.as_mut_ptr();
+        reach2.clear();
+        reach2.reserve(ks.len());
+        let (dst, dst2) = (out.as_mut_ptr(), reach2.as_mut_ptr());
         let mut count = 0usize;
         for k in ks {
             let (i, j) = (*self.first.get_unchecked(k) as usize, *self.second.get_unchecked(k) as usize);
             let (pi, pj, ri, rj) = (*self.positions.get_unchecked(i), *self.positions.get_unchecked(j), *self.radius.get_unchecked(i), *self.radius.get_unchecked(j));
             let s = self.images[image_index(*self.image.get_unchecked(k))];
             let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
-            let reach = ri + rj + self.s_near;
+            let contact = ri + rj;
+            let reach = contact + self.s_near;
             let keep = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach || *self.delta_max.get_unchecked(k) != 0.0;
             // count ≤ number of pairs seen ≤ capacity.
             *dst.add(count) = k as u32;
+            *dst2.add(count) = contact * contact;
             count += keep as usize;
         }
+        reach2.set_len(count);
         out.set_len(count);
     }
 }
@@ -157,7 +167,7 @@ fn code_z_image(code: usize) -> i8 {
 impl VerletList {
     /// An empty list with the given skin [m].
     pub fn new(skin: f64) -> Self {
-        VerletList { skin, first: Vec::new(), second: Vec::new(), image: Vec::new(), images: [[0.0; 3]; IMAGE_CODES], periods: [0.0; 3], sheared: false, reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reference: Vec::new(), near_builds: 0, build_offset: 0.0, offset: 0.0, near_offset: 0.0, runs: Vec::new(), near_runs: Vec::new() }
+        VerletList { skin, first: Vec::new(), second: Vec::new(), image: Vec::new(), images: [[0.0; 3]; IMAGE_CODES], periods: [0.0; 3], sheared: false, reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reach2: Vec::new(), near_reference: Vec::new(), near_builds: 0, build_offset: 0.0, offset: 0.0, near_offset: 0.0, runs: Vec::new(), near_runs: Vec::new() }
     }
 
     /// First particle index of each pair.
@@ -379,6 +389,13 @@ impl VerletList {
         &self.near
     }
 
+    /// (R_i + R_j)² [m²] of each near pair, aligned with [`near`](Self::near): the radii at
+    /// the near selection (radii do not change between list builds).
+    #[inline]
+    pub fn near_reach2(&self) -> &[f64] {
+        &self.near_reach2
+    }
+
     /// Positions at the last near-list selection (n, 3) [m].
     pub fn near_reference(&self) -> &[[f64; 3]] {
         &self.near_reference
@@ -420,11 +437,13 @@ impl VerletList {
         match pool {
             Some(pool) if n > BUILD_CHUNK => {
                 // SAFETY: the pair arrays and delta_max hold n pairs and every particle index is below max_index (asserted above).
-                let runs = fill_runs(pool, n, &mut self.near_runs, |ks, run| unsafe { pairs.select(ks, run) });
-                crate::parallel::append_runs(Some(pool), runs, |r| &r[..], &mut self.near);
+                let runs = fill_runs(pool, n, &mut self.near_runs, |ks, run| unsafe { pairs.select(ks, &mut run.0, &mut run.1) });
+                crate::parallel::append_runs(Some(pool), runs, |r| &r.0[..], &mut self.near);
+                self.near_reach2.clear();
+                crate::parallel::append_runs(Some(pool), runs, |r| &r.1[..], &mut self.near_reach2);
             }
             // SAFETY: as above.
-            _ => unsafe { pairs.select(0..n, &mut self.near) },
+            _ => unsafe { pairs.select(0..n, &mut self.near, &mut self.near_reach2) },
         }
         crate::parallel::copy_on(pool, positions, &mut self.near_reference);
         self.near_offset = self.offset;

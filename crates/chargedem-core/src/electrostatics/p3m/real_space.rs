@@ -811,62 +811,11 @@ mod simd {
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2", not(all(target_arch = "x86_64", target_feature = "avx512f", target_feature = "avx512vl"))))]
 mod avx2 {
     use super::PairBatch;
+    use crate::simd::{pack32, pack64};
     use std::arch::x86_64::*;
 
     const W: usize = 4;
     const NEAREST: i32 = _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC;
-
-    /// Byte shuffles (`pshufb`) that move the 32-bit lanes set in a 4-bit mask to the front.
-    const PACK32: [[u8; 16]; 16] = {
-        let mut t = [[0x80u8; 16]; 16];
-        let mut mask = 0;
-        while mask < 16 {
-            let (mut lane, mut to) = (0, 0);
-            while lane < 4 {
-                if (mask >> lane) & 1 == 1 {
-                    let mut b = 0;
-                    while b < 4 {
-                        t[mask][4 * to + b] = (4 * lane + b) as u8;
-                        b += 1;
-                    }
-                    to += 1;
-                }
-                lane += 1;
-            }
-            mask += 1;
-        }
-        t
-    };
-
-    /// `vpermd` indices that move the 64-bit lanes set in a 4-bit mask to the front.
-    const PACK64: [[i32; 8]; 16] = {
-        let mut t = [[0i32; 8]; 16];
-        let mut mask = 0;
-        while mask < 16 {
-            let (mut lane, mut to) = (0, 0);
-            while lane < 4 {
-                if (mask >> lane) & 1 == 1 {
-                    t[mask][2 * to] = 2 * lane as i32;
-                    t[mask][2 * to + 1] = 2 * lane as i32 + 1;
-                    to += 1;
-                }
-                lane += 1;
-            }
-            mask += 1;
-        }
-        t
-    };
-
-    #[inline(always)]
-    unsafe fn pack32(v: __m128i, keep: usize) -> __m128i {
-        _mm_shuffle_epi8(v, _mm_loadu_si128(PACK32.get_unchecked(keep).as_ptr() as *const __m128i))
-    }
-
-    #[inline(always)]
-    unsafe fn pack64(v: __m256d, keep: usize) -> __m256d {
-        let p = _mm256_loadu_si256(PACK64.get_unchecked(keep).as_ptr() as *const __m256i);
-        _mm256_castsi256_pd(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(v), p))
-    }
 
     /// x_i − x_j wrapped to the nearest image (period `l`, reciprocal `inv`), as [`super::min_image`].
     #[inline(always)]
