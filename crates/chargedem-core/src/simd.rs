@@ -67,3 +67,26 @@ pub(crate) unsafe fn pack64(v: __m256d, keep: usize) -> __m256d {
     let p = _mm256_loadu_si256(PACK64.get_unchecked(keep).as_ptr() as *const __m256i);
     _mm256_castsi256_pd(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(v), p))
 }
+
+/// |x_i − x_j + s|² [m²] of the four listed pairs `k` (particle indices `first`/`second`,
+/// image codes `image` into the shift table `images`, positions `pos` (n, 3) [m]), with the
+/// scalar operations in their order: each separation is one vector, (x_i − x_j) + s, with a
+/// zero fourth lane (masked loads: x_j may be the last row of `pos`), and the squares are
+/// summed as (x² + y²) + (z² + 0) by `vhaddpd`, which is (x² + y²) + z² bit for bit.
+///
+/// # Safety
+/// Every k indexes `first`, `second` and `image`, and their particle indices index `pos`.
+#[inline(always)]
+pub(crate) unsafe fn separation2_of_four(k: [usize; 4], first: &[u32], second: &[u32], image: &[u8], images: &[[f64; 3]; crate::neighbor::verlet_list::IMAGE_CODES], pos: &[[f64; 3]]) -> __m256d {
+    let xyz = _mm256_set_epi64x(0, -1, -1, -1);
+    let (pos, table) = (pos.as_ptr() as *const f64, images.as_ptr() as *const f64);
+    let row = |base: *const f64, r: usize| _mm256_maskload_pd(base.add(3 * r), xyz);
+    let sq = k.map(|k| {
+        let (i, j) = (*first.get_unchecked(k) as usize, *second.get_unchecked(k) as usize);
+        let s = row(table, crate::neighbor::verlet_list::image_index(*image.get_unchecked(k)));
+        let d = _mm256_add_pd(_mm256_sub_pd(row(pos, i), row(pos, j)), s);
+        _mm256_mul_pd(d, d)
+    });
+    let (h01, h23) = (_mm256_hadd_pd(sq[0], sq[1]), _mm256_hadd_pd(sq[2], sq[3]));
+    _mm256_add_pd(_mm256_permute2f128_pd::<0x20>(h01, h23), _mm256_permute2f128_pd::<0x31>(h01, h23))
+}

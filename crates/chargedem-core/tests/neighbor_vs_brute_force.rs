@@ -107,4 +107,49 @@ fn threaded_build_equals_serial_build() {
     threaded.build_near_on(&pos, &radius, &delta_max, Some(&pool));
     assert!(!serial.near().is_empty());
     assert_eq!(serial.near(), threaded.near());
+    assert_eq!(serial.near_reach2(), threaded.near_reach2());
+}
+
+/// The near selection (four pairs at a time on AVX2 hosts, the rest one by one) against a
+/// brute-force test of every listed pair: kept when |x_i − x_j + s| < R_i + R_j + s_near or
+/// δ_max != 0 (so +0.0 and −0.0 mean no state, a NaN means state), with (R_i + R_j)² stored,
+/// bit for bit; slab with walls and Lees–Edwards, lists of every length modulo 4, serial and
+/// on a pool.
+#[test]
+fn near_selection_equals_brute_force() {
+    use chargedem_core::neighbor::verlet_list::NEAR_FRACTION;
+    let (l, h) = (12.0 * RBAR, 10.0 * RBAR);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let mut lengths_mod_4 = [false; 4];
+    for seed in 0..16u64 {
+        let sheared = seed % 2 == 1;
+        let (pos, radius, kind) = random_config(seed, 300 + seed as usize, l, l, (0.0, h), if sheared { 0 } else { 40 });
+        let domain = if sheared { Domain::lees_edwards(l, l, h, 2.0, 0.3 * l).unwrap() } else { Domain::slab(l, l, [0.0, h]).unwrap() };
+        let mut list = VerletList::new(0.2 * RBAR);
+        list.build(&pos, &radius, &kind, &domain).unwrap();
+        let states = [0.0, -0.0, 1e-7, f64::NAN, 0.0, 0.0, 0.0];
+        let delta_max: Vec<f64> = (0..list.len()).map(|k| states[k % states.len()]).collect();
+        let s_near = NEAR_FRACTION * list.skin;
+        let mut want = Vec::new();
+        let mut want_reach2 = Vec::new();
+        for k in 0..list.len() {
+            let (i, j) = (list.first()[k] as usize, list.second()[k] as usize);
+            let sh = list.shift(k);
+            let d = [0, 1, 2].map(|a| pos[i][a] - pos[j][a] + sh[a]);
+            let reach = radius[i] + radius[j] + s_near;
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach || delta_max[k] != 0.0 {
+                want.push(k as u32);
+                want_reach2.push(((radius[i] + radius[j]) * (radius[i] + radius[j])).to_bits());
+            }
+        }
+        let far_kept = want.iter().filter(|&&k| delta_max[k as usize] != 0.0).count();
+        assert!(want.len() > 100 && far_kept > 20 && want.len() < list.len(), "{} of {} pairs kept", want.len(), list.len());
+        lengths_mod_4[list.len() % 4] = true;
+        for p in [None, Some(&pool)] {
+            list.build_near_on(&pos, &radius, &delta_max, p);
+            assert_eq!(list.near(), &want[..], "seed {seed}");
+            assert_eq!(list.near_reach2().iter().map(|v| v.to_bits()).collect::<Vec<_>>(), want_reach2, "seed {seed}");
+        }
+    }
+    assert_eq!(lengths_mod_4, [true; 4], "list lengths modulo 4 not all covered");
 }

@@ -355,39 +355,27 @@ unsafe fn touching_scalar(p: &PairArrays, ks: &[u32], reach2: &[f64], h: SharedH
 /// [`touching_scalar`] in its order, so the same pairs and the same resets.
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 mod avx2 {
-    use super::{image_index, PairArrays, SharedHistory};
-    use crate::simd::pack32;
+    use super::{PairArrays, SharedHistory};
+    use crate::simd::{pack32, separation2_of_four};
     use std::arch::x86_64::*;
 
     /// The pairs of `ks` four at a time (the rest is left to the scalar form): returns the
     /// number written to `dst` and the number of pairs tested.
     ///
-    /// Each pair's separation is formed as one vector, (x_i − x_j) + s with a zero fourth
-    /// lane (masked loads: x_j may be the last particle), squared, and the four pairs'
-    /// components summed as (x² + y²) + (z² + 0) by `vhaddpd`: the scalar r² bit for bit.
-    /// The contact state of the four is read as bits (a −0.0 has state, as in the scalar
-    /// test) and reset where a pair with state no longer touches.
+    /// r² as [`separation2_of_four`] forms it, the scalar r² bit for bit. The contact state
+    /// of the four is read as bits (a −0.0 has state, as in the scalar test) and reset where
+    /// a pair with state no longer touches.
     ///
     /// # Safety
     /// As for [`super::touching_run`]; `dst` has room for `ks.len()` slots.
     #[inline(always)]
     pub(super) unsafe fn touching(p: &PairArrays, ks: &[u32], reach2: &[f64], h: SharedHistory, dst: *mut u32) -> (usize, usize) {
-        let xyz = _mm256_set_epi64x(0, -1, -1, -1);
-        let (pos, images) = (p.pos.as_ptr() as *const f64, p.images.as_ptr() as *const f64);
-        let load = |base: *const f64, row: usize| _mm256_maskload_pd(base.add(3 * row), xyz);
         let mut count = 0;
         let mut c = 0;
         while c + 4 <= ks.len() {
             let kv = _mm_loadu_si128(ks.as_ptr().add(c) as *const __m128i);
             let k = [0, 1, 2, 3].map(|l| *ks.get_unchecked(c + l) as usize);
-            let sq = k.map(|k| {
-                let (i, j) = (*p.first.get_unchecked(k) as usize, *p.second.get_unchecked(k) as usize);
-                let s = load(images, image_index(*p.image.get_unchecked(k)));
-                let d = _mm256_add_pd(_mm256_sub_pd(load(pos, i), load(pos, j)), s);
-                _mm256_mul_pd(d, d)
-            });
-            let (h01, h23) = (_mm256_hadd_pd(sq[0], sq[1]), _mm256_hadd_pd(sq[2], sq[3]));
-            let r2 = _mm256_add_pd(_mm256_permute2f128_pd::<0x20>(h01, h23), _mm256_permute2f128_pd::<0x31>(h01, h23));
+            let r2 = separation2_of_four(k, p.first, p.second, p.image, p.images, p.pos);
             let touching = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_loadu_pd(reach2.as_ptr().add(c)))) as usize;
             _mm_storeu_si128(dst.add(count) as *mut __m128i, pack32(kv, touching));
             count += touching.count_ones() as usize;

@@ -93,6 +93,12 @@ impl NearPairs<'_> {
         reach2.clear();
         reach2.reserve(ks.len());
         let (dst, dst2) = (out.as_mut_ptr(), reach2.as_mut_ptr());
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        let (mut count, ks) = {
+            let (count, done) = self.select_avx2(ks.clone(), dst, dst2);
+            (count, ks.start + done..ks.end)
+        };
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
         let mut count = 0usize;
         for k in ks {
             let (i, j) = (*self.first.get_unchecked(k) as usize, *self.second.get_unchecked(k) as usize);
@@ -109,6 +115,43 @@ impl NearPairs<'_> {
         }
         reach2.set_len(count);
         out.set_len(count);
+    }
+
+    /// The AVX2 form of [`select`](Self::select)'s test, four pairs of `ks` at a time (the
+    /// rest is left to the scalar loop): r² as [`crate::simd::separation2_of_four`] forms it,
+    /// the bounds ((R_i + R_j) + s_near)² and the kept (R_i + R_j)² in the scalar order, the
+    /// state test as `!= 0.0` (a −0.0 has none here, a NaN has). Returns the number written
+    /// to `dst`/`dst2` and the number of pairs tested.
+    ///
+    /// # Safety
+    /// As for [`select`](Self::select); `dst` and `dst2` have room for `ks.len()` slots.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[inline(always)]
+    unsafe fn select_avx2(&self, ks: std::ops::Range<usize>, dst: *mut u32, dst2: *mut f64) -> (usize, usize) {
+        use crate::simd::{pack32, pack64, separation2_of_four};
+        use std::arch::x86_64::*;
+        let s_near = _mm256_set1_pd(self.s_near);
+        let lanes = _mm_setr_epi32(0, 1, 2, 3);
+        let mut count = 0;
+        let mut k0 = ks.start;
+        while k0 + 4 <= ks.end {
+            let k = [k0, k0 + 1, k0 + 2, k0 + 3];
+            let r2 = separation2_of_four(k, self.first, self.second, self.image, self.images, self.positions);
+            let radius = |of: &[u32]| {
+                let r = k.map(|k| *self.radius.get_unchecked(*of.get_unchecked(k) as usize));
+                _mm256_set_pd(r[3], r[2], r[1], r[0])
+            };
+            let contact = _mm256_add_pd(radius(self.first), radius(self.second));
+            let reach = _mm256_add_pd(contact, s_near);
+            let near = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(reach, reach));
+            let state = _mm256_cmp_pd::<_CMP_NEQ_UQ>(_mm256_loadu_pd(self.delta_max.as_ptr().add(k0)), _mm256_setzero_pd());
+            let keep = _mm256_movemask_pd(_mm256_or_pd(near, state)) as usize;
+            _mm_storeu_si128(dst.add(count) as *mut __m128i, pack32(_mm_add_epi32(_mm_set1_epi32(k0 as i32), lanes), keep));
+            _mm256_storeu_pd(dst2.add(count), pack64(_mm256_mul_pd(contact, contact), keep));
+            count += keep.count_ones() as usize;
+            k0 += 4;
+        }
+        (count, k0 - ks.start)
     }
 }
 
