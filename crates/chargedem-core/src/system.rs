@@ -537,9 +537,17 @@ impl System {
                     // SAFETY: `touching` is strictly increasing, below list.len() = the views'
                     // length, and `history` is borrowed only through `hist` here.
                     unsafe { evaluate_lanes::<T, SHEARED>(ks, list, state, &normal, &law, dt, u, hist, out) };
+                    // Through pointers taken once per chunk: with the slices' headers reloaded
+                    // after every store and each index checked, the scatter was a fifth of the
+                    // pair loop.
+                    let (first, second) = (list.first(), list.second());
+                    let (force, torque) = (state.force.as_mut_ptr(), state.torque.as_mut_ptr());
                     for (&k, p) in ks.iter().zip(out.iter()) {
                         if !p.is_apart() {
-                            scatter(state, list.first()[k as usize] as usize, list.second()[k as usize] as usize, p);
+                            // SAFETY: k < list.len() (touching) and the list's particle indices
+                            // are below max_index() <= state.len() (asserted by find_touching),
+                            // the length of the force and torque arrays (ParticleState).
+                            unsafe { scatter_raw(force, torque, *first.get_unchecked(k as usize) as usize, *second.get_unchecked(k as usize) as usize, p) };
                         }
                     }
                 }
@@ -640,22 +648,27 @@ fn active(pool: &Option<std::sync::Arc<rayon::ThreadPool>>, n: usize) -> Option<
     pool.as_deref().filter(|_| n >= PARALLEL_MIN_PARTICLES)
 }
 
+/// Adds pair force `p` to grains i (+F, −l_i n × F_t) and j (−F, −l_j n × F_t) of the force
+/// and torque arrays (n, 3) [N], [N m], in the order the pair loop's sums take.
+///
+/// # Safety
+/// i ≠ j, both below the arrays' length, and no reference into the arrays is live.
 #[inline(always)]
-fn scatter(state: &mut ParticleState, i: usize, j: usize, p: &PairForce) {
-    let fi = &mut state.force[i];
+unsafe fn scatter_raw(force: *mut [f64; 3], torque: *mut [f64; 3], i: usize, j: usize, p: &PairForce) {
+    let fi = &mut *force.add(i);
     fi[0] += p.force[0];
     fi[1] += p.force[1];
     fi[2] += p.force[2];
-    let fj = &mut state.force[j];
+    let fj = &mut *force.add(j);
     fj[0] -= p.force[0];
     fj[1] -= p.force[1];
     fj[2] -= p.force[2];
     let (tau_i, tau_j) = (p.torque_first(), p.torque_second());
-    let ti = &mut state.torque[i];
+    let ti = &mut *torque.add(i);
     ti[0] += tau_i[0];
     ti[1] += tau_i[1];
     ti[2] += tau_i[2];
-    let tj = &mut state.torque[j];
+    let tj = &mut *torque.add(j);
     tj[0] += tau_j[0];
     tj[1] += tau_j[1];
     tj[2] += tau_j[2];
