@@ -528,6 +528,7 @@ impl System {
             None => {
                 let hist = SharedHistory::new(history, list.len());
                 let mut out = [PairForce::APART; LANES];
+                assert!(list.max_index() <= state.force.len() && list.max_index() <= state.torque.len(), "force and torque arrays shorter than the neighbor list needs");
                 let prefetch = state.len() >= PREFETCH_MIN_PARTICLES;
                 for (c, ks) in touching.chunks(LANES).enumerate() {
                     if prefetch {
@@ -544,9 +545,9 @@ impl System {
                     let (force, torque) = (state.force.as_mut_ptr(), state.torque.as_mut_ptr());
                     for (&k, p) in ks.iter().zip(out.iter()) {
                         if !p.is_apart() {
-                            // SAFETY: k < list.len() (touching) and the list's particle indices
-                            // are below max_index() <= state.len() (asserted by find_touching),
-                            // the length of the force and torque arrays (ParticleState).
+                            // SAFETY: k < list.len() (touching), and the list's particle indices
+                            // are distinct and below max_index(), at most the length of the force
+                            // and torque arrays (asserted above).
                             unsafe { scatter_raw(force, torque, *first.get_unchecked(k as usize) as usize, *second.get_unchecked(k as usize) as usize, p) };
                         }
                     }
