@@ -200,7 +200,7 @@ pub(crate) fn prefetch_grains(ks: &[u32], list: &VerletList, state: &ParticleSta
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::contact::{evaluate_pair, evaluate_pair_sheared, ContactHistory, CundallStrack, HaffWerner};
     use crate::domain::Domain;
@@ -212,7 +212,7 @@ mod tests {
 
     /// A dense random bed (many overlaps, some pairs apart) with random motion; a quarter of
     /// the grains at rest, so that some pairs have v_t = 0 exactly.
-    fn bed(seed: u64, domain: &Domain, l: [f64; 3], walls: bool) -> (ParticleState, VerletList, ContactHistory) {
+    pub(in crate::contact) fn bed(seed: u64, domain: &Domain, l: [f64; 3], walls: bool) -> (ParticleState, VerletList, ContactHistory) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut s = ParticleState::default();
         for id in 0..500u32 {

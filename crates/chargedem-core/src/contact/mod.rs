@@ -495,40 +495,32 @@ fn pair_kernel<T: TangentialLaw, const SHEARED: bool>(
 mod tests {
     use super::*;
     use crate::domain::Domain;
-    use crate::state::Kind;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     /// The touching test (four pairs at a time on AVX2 hosts, the tail one by one) against a
     /// brute-force test of every listed pair: the same pairs in the same order, and the state
     /// reset on exactly the pairs that had state (any bits but +0.0, so −0.0 too) and no longer
-    /// touch. Dense random beds (a fifth to four fifths of the near pairs touch), slab with walls and
-    /// Lees–Edwards, near lists of every length modulo 4, serial and on a pool.
+    /// touch. The dense random beds of the lanes' test (a fifth to four fifths of the near
+    /// pairs touch), slab with walls and Lees–Edwards, near lists of every length modulo 4,
+    /// serial and on a pool.
     #[test]
     fn touching_test_matches_brute_force() {
-        const R: f64 = 5e-4;
+        use super::lanes::tests::bed;
         let l = [8e-3, 7e-3, 6e-3];
         let slab = Domain::slab(l[0], l[1], [0.0, l[2]]).unwrap();
         let le = Domain::lees_edwards(l[0], l[1], l[2], 3.0, 0.37 * l[0]).unwrap();
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let mut lengths_mod_4 = [false; 4];
         for (seed, domain) in (0..8u64).zip([&slab, &le].into_iter().cycle()) {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let mut s = ParticleState::default();
-            let n = 400 + seed as u32;
-            for id in 0..n {
-                let kind = match (domain.lees_edwards.is_none(), id % 10) {
-                    (true, 1) => Kind::WallBottom,
-                    (true, 2) => Kind::WallTop,
-                    _ => Kind::Free,
-                };
-                let x = [rng.gen::<f64>() * l[0], rng.gen::<f64>() * l[1], rng.gen::<f64>() * l[2]];
-                s.push(id, kind, x, [0.0; 3], R * (0.9 + 0.2 * rng.gen::<f64>()), 1e-6, 0.4);
+            let (mut s, mut list, mut h) = bed(seed, domain, l, domain.lees_edwards.is_none());
+            // The grains shrunk, so that about half the near pairs touch, and listed again.
+            for r in s.radius.iter_mut() {
+                *r *= 0.8;
             }
-            let mut list = VerletList::new(0.3 * R);
             list.build(&s.position, &s.radius, &s.kind, domain).unwrap();
-            let mut h = ContactHistory::default();
             h.carry_over(&list, &s.id);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
             for k in 0..list.len() {
                 h.delta_max[k] = match k % 4 {
                     0 => 0.0,
