@@ -530,6 +530,7 @@ impl System {
                 let mut out = [PairForce::APART; LANES];
                 assert!(list.max_index() <= state.force.len() && list.max_index() <= state.torque.len(), "force and torque arrays shorter than the neighbor list needs");
                 let prefetch = state.len() >= PREFETCH_MIN_PARTICLES;
+                let (first, second) = (list.first(), list.second());
                 for (c, ks) in touching.chunks(LANES).enumerate() {
                     if prefetch {
                         prefetch_grains(lanes_after(touching, c), list, state);
@@ -541,7 +542,6 @@ impl System {
                     // Through pointers taken once per chunk: with the slices' headers reloaded
                     // after every store and each index checked, the scatter was a fifth of the
                     // pair loop.
-                    let (first, second) = (list.first(), list.second());
                     let (force, torque) = (state.force.as_mut_ptr(), state.torque.as_mut_ptr());
                     for (&k, p) in ks.iter().zip(out.iter()) {
                         if !p.is_apart() {

@@ -477,12 +477,12 @@ impl VerletList {
         assert!(delta_max.len() == n && self.max_index <= positions.len() && self.max_index <= radius.len(), "near list: arrays do not match the pairs");
         let pairs = NearPairs { first: &self.first, second: &self.second, image: &self.image, images: &self.images, positions, radius, delta_max, s_near: NEAR_FRACTION * self.skin };
         self.near.clear();
+        self.near_reach2.clear();
         match pool {
             Some(pool) if n > BUILD_CHUNK => {
                 // SAFETY: the pair arrays and delta_max hold n pairs and every particle index is below max_index (asserted above).
                 let runs = fill_runs(pool, n, &mut self.near_runs, |ks, run| unsafe { pairs.select(ks, &mut run.0, &mut run.1) });
                 crate::parallel::append_runs(Some(pool), runs, |r| &r.0[..], &mut self.near);
-                self.near_reach2.clear();
                 crate::parallel::append_runs(Some(pool), runs, |r| &r.1[..], &mut self.near_reach2);
             }
             // SAFETY: as above.
