@@ -18,7 +18,18 @@ pub struct CellGrid {
     cell_start: Vec<u32>,
     cell_particles: Vec<u32>,
     particle_cell: Vec<[usize; 3]>,
+    /// Position of each particle in `cell_particles`.
+    particle_slot: Vec<u32>,
     counts: Vec<u32>,
+}
+
+/// A run of consecutive slots `start..end` of [`CellGrid::particles_by_cell`] whose particles
+/// share the image `shift` [m] (see [`CellGrid::half_runs`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlotRun {
+    pub start: usize,
+    pub end: usize,
+    pub shift: [f64; 3],
 }
 
 impl CellGrid {
@@ -94,12 +105,15 @@ impl CellGrid {
         // Fill in particle order so that each cell lists its particles by increasing index.
         self.cell_particles.clear();
         self.cell_particles.resize(positions.len(), 0);
+        self.particle_slot.clear();
+        self.particle_slot.resize(positions.len(), 0);
         for c in 0..n_cells {
             self.counts[c] = self.cell_start[c];
         }
         for (i, c) in self.particle_cell.iter().enumerate() {
             let f = self.n[1] * self.n[2] * c[0] + self.n[2] * c[1] + c[2];
             self.cell_particles[self.counts[f] as usize] = i as u32;
+            self.particle_slot[i] = self.counts[f];
             self.counts[f] += 1;
         }
         Ok(())
@@ -188,6 +202,60 @@ impl CellGrid {
                     let fl = self.flat(cell);
                     let (a, b) = (self.cell_start[fl] as usize, self.cell_start[fl + 1] as usize);
                     f(&self.cell_particles[a..b], shift, false);
+                }
+            }
+        }
+    }
+
+    /// The candidates of [`for_each_half_run`](Self::for_each_half_run) for particle `i`, in
+    /// the same order, as runs of slots of [`particles_by_cell`](Self::particles_by_cell)
+    /// (into `runs`, cleared first): i's own cell from the slot after i's on (a cell lists its
+    /// particles by increasing index, so these are its particles after i), then the cells of
+    /// the forward half stencil, each run joined to the one before when it starts where that
+    /// one ends with the same shift bits. Cells are stored z fastest, so along an open z axis
+    /// a column of three cells is one run, and the own cell and the one above it another:
+    /// five runs of ~6 particles instead of fourteen of ~2 on a dense bed, long enough for a
+    /// four-lane test. Empty cells add nothing.
+    #[inline]
+    pub fn half_runs(&self, i: usize, runs: &mut Vec<SlotRun>) {
+        runs.clear();
+        let mut push = |start: usize, end: usize, shift: [f64; 3]| {
+            if start == end {
+                return;
+            }
+            if let Some(last) = runs.last_mut() {
+                if last.end == start && last.shift.map(f64::to_bits) == shift.map(f64::to_bits) {
+                    last.end = end;
+                    return;
+                }
+            }
+            runs.push(SlotRun { start, end, shift });
+        };
+        let c = self.particle_cell[i];
+        let own = self.flat(c);
+        push(self.particle_slot[i] as usize + 1, self.cell_start[own + 1] as usize, [0.0; 3]);
+        let mut cell = [0usize; 3];
+        let mut shift = [0.0f64; 3];
+        for ox in 0i64..=1 {
+            if !self.axis_cell(0, c[0], ox, &mut cell, &mut shift) {
+                continue;
+            }
+            for oy in -1i64..=1 {
+                if ox == 0 && oy < 0 {
+                    continue;
+                }
+                if !self.axis_cell(1, c[1], oy, &mut cell, &mut shift) {
+                    continue;
+                }
+                for oz in -1i64..=1 {
+                    if ox == 0 && oy == 0 && oz <= 0 {
+                        continue;
+                    }
+                    if !self.axis_cell(2, c[2], oz, &mut cell, &mut shift) {
+                        continue;
+                    }
+                    let fl = self.flat(cell);
+                    push(self.cell_start[fl] as usize, self.cell_start[fl + 1] as usize, shift);
                 }
             }
         }

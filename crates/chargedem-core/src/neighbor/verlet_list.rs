@@ -24,7 +24,7 @@
 //! table entry holds the bits the shift was built with (the sign of a zero included), so the
 //! code changes no result.
 
-use super::cell_list::CellGrid;
+use super::cell_list::{CellGrid, SlotRun};
 use crate::domain::Domain;
 use crate::error::Result;
 use crate::state::Kind;
@@ -66,6 +66,34 @@ pub struct VerletList {
     runs: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)>,
     /// Per-run buffers of the threaded near selection (pairs and their (R_i + R_j)²).
     near_runs: Vec<(Vec<u32>, Vec<f64>)>,
+    /// The particles' coordinates, radii and wall flags in cell order (the plain build's).
+    by_slot: BySlot,
+}
+
+/// Per slot of [`CellGrid::particles_by_cell`]: the particle's x, y, z [m], radius [m] and
+/// wall flag (all bits set for a wall grain), so that the candidates of a run of slots are
+/// contiguous in memory (vector loads, no gathers).
+#[derive(Debug, Clone, Default)]
+struct BySlot {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    radius: Vec<f64>,
+    wall: Vec<u32>,
+}
+
+impl BySlot {
+    fn fill(&mut self, order: &[u32], positions: &[[f64; 3]], radius: &[f64], kind: &[Kind]) {
+        let at = |i: &u32| *i as usize;
+        for (d, v) in [&mut self.x, &mut self.y, &mut self.z].into_iter().enumerate() {
+            v.clear();
+            v.extend(order.iter().map(|i| positions[at(i)][d]));
+        }
+        self.radius.clear();
+        self.radius.extend(order.iter().map(|i| radius[at(i)]));
+        self.wall.clear();
+        self.wall.extend(order.iter().map(|i| if kind[at(i)].is_wall() { u32::MAX } else { 0 }));
+    }
 }
 
 /// What the near selection reads.
@@ -210,7 +238,7 @@ fn code_z_image(code: usize) -> i8 {
 impl VerletList {
     /// An empty list with the given skin [m].
     pub fn new(skin: f64) -> Self {
-        VerletList { skin, first: Vec::new(), second: Vec::new(), image: Vec::new(), images: [[0.0; 3]; IMAGE_CODES], periods: [0.0; 3], sheared: false, reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reach2: Vec::new(), near_reference: Vec::new(), near_builds: 0, build_offset: 0.0, offset: 0.0, near_offset: 0.0, runs: Vec::new(), near_runs: Vec::new() }
+        VerletList { skin, first: Vec::new(), second: Vec::new(), image: Vec::new(), images: [[0.0; 3]; IMAGE_CODES], periods: [0.0; 3], sheared: false, reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reach2: Vec::new(), near_reference: Vec::new(), near_builds: 0, build_offset: 0.0, offset: 0.0, near_offset: 0.0, runs: Vec::new(), near_runs: Vec::new(), by_slot: BySlot::default() }
     }
 
     /// First particle index of each pair.
@@ -409,20 +437,21 @@ impl VerletList {
     /// in runs of [`BUILD_CHUNK`] particles, joined in order: the same list.
     fn build_plain(&mut self, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], pool: Option<&rayon::ThreadPool>) {
         let n = positions.len();
-        let (grid, skin, periods) = (&self.grid, self.skin, self.periods);
+        self.by_slot.fill(self.grid.particles_by_cell(), positions, radius, kind);
+        let (grid, skin, periods, by_slot) = (&self.grid, self.skin, self.periods, &self.by_slot);
         match pool {
             Some(pool) if n > BUILD_CHUNK => {
                 let runs = fill_runs(pool, n, &mut self.runs, |rows, run| {
                     run.0.clear();
                     run.1.clear();
                     run.2.clear();
-                    plain_rows(grid, positions, radius, kind, skin, periods, rows, &mut run.0, &mut run.1, &mut run.2);
+                    plain_rows(grid, by_slot, positions, radius, kind, skin, periods, rows, &mut run.0, &mut run.1, &mut run.2);
                 });
                 crate::parallel::append_runs(Some(pool), runs, |r| &r.0[..], &mut self.first);
                 crate::parallel::append_runs(Some(pool), runs, |r| &r.1[..], &mut self.second);
                 crate::parallel::append_runs(Some(pool), runs, |r| &r.2[..], &mut self.image);
             }
-            _ => plain_rows(grid, positions, radius, kind, skin, periods, 0..n, &mut self.first, &mut self.second, &mut self.image),
+            _ => plain_rows(grid, by_slot, positions, radius, kind, skin, periods, 0..n, &mut self.first, &mut self.second, &mut self.image),
         }
     }
 
@@ -526,53 +555,154 @@ fn fill_runs<'r, R: Default + Send>(pool: &rayon::ThreadPool, n: usize, runs: &'
 
 /// Appends the pairs of the particles `rows` found in their half stencils: (i, j) with
 /// |x_i − x_j + s| < R_i + R_j + skin, stored with first < second and the image code of s for
-/// the `periods` [m].
+/// the `periods` [m]. The candidates come as runs of slots ([`CellGrid::half_runs`]), read from
+/// `by_slot`; each run is tested four candidates at a time where the build targets AVX2
+/// ([`avx2::run`]), else one at a time ([`run_scalar`]): the same pairs in the same order,
+/// those of the loop over [`CellGrid::for_each_half_run`] (test
+/// `plain_build_gives_the_pairs_of_the_cell_by_cell_loop`).
 #[allow(clippy::too_many_arguments)]
-fn plain_rows(grid: &CellGrid, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], skin: f64, periods: [f64; 3], rows: std::ops::Range<usize>, first: &mut Vec<u32>, second: &mut Vec<u32>, image: &mut Vec<u8>) {
+fn plain_rows(grid: &CellGrid, by_slot: &BySlot, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], skin: f64, periods: [f64; 3], rows: std::ops::Range<usize>, first: &mut Vec<u32>, second: &mut Vec<u32>, image: &mut Vec<u8>) {
     assert!(first.len() == second.len() && first.len() == image.len(), "the pair arrays differ in length");
-    // The candidates of one cell share their shift: classify it once per change.
+    let n = positions.len();
+    let ids = grid.particles_by_cell();
+    assert!(ids.len() == n && by_slot.x.len() == n && by_slot.wall.len() == n && radius.len() == n && kind.len() == n, "the grid and the slot arrays cover the particles");
+    // The candidates of one run share their shift: classify it once per change.
     let zero = [0.0f64; 3];
     let mut last = (zero.map(f64::to_bits), image_code(zero, periods), image_code(zero.map(|v| -v), periods));
+    let mut runs: Vec<SlotRun> = Vec::with_capacity(16);
     for i in rows {
-        let pi = positions[i];
-        let ri = radius[i];
-        let wi = kind[i].is_wall();
-        grid.for_each_half_run(i, |js, s, own| {
-            if s.map(f64::to_bits) != last.0 {
-                last = (s.map(f64::to_bits), image_code(s, periods), image_code(s.map(|v| -v), periods));
+        let this = Row { i: i as u32, position: positions[i], radius: radius[i], wall: kind[i].is_wall(), skin };
+        grid.half_runs(i, &mut runs);
+        for r in &runs {
+            if r.shift.map(f64::to_bits) != last.0 {
+                last = (r.shift.map(f64::to_bits), image_code(r.shift, periods), image_code(r.shift.map(|v| -v), periods));
             }
-            let (forward, backward) = (last.1, last.2);
-            // Branch-free: every candidate is written to the spare capacity, and the length
-            // advances only for those kept (about one in four, and unpredictable).
-            first.reserve(js.len());
-            second.reserve(js.len());
-            image.reserve(js.len());
-            let mut m = first.len();
-            for &j in js {
-                let ju = j as usize;
-                let pj = positions[ju];
-                let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
-                let reach = ri + radius[ju] + skin;
-                let candidate = (ju != i) & !(wi & kind[ju].is_wall()) & (!own | (ju > i));
-                let keep = candidate & (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach);
-                // Keep first < second; the image shift changes sign with the order.
-                let (lo, hi, code) = if i < ju { (i as u32, j, forward) } else { (j, i as u32, backward) };
-                // SAFETY: m < first.len() + js.len() <= the capacity reserved above (the three
-                // vectors have equal lengths), and only the slots below m are kept.
-                unsafe {
-                    *first.as_mut_ptr().add(m) = lo;
-                    *second.as_mut_ptr().add(m) = hi;
-                    *image.as_mut_ptr().add(m) = code;
+            // Room for every candidate and a whole vector's overhang.
+            first.reserve(r.end - r.start + 4);
+            second.reserve(r.end - r.start + 4);
+            image.reserve(r.end - r.start + 4);
+            let m = first.len();
+            // SAFETY: the run's slots are < n = the length of `ids` and of every slot array
+            // (asserted above), its ids are particle indices < n, and each output has room
+            // for m + the run's length + 4 entries (reserved just above).
+            let m = unsafe {
+                let out = (first.as_mut_ptr(), second.as_mut_ptr(), image.as_mut_ptr());
+                #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+                {
+                    avx2::run(&this, r, (last.1, last.2), ids, by_slot, out, m)
                 }
-                m += keep as usize;
-            }
+                #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+                {
+                    run_scalar(&this, r, (last.1, last.2), ids, by_slot, out, m)
+                }
+            };
             // SAFETY: slots up to m were written above.
             unsafe {
                 first.set_len(m);
                 second.set_len(m);
                 image.set_len(m);
             }
-        });
+        }
+    }
+}
+
+/// What one particle i brings to the test of its candidates: its index, position [m],
+/// radius [m], whether it is a wall grain, and the skin [m].
+struct Row {
+    i: u32,
+    position: [f64; 3],
+    radius: f64,
+    wall: bool,
+    skin: f64,
+}
+
+/// The candidates of run `r` for particle `row`, one at a time (i itself is never among them:
+/// its own cell's run starts after it, and no other cell of the half stencil is its own cell
+/// through an image, as a grid has at least two cells on a periodic axis and the stencil
+/// does not leave an open axis of one cell), written from pair slot `m` on
+/// (the codes of the run's shift and of its negation in `codes`); returns the new fill.
+/// Branch-free: every candidate is written, and the fill advances only for those kept (about
+/// one in four, and unpredictable).
+///
+/// # Safety
+/// As in [`plain_rows`]: the run's slots index `ids` and `by_slot`, and the outputs have room
+/// for m + the run's length entries.
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
+#[inline(always)]
+unsafe fn run_scalar(row: &Row, r: &SlotRun, codes: (u8, u8), ids: &[u32], by_slot: &BySlot, out: (*mut u32, *mut u32, *mut u8), mut m: usize) -> usize {
+    let (pi, s, i) = (row.position, r.shift, row.i);
+    for slot in r.start..r.end {
+        let j = *ids.get_unchecked(slot);
+        let pj = [*by_slot.x.get_unchecked(slot), *by_slot.y.get_unchecked(slot), *by_slot.z.get_unchecked(slot)];
+        let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
+        let reach = row.radius + *by_slot.radius.get_unchecked(slot) + row.skin;
+        let candidate = !(row.wall & (*by_slot.wall.get_unchecked(slot) != 0));
+        let keep = candidate & (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach);
+        // Keep first < second; the image shift changes sign with the order.
+        let (lo, hi, code) = if i < j { (i, j, codes.0) } else { (j, i, codes.1) };
+        *out.0.add(m) = lo;
+        *out.1.add(m) = hi;
+        *out.2.add(m) = code;
+        m += keep as usize;
+    }
+    m
+}
+
+/// The AVX2 form of [`run_scalar`]: four slots at a time, the last ones of a run masked (the
+/// loads too: a run may end the arrays), with the scalar operations in their order
+/// ((x_i − x_j) + s, then (dx² + dy²) + dz² against ((R_i + R_j) + skin)²); the kept pairs'
+/// (lo, hi, code) are packed to the front and stored whole (the caller leaves room for the
+/// overhang).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+mod avx2 {
+    use super::{BySlot, Row, SlotRun};
+    use crate::simd::pack32;
+    use std::arch::x86_64::*;
+
+    /// See [`super::run_scalar`].
+    ///
+    /// # Safety
+    /// As for [`super::run_scalar`], with room for 4 more entries in each output.
+    #[inline(always)]
+    pub(super) unsafe fn run(row: &Row, r: &SlotRun, codes: (u8, u8), ids: &[u32], by_slot: &BySlot, out: (*mut u32, *mut u32, *mut u8), mut m: usize) -> usize {
+        let [x0, y0, z0] = row.position.map(|v| _mm256_set1_pd(v));
+        let [sx, sy, sz] = r.shift.map(|v| _mm256_set1_pd(v));
+        let (ri, skin) = (_mm256_set1_pd(row.radius), _mm256_set1_pd(row.skin));
+        // Unsigned i < j as a signed compare of both with the sign bit flipped.
+        let flip = _mm_set1_epi32(i32::MIN);
+        let vi = _mm_set1_epi32(row.i as i32);
+        let vi_flipped = _mm_xor_si128(vi, flip);
+        let wall_i = _mm_set1_epi32(if row.wall { -1 } else { 0 });
+        let (forward, backward) = (_mm_set1_epi32(codes.0 as i32), _mm_set1_epi32(codes.1 as i32));
+        let lanes = _mm_setr_epi32(0, 1, 2, 3);
+        // The low byte of each 32-bit lane, to the front.
+        let low_bytes = _mm_setr_epi8(0, 4, 8, 12, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+        let (x, y, z, radius, wall) = (by_slot.x.as_ptr(), by_slot.y.as_ptr(), by_slot.z.as_ptr(), by_slot.radius.as_ptr(), by_slot.wall.as_ptr());
+        let mut k = r.start;
+        while k < r.end {
+            let valid = _mm_cmpgt_epi32(_mm_set1_epi32((r.end - k) as i32), lanes);
+            let valid64 = _mm256_cvtepi32_epi64(valid);
+            let j = _mm_maskload_epi32(ids.as_ptr().add(k) as *const i32, valid);
+            let dx = _mm256_add_pd(_mm256_sub_pd(x0, _mm256_maskload_pd(x.add(k), valid64)), sx);
+            let dy = _mm256_add_pd(_mm256_sub_pd(y0, _mm256_maskload_pd(y.add(k), valid64)), sy);
+            let dz = _mm256_add_pd(_mm256_sub_pd(z0, _mm256_maskload_pd(z.add(k), valid64)), sz);
+            let r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
+            let reach = _mm256_add_pd(_mm256_add_pd(ri, _mm256_maskload_pd(radius.add(k), valid64)), skin);
+            let near = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(reach, reach)));
+            let wall_j = _mm_maskload_epi32(wall.add(k) as *const i32, valid);
+            let candidate = _mm_andnot_si128(_mm_and_si128(wall_i, wall_j), valid);
+            let keep = (near & _mm_movemask_ps(_mm_castsi128_ps(candidate))) as usize;
+            let after = _mm_cmpgt_epi32(_mm_xor_si128(j, flip), vi_flipped);
+            let (lo, hi) = (_mm_min_epu32(vi, j), _mm_max_epu32(vi, j));
+            let code = _mm_blendv_epi8(backward, forward, after);
+            _mm_storeu_si128(out.0.add(m) as *mut __m128i, pack32(lo, keep));
+            _mm_storeu_si128(out.1.add(m) as *mut __m128i, pack32(hi, keep));
+            let bytes = _mm_shuffle_epi8(pack32(code, keep), low_bytes);
+            std::ptr::write_unaligned(out.2.add(m) as *mut i32, _mm_cvtsi128_si32(bytes));
+            m += keep.count_ones() as usize;
+            k += 4;
+        }
+        m
     }
 }
 
@@ -603,6 +733,77 @@ pub fn brute_force_pairs(positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The build as it ran before the runs of slots: particle by particle, cell by cell
+    /// through [`CellGrid::for_each_half_run`], one candidate at a time from the particle
+    /// arrays. The oracle of the pair order.
+    fn cell_by_cell_pairs(grid: &CellGrid, positions: &[[f64; 3]], radius: &[f64], kind: &[Kind], skin: f64, periods: [f64; 3]) -> (Vec<u32>, Vec<u32>, Vec<u8>) {
+        let (mut first, mut second, mut image) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..positions.len() {
+            let (pi, ri, wi) = (positions[i], radius[i], kind[i].is_wall());
+            grid.for_each_half_run(i, |js, s, own| {
+                for &j in js {
+                    let ju = j as usize;
+                    let pj = positions[ju];
+                    let d = [pi[0] - pj[0] + s[0], pi[1] - pj[1] + s[1], pi[2] - pj[2] + s[2]];
+                    let reach = ri + radius[ju] + skin;
+                    if ju != i && !(wi && kind[ju].is_wall()) && (!own || ju > i) && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
+                        let (lo, hi, code) = if i < ju { (i as u32, j, image_code(s, periods)) } else { (j, i as u32, image_code(s.map(|v| -v), periods)) };
+                        first.push(lo);
+                        second.push(hi);
+                        image.push(code);
+                    }
+                }
+            });
+        }
+        (first, second, image)
+    }
+
+    /// The plain build (runs of slots, four candidates at a time on AVX2 hosts) gives the
+    /// pairs of the cell-by-cell loop in the same order with the same image codes: dense
+    /// polydisperse beds with wall grains, slab and fully periodic, boxes down to two cells
+    /// on an axis (a cell seen twice through two images), sparse beds (empty cells between
+    /// two runs of different shifts, which must not be joined), serial and on a pool.
+    #[test]
+    fn plain_build_gives_the_pairs_of_the_cell_by_cell_loop() {
+        use rand::{Rng, SeedableRng};
+        let r = 5e-4;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let mut checked = 0;
+        for seed in 0..6u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            for &(lx, ly, h, n, periodic) in &[(20.0, 20.0, 19.0, 1200, false), (9.0, 5.5, 7.0, 150, false), (5.5, 5.5, 5.5, 60, true), (14.0, 11.0, 12.0, 600, true), (64.0, 64.0, 16.0, 2 * BUILD_CHUNK + 300, false), (14.0, 11.0, 7.5, 45, true), (12.0, 9.0, 10.0, 30, false)] {
+                let (lx, ly, h) = (lx * r, ly * r, h * r);
+                let mut positions: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen::<f64>() * lx, rng.gen::<f64>() * ly, rng.gen::<f64>() * h]).collect();
+                let mut radius: Vec<f64> = (0..n).map(|_| r * (0.9 + 0.2 * rng.gen::<f64>())).collect();
+                let mut kind = vec![Kind::Free; n];
+                if !periodic {
+                    for w in 0..n / 6 {
+                        positions.push([rng.gen::<f64>() * lx, rng.gen::<f64>() * ly, if w % 2 == 0 { 0.0 } else { h }]);
+                        radius.push(r);
+                        kind.push(if w % 2 == 0 { Kind::WallBottom } else { Kind::WallTop });
+                    }
+                }
+                // Some at the periodic faces, so that shifts of −0.0 and ±L occur.
+                for p in positions.iter_mut().take(6) {
+                    p[0] = if rng.gen::<bool>() { 0.0 } else { lx * (1.0 - 1e-12) };
+                }
+                let domain = if periodic { Domain::periodic(lx, ly, h).unwrap() } else { Domain::slab(lx, ly, [0.0, h]).unwrap() };
+                let skin = 0.2 * r;
+                for threads in [None, Some(&pool)] {
+                    let mut list = VerletList::new(skin);
+                    list.build_on(&positions, &radius, &kind, &domain, threads).unwrap();
+                    let (first, second, image) = cell_by_cell_pairs(&list.grid, &positions, &radius, &kind, skin, list.periods);
+                    assert!(if n >= 60 { first.len() > n } else { !first.is_empty() }, "{} pairs of {n} grains", first.len());
+                    assert_eq!(list.first(), &first[..], "seed {seed}, box {lx} × {ly} × {h}, threads {}", threads.is_some());
+                    assert_eq!(list.second(), &second[..]);
+                    assert_eq!(list.image(), &image[..]);
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 84);
+    }
 
     /// Every shift a build can store comes back from its code with the same bits (the sign of
     /// a zero included), for open and periodic axes, and the z image follows the z digit.
