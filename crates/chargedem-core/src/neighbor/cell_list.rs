@@ -27,8 +27,11 @@ pub struct CellGrid {
 /// share the image `shift` [m] (see [`CellGrid::half_runs`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlotRun {
+    /// First slot.
     pub start: usize,
+    /// One past the last slot.
     pub end: usize,
+    /// Image shift [m]: the candidate separation is x_i − x_j + shift.
     pub shift: [f64; 3],
 }
 

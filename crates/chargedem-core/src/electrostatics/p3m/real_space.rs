@@ -1235,11 +1235,23 @@ mod tests {
     fn slab_pair_list_equals_brute_force() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-        // (L_x, L_y, h, reach): a box of fewer than five stencil cells per side (cells seen
-        // twice), a wider one, a flat one (one z cell) and an oblong one.
-        for (lx, ly, h, reach) in [(10.0, 10.0, 9.0, 2.75), (24.0, 18.0, 6.0, 2.2), (12.0, 12.0, 0.5, 3.0), (30.0, 8.0, 20.0, 1.9)] {
+        // (L_x, L_y, h, reach, snapped): boxes of four stencil cells per side or on one side
+        // (cells seen twice through two images), a box of seven, a wider one, a flat one (one
+        // z cell) and an oblong one; each also with the charges snapped to a lattice of a
+        // quarter cell, many of them on cell faces.
+        let boxes = [(11.0, 12.0, 9.0, 4.9), (30.0, 11.0, 8.0, 4.9), (10.0, 10.0, 9.0, 2.75), (24.0, 18.0, 6.0, 2.2), (12.0, 12.0, 0.5, 3.0), (30.0, 8.0, 20.0, 1.9)];
+        for (lx, ly, h, reach, snapped) in boxes.iter().flat_map(|&(lx, ly, h, r)| [(lx, ly, h, r, false), (lx, ly, h, r, true)]) {
             let n = 500;
-            let cart: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen::<f64>() * lx, rng.gen::<f64>() * ly, (rng.gen::<f64>() - 0.5) * h]).collect();
+            let mut cart: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen::<f64>() * lx, rng.gen::<f64>() * ly, (rng.gen::<f64>() - 0.5) * h]).collect();
+            if snapped {
+                let w = [lx / (lx / (0.5 * reach)).floor(), ly / (ly / (0.5 * reach)).floor()];
+                let zmin = cart.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+                for p in cart.iter_mut() {
+                    p[0] = ((p[0] / w[0] * 4.0).round() * 0.25 * w[0]).rem_euclid(lx);
+                    p[1] = ((p[1] / w[1] * 4.0).round() * 0.25 * w[1]).rem_euclid(ly);
+                    p[2] = zmin + ((p[2] - zmin) / (0.5 * reach) * 4.0).round() * 0.125 * reach;
+                }
+            }
             let mut list = PairList::default();
             list.build(&cart, [lx, ly], reach, None);
             // Built on 2 and 3 threads, the same list.
