@@ -79,7 +79,9 @@ pub const CHUNK: usize = 2048;
 /// result is bit-identical to calling them one after the other; two kicks are the closing
 /// half kick of one step and the opening one of the next (the forces do not change between).
 /// `list_ref`/`near_ref` are the reference positions and `list_limit2`/`near_limit2` the
-/// squared displacement limits [m²]; a reference array of the wrong length counts as stale.
+/// squared displacement limits [m²]; a reference array of the wrong length counts as stale,
+/// and a limit of +∞ is never passed, so that reference array is not read (24 bytes per
+/// particle less to stream).
 /// With a `pool`, runs of [`CHUNK`] particles go to its threads (the same bits: nothing is
 /// summed across particles, and the stale flags are ORed).
 ///
@@ -107,7 +109,10 @@ pub fn kick_drift_check<const KICKS: usize>(
     use rayon::prelude::*;
     let n = state.len();
     let mut stale = Stale { list: list_ref.len() != n, near: near_ref.len() != n };
-    let limits = Limits { list: (!stale.list).then_some((list_ref, list_limit2)), near: (!stale.near).then_some((near_ref, near_limit2)) };
+    // No displacement exceeds an infinite limit (a NaN d² is passed over in any case): such a
+    // list is not read.
+    let check_list = !stale.list && list_limit2 < f64::INFINITY;
+    let limits = Limits { list: check_list.then_some((list_ref, list_limit2)), near: (!stale.near).then_some((near_ref, near_limit2)) };
     let wv = domain.wall_velocity;
     let s = &mut *state;
     let (kind, inv_mass, inv_inertia) = (&s.kind[..n], &s.inv_mass[..n], &s.inv_inertia[..n]);

@@ -310,11 +310,18 @@ impl System {
             };
             let pool = active(&self.pool, self.state.len());
             let body = load;
-            let stale = if s == 0 {
-                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, body, pool)
+            // While a fresh near list bounds the list's displacements, the list is tested only
+            // on the steps that find the near list stale: the same decisions.
+            let deferred = self.domain.lees_edwards.is_none() && self.list.near_bounds_list();
+            let l2_now = if deferred { f64::INFINITY } else { l2 };
+            let mut stale = if s == 0 {
+                integrate::kick_drift_check::<1>(&mut self.state, &mut self.domain, half, dt, list_ref, l2_now, near_ref, n2, body, pool)
             } else {
-                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2, near_ref, n2, body, pool)
+                integrate::kick_drift_check::<2>(&mut self.state, &mut self.domain, half, dt, list_ref, l2_now, near_ref, n2, body, pool)
             };
+            if deferred && stale.near {
+                stale.list = self.list.needs_rebuild(&self.state.position);
+            }
             let t1 = Instant::now();
             let sort = self.sort_due();
             if self.domain.lees_edwards.is_some() && !(stale.list || sort) {

@@ -153,3 +153,57 @@ fn near_selection_equals_brute_force() {
     }
     assert_eq!(lengths_mod_4, [true; 4], "list lengths modulo 4 not all covered");
 }
+
+/// `near_bounds_list`: on every step of random walks (a few grains drifting steadily, so that
+/// lists age to a rebuild) at which the near list is fresh and the bound is claimed, the
+/// list does not need a rebuild, so that deferring its test to the steps with a stale near
+/// list (as `System` does) changes no decision; and the bound holds on most steps but not
+/// all (it fails as a list ages).
+#[test]
+fn a_fresh_near_list_bounds_the_list_displacements() {
+    let (l, h) = (14.0 * RBAR, 12.0 * RBAR);
+    let (mut pos, radius, kind) = random_config(5, 500, l, l, (0.0, h), 0);
+    let domain = Domain::slab(l, l, [-RBAR, h + RBAR]).unwrap();
+    let skin = 0.2 * RBAR;
+    let mut list = VerletList::new(skin);
+    list.build(&pos, &radius, &kind, &domain).unwrap();
+    let delta_max = |list: &VerletList| vec![0.0; list.len()];
+    list.build_near(&pos, &radius, &delta_max(&list));
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (mut claimed, mut unclaimed, mut rebuilds) = (0, 0, 0);
+    for _ in 0..4000 {
+        for (k, p) in pos.iter_mut().enumerate() {
+            for c in p.iter_mut() {
+                *c += 0.004 * skin * (2.0 * rng.gen::<f64>() - 1.0);
+            }
+            if k % 50 == 0 {
+                p[0] += 0.003 * skin;
+            }
+        }
+        let near_stale = pos.iter().zip(list.near_reference()).any(|(p, r)| {
+            let d = [p[0] - r[0], p[1] - r[1], p[2] - r[2]];
+            d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > list.near_limit2()
+        });
+        if !near_stale {
+            if list.near_bounds_list() {
+                claimed += 1;
+                assert!(!list.needs_rebuild(&pos), "a fresh near list and the bound, yet the list is stale");
+            } else {
+                unclaimed += 1;
+            }
+            continue;
+        }
+        if list.needs_rebuild(&pos) {
+            for p in pos.iter_mut() {
+                p[0] = p[0].rem_euclid(l);
+                p[1] = p[1].rem_euclid(l);
+            }
+            list.build(&pos, &radius, &kind, &domain).unwrap();
+            assert!(!list.near_bounds_list(), "a build alone does not bound the list");
+            rebuilds += 1;
+        }
+        list.build_near(&pos, &radius, &delta_max(&list));
+    }
+    assert!(rebuilds >= 3, "{rebuilds} rebuilds: the lists did not age");
+    assert!(claimed > 5 * unclaimed && unclaimed > 0, "bound claimed on {claimed} steps, not on {unclaimed}");
+}

@@ -62,6 +62,9 @@ pub struct VerletList {
     offset: f64,
     /// Offset Δ [m] at the last near selection.
     near_offset: f64,
+    /// max_i |x_i(near selection) − x_i(build)| [m]; ∞ when the two reference arrays differ
+    /// in length (see [`VerletList::near_bounds_list`]).
+    near_drift: f64,
     /// Per-run pair buffers of the threaded build.
     runs: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)>,
     /// Per-run buffers of the threaded near selection (pairs and their (R_i + R_j)²).
@@ -238,7 +241,7 @@ fn code_z_image(code: usize) -> i8 {
 impl VerletList {
     /// An empty list with the given skin [m].
     pub fn new(skin: f64) -> Self {
-        VerletList { skin, first: Vec::new(), second: Vec::new(), image: Vec::new(), images: [[0.0; 3]; IMAGE_CODES], periods: [0.0; 3], sheared: false, reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reach2: Vec::new(), near_reference: Vec::new(), near_builds: 0, build_offset: 0.0, offset: 0.0, near_offset: 0.0, runs: Vec::new(), near_runs: Vec::new(), by_slot: BySlot::default() }
+        VerletList { skin, first: Vec::new(), second: Vec::new(), image: Vec::new(), images: [[0.0; 3]; IMAGE_CODES], periods: [0.0; 3], sheared: false, reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reach2: Vec::new(), near_reference: Vec::new(), near_builds: 0, build_offset: 0.0, offset: 0.0, near_offset: 0.0, near_drift: f64::INFINITY, runs: Vec::new(), near_runs: Vec::new(), by_slot: BySlot::default() }
     }
 
     /// First particle index of each pair.
@@ -382,6 +385,8 @@ impl VerletList {
         }
         self.max_index = self.second.iter().map(|&j| j as usize + 1).max().unwrap_or(0);
         crate::parallel::copy_on(pool, positions, &mut self.reference);
+        // Until a near selection measures it against these positions.
+        self.near_drift = f64::INFINITY;
         self.builds += 1;
         Ok(())
     }
@@ -520,6 +525,29 @@ impl VerletList {
         crate::parallel::copy_on(pool, positions, &mut self.near_reference);
         self.near_offset = self.offset;
         self.near_builds += 1;
+        self.near_drift = if self.reference.len() == positions.len() {
+            let d2 = positions.iter().zip(&self.reference).fold(0.0f64, |m, (p, r)| {
+                let d = [p[0] - r[0], p[1] - r[1], p[2] - r[2]];
+                m.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            });
+            d2.sqrt()
+        } else {
+            f64::INFINITY
+        };
+    }
+
+    /// Whether, until the next near selection, the list cannot need a rebuild while the near
+    /// list does not (unsheared lists): a particle within s_near/2 of its position at the
+    /// near selection, which was within δ of its position at the build, is within
+    /// s_near/2 + δ of the latter, so with s_near/2 + δ below skin/2 (less 1e-9 of it, for
+    /// the rounding of the computed distances) the test against the build's positions can
+    /// wait until the near list is stale ([`crate::system::System`] then runs it, with
+    /// [`needs_rebuild`](Self::needs_rebuild), and decides as if it had run every step). δ
+    /// is taken at each near selection; it grows with the list's age, so this holds for
+    /// most of a list's life and fails near its end.
+    #[inline]
+    pub fn near_bounds_list(&self) -> bool {
+        self.near_drift + self.near_limit2().sqrt() <= (1.0 - 1e-9) * self.limit2().sqrt()
     }
 
     /// Whether some particle moved more than skin/2 since the last build (unsheared lists; with
