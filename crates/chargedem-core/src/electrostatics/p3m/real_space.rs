@@ -1001,8 +1001,11 @@ fn stencil_runs(cell_start: &[usize], nc: [usize; 3], cx: i64, cy: usize, cz: us
             rows.push(z as usize * nc[1] + y);
         }
     }
-    rows.sort_unstable();
-    rows.dedup();
+    // Rows repeat only along a y axis of fewer than five cells (z is open).
+    if nc[1] < 5 {
+        rows.sort_unstable();
+        rows.dedup();
+    }
     let nx = nc[0] as i64;
     // The x cells [cx − 2, cx + 2], wrapped: the whole row, or one or two ranges.
     let xs: [(i64, i64); 2] = if nx <= 5 {
