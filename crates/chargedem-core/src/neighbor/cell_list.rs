@@ -182,6 +182,16 @@ impl CellGrid {
         let own = self.flat(c);
         let (a, b) = (self.cell_start[own] as usize, self.cell_start[own + 1] as usize);
         f(&self.cell_particles[a..b], [0.0; 3], true);
+        self.for_each_forward_cell(c, |fl, shift| {
+            let (a, b) = (self.cell_start[fl] as usize, self.cell_start[fl + 1] as usize);
+            f(&self.cell_particles[a..b], shift, false);
+        });
+    }
+
+    /// `f(cell, shift)` for each of the 13 cells of the forward half of the stencil of cell `c`
+    /// (offsets lexicographically after (0,0,0), in that order; `cell` flat).
+    #[inline(always)]
+    fn for_each_forward_cell(&self, c: [usize; 3], mut f: impl FnMut(usize, [f64; 3])) {
         let mut cell = [0usize; 3];
         let mut shift = [0.0f64; 3];
         for ox in 0i64..=1 {
@@ -202,9 +212,7 @@ impl CellGrid {
                     if !self.axis_cell(2, c[2], oz, &mut cell, &mut shift) {
                         continue;
                     }
-                    let fl = self.flat(cell);
-                    let (a, b) = (self.cell_start[fl] as usize, self.cell_start[fl + 1] as usize);
-                    f(&self.cell_particles[a..b], shift, false);
+                    f(self.flat(cell), shift);
                 }
             }
         }
@@ -237,31 +245,7 @@ impl CellGrid {
         let c = self.particle_cell[i];
         let own = self.flat(c);
         push(self.particle_slot[i] as usize + 1, self.cell_start[own + 1] as usize, [0.0; 3]);
-        let mut cell = [0usize; 3];
-        let mut shift = [0.0f64; 3];
-        for ox in 0i64..=1 {
-            if !self.axis_cell(0, c[0], ox, &mut cell, &mut shift) {
-                continue;
-            }
-            for oy in -1i64..=1 {
-                if ox == 0 && oy < 0 {
-                    continue;
-                }
-                if !self.axis_cell(1, c[1], oy, &mut cell, &mut shift) {
-                    continue;
-                }
-                for oz in -1i64..=1 {
-                    if ox == 0 && oy == 0 && oz <= 0 {
-                        continue;
-                    }
-                    if !self.axis_cell(2, c[2], oz, &mut cell, &mut shift) {
-                        continue;
-                    }
-                    let fl = self.flat(cell);
-                    push(self.cell_start[fl] as usize, self.cell_start[fl + 1] as usize, shift);
-                }
-            }
-        }
+        self.for_each_forward_cell(c, |fl, shift| push(self.cell_start[fl] as usize, self.cell_start[fl + 1] as usize, shift));
     }
 
     /// Lees–Edwards candidates of particle `i` (at x coordinate `xi`, the value binned) when the
