@@ -80,7 +80,7 @@ pub const CHUNK: usize = 2048;
 /// half kick of one step and the opening one of the next (the forces do not change between).
 /// `list_ref`/`near_ref` are the reference positions and `list_limit2`/`near_limit2` the
 /// squared displacement limits [m²]; a reference array of the wrong length counts as stale,
-/// and a limit of +∞ is never passed, so that reference array is not read (24 bytes per
+/// and a limit of +∞ is never exceeded, so that reference array is not read (24 bytes per
 /// particle less to stream).
 /// With a `pool`, runs of [`CHUNK`] particles go to its threads (the same bits: nothing is
 /// summed across particles, and the stale flags are ORed).
@@ -323,6 +323,11 @@ mod tests {
             let moved = |l2: f64| st.position.iter().zip(&reference).any(|(x, r)| d2(x, r) > l2);
             assert_eq!(stale, Stale { list: moved(l_list), near: moved(l_near) });
             assert!(stale.list && !stale.near, "the limits must split the particles: {stale:?}");
+            // An infinite list limit: never passed, the same motion and near test.
+            let (mut st2, mut dm2) = (s.clone(), d.clone());
+            let deferred = kick_drift_check::<2>(&mut st2, &mut dm2, half, dt, &reference, f64::INFINITY, &reference, l_near, None, p);
+            assert_eq!(deferred, Stale { list: false, near: stale.near });
+            assert_eq!((st2.position, st2.velocity, st2.omega), (st.position.clone(), st.velocity.clone(), st.omega.clone()));
         }
         // With the body forces set in the pass: the same motion, and every force the body
         // force of its grain, every torque zero.
