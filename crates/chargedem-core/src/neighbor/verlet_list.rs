@@ -62,8 +62,8 @@ pub struct VerletList {
     offset: f64,
     /// Offset Δ [m] at the last near selection.
     near_offset: f64,
-    /// max_i |x_i(near selection) − x_i(build)| [m]; ∞ when the two reference arrays differ
-    /// in length (see [`VerletList::near_bounds_list`]).
+    /// max_i |x_i(near selection) − x_i(build)| [m]; ∞ for a Lees–Edwards list and when the
+    /// two reference arrays differ in length (see [`VerletList::near_bounds_list`]).
     near_drift: f64,
     /// Per-run pair buffers of the threaded build.
     runs: Vec<(Vec<u32>, Vec<u32>, Vec<u8>)>,
@@ -525,7 +525,8 @@ impl VerletList {
         crate::parallel::copy_on(pool, positions, &mut self.near_reference);
         self.near_offset = self.offset;
         self.near_builds += 1;
-        self.near_drift = if self.reference.len() == positions.len() {
+        // Lees–Edwards lists test against sheared limits every step: no bound to keep.
+        self.near_drift = if !self.sheared && self.reference.len() == positions.len() {
             let d2 = positions.iter().zip(&self.reference).fold(0.0f64, |m, (p, r)| {
                 let d = [p[0] - r[0], p[1] - r[1], p[2] - r[2]];
                 m.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
