@@ -118,3 +118,80 @@ fn threaded_fft_gives_the_serial_bits() {
         }
     }
 }
+
+/// `try_compute_parts`: the real-space part is the erfc-screened pair sum within r_c (a brute-force
+/// minimum-image sum over all pairs), the parts computed alone are those computed together,
+/// bit for bit and whatever the thread count, and real + mesh is the force of
+/// `try_compute_forces` to rounding (slab and periodic cells, both mesh precisions).
+#[test]
+fn the_split_parts_are_the_real_space_sum_and_the_rest() {
+    use chargedem_core::electrostatics::special::erfc;
+    use chargedem_core::units::K_E;
+    let l = 0.01;
+    for (k, slab, precision) in [(0, true, Precision::Double), (1, true, Precision::Single), (2, false, Precision::Double)] {
+        let (pos, q) = charges(400, l, if slab { 0.6 * l } else { l }, 40 + k);
+        let (alpha, r_cut) = (900.0, 2.5e-3);
+        let differentiation = if slab { Differentiation::Analytical } else { Differentiation::Ik };
+        let params = P3mParams { alpha, r_cut, mesh: [16, 16, 32], order: 5, differentiation, precision };
+        let geometry = if slab { Geometry::slab(l, l) } else { Geometry::cubic(l) };
+        let n = q.len();
+        let mut p = P3m::new(params, geometry).unwrap();
+        let mut whole = vec![[0.0; 3]; n];
+        p.try_compute_forces(&pos, &q, &mut whole).unwrap();
+        let (mut real, mut mesh) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
+        p.try_compute_parts(&pos, &q, Some(&mut real), Some(&mut mesh)).unwrap();
+        let rms = (whole.iter().map(|f| f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sum::<f64>() / n as f64).sqrt();
+        for i in 0..n {
+            for d in 0..3 {
+                let sum = real[i][d] + mesh[i][d];
+                assert!((sum - whole[i][d]).abs() < 1e-12 * rms, "case {k}, charge {i}: real + mesh {sum:e} vs {:e}", whole[i][d]);
+            }
+        }
+        // Brute force: every pair by minimum image (r_c < L/2; z open for the slab).
+        let mut brute = vec![[0.0f64; 3]; n];
+        for i in 0..n {
+            for j in 0..n {
+                if i == j {
+                    continue;
+                }
+                let mut r = [0.0; 3];
+                for d in 0..3 {
+                    r[d] = pos[i][d] - pos[j][d];
+                    if d < 2 || !slab {
+                        r[d] -= l * (r[d] / l).round();
+                    }
+                }
+                let r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+                let d = r2.sqrt();
+                if d < r_cut {
+                    let f = K_E * q[i] * q[j] * (erfc(alpha * d) / d + 2.0 * alpha / std::f64::consts::PI.sqrt() * (-alpha * alpha * r2).exp()) / r2;
+                    for c in 0..3 {
+                        brute[i][c] += f * r[c];
+                    }
+                }
+            }
+        }
+        let real_rms = (brute.iter().map(|f| f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sum::<f64>() / n as f64).sqrt();
+        assert!(real_rms > 1e-3 * rms, "case {k}: the real-space part should not be negligible here");
+        for i in 0..n {
+            for d in 0..3 {
+                assert!((real[i][d] - brute[i][d]).abs() < 1e-11 * real_rms, "case {k}, charge {i}: real {:e} vs brute force {:e}", real[i][d], brute[i][d]);
+            }
+        }
+        // Alone = together, serial and threaded.
+        for threads in [None, Some(2)] {
+            let mut p = P3m::new(params, geometry).unwrap();
+            p.set_pool(threads.map(pool));
+            let (mut r, mut m) = (vec![[1.0; 3]; n], vec![[1.0; 3]; n]);
+            p.try_compute_parts(&pos, &q, Some(&mut r), None).unwrap();
+            p.try_compute_parts(&pos, &q, None, Some(&mut m)).unwrap();
+            let bits = |a: &[[f64; 3]]| a.iter().flat_map(|f| f.map(f64::to_bits)).collect::<Vec<_>>();
+            assert_eq!(bits(&r), bits(&real), "case {k}, {threads:?} threads: real part alone");
+            assert_eq!(bits(&m), bits(&mesh), "case {k}, {threads:?} threads: mesh part alone");
+        }
+        // A part array of the wrong length is refused, naming it.
+        let mut short = vec![[0.0; 3]; n - 1];
+        let err = p.try_compute_parts(&pos, &q, None, Some(&mut short)).unwrap_err();
+        assert!(err.contains("mesh") && err.contains(&format!("{}", n - 1)), "{err}");
+    }
+}

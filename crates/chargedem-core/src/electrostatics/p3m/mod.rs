@@ -608,7 +608,7 @@ impl P3m {
     /// # Panics
     /// If the slice lengths differ or a position or charge is not finite.
     pub fn compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> f64 {
-        match self.run(pos, q, forces, true, true) {
+        match self.run(pos, q, Sink::Sum(forces), true, true) {
             Ok(e) => e,
             Err(msg) => panic!("{msg}"),
         }
@@ -620,7 +620,7 @@ impl P3m {
     /// If the slab no longer fits the mesh box, the slice lengths differ, or a position or
     /// charge is not finite.
     pub fn try_compute(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> Result<f64, String> {
-        self.run(pos, q, forces, false, true)
+        self.run(pos, q, Sink::Sum(forces), false, true)
     }
 
     /// As [`P3m::try_compute`], forces only: the same forces bit for bit, without the energy
@@ -630,13 +630,28 @@ impl P3m {
     /// # Errors
     /// As for [`P3m::try_compute`].
     pub fn try_compute_forces(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) -> Result<(), String> {
-        self.run(pos, q, forces, false, false).map(|_| ())
+        self.run(pos, q, Sink::Sum(forces), false, false).map(|_| ())
     }
 
-    fn run(&mut self, pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]], allow_refit: bool, energy: bool) -> Result<f64, String> {
+    /// As [`P3m::try_compute_forces`], with the two parts of the Ewald split apart: `real`
+    /// is overwritten with the real-space forces [N] (the erfc pair sum within r_c), `mesh`
+    /// with the rest [N] (the mesh forces and, for a slab, the slab term); either may be
+    /// left out, and its part is then not computed. `real + mesh` is the force of
+    /// [`P3m::try_compute_forces`] to rounding (the sum there adds the parts in another
+    /// order). The parts age at different rates, so a caller may reevaluate them apart.
+    ///
+    /// # Errors
+    /// As for [`P3m::try_compute`].
+    pub fn try_compute_parts(&mut self, pos: &[[f64; 3]], q: &[f64], real: Option<&mut [[f64; 3]]>, mesh: Option<&mut [[f64; 3]]>) -> Result<(), String> {
+        self.run(pos, q, Sink::Split { real, mesh }, false, false).map(|_| ())
+    }
+
+    fn run(&mut self, pos: &[[f64; 3]], q: &[f64], mut sink: Sink<'_>, allow_refit: bool, energy: bool) -> Result<f64, String> {
         let n = pos.len();
-        if q.len() != n || forces.len() != n {
-            return Err(format!("P3M: pos ({n}), q ({}) and forces ({}) must have the same length", q.len(), forces.len()));
+        for (name, len) in sink.lengths().into_iter().flatten() {
+            if q.len() != n || len != n {
+                return Err(format!("P3M: pos ({n}), q ({}) and {name} ({len}) must have the same length", q.len()));
+            }
         }
         for (i, (p, &qi)) in pos.iter().zip(q).enumerate() {
             if !(p.iter().all(|x| x.is_finite()) && qi.is_finite()) {
@@ -721,17 +736,25 @@ impl P3m {
         // Real space. (The per-charge passes here and below run on the pool: at 10⁵ charges,
         // serial, they were a tenth of an evaluation's wall time on two threads.)
         let pool = self.pool.as_deref();
-        for_chunks_mut(pool, forces, ROW_CHUNK, |_, c| c.fill([0.0; 3]));
-        let e_real = self.real.compute(&self.cart, &self.cellc, q, &pg, forces, energy);
-        for_chunks_mut(pool, forces, ROW_CHUNK, |_, c| {
-            for f in c {
-                for x in f.iter_mut() {
-                    *x *= K_E;
+        let mut e_real = 0.0;
+        if let Some(forces) = sink.real() {
+            for_chunks_mut(pool, forces, ROW_CHUNK, |_, c| c.fill([0.0; 3]));
+            e_real = self.real.compute(&self.cart, &self.cellc, q, &pg, forces, energy);
+            for_chunks_mut(pool, forces, ROW_CHUNK, |_, c| {
+                for f in c {
+                    for x in f.iter_mut() {
+                        *x *= K_E;
+                    }
                 }
-            }
-        });
+            });
+        }
 
         let t1 = std::time::Instant::now();
+        let Some(forces) = sink.mesh() else {
+            self.timings = Timings { real_space: (t1 - t0).as_secs_f64(), assignment: 0.0, fft: 0.0, interpolation: 0.0 };
+            self.parts = EnergyParts { real: f64::NAN, kspace: f64::NAN, self_energy: f64::NAN, background: f64::NAN, slab: f64::NAN };
+            return Ok(f64::NAN);
+        };
         let MeshSetup { cell, infl, images, planes, wrap, buffers, .. } = st;
         let mesh = MeshParts { cell, infl, images, planes: &mut planes[..], wrap: &*wrap, mesh: m };
         let q2: f64 = q.iter().map(|x| x * x).sum();
@@ -772,6 +795,44 @@ impl P3m {
         };
         self.parts = if energy { EnergyParts { real: K_E * e_real, kspace: e_kspace, self_energy: e_self, background: e_bg, slab: e_slab } } else { EnergyParts { real: f64::NAN, kspace: f64::NAN, self_energy: f64::NAN, background: f64::NAN, slab: f64::NAN } };
         Ok(if energy { K_E * e_real + e_kspace + e_self + e_bg + e_slab } else { f64::NAN })
+    }
+}
+
+/// Where an evaluation writes its forces (n, 3) [N].
+enum Sink<'a> {
+    /// Both parts, summed: the real space first, the mesh forces added to it.
+    Sum(&'a mut [[f64; 3]]),
+    /// Each part requested into its own array, overwritten; a part not requested is not
+    /// computed.
+    Split { real: Option<&'a mut [[f64; 3]]>, mesh: Option<&'a mut [[f64; 3]]> },
+}
+
+impl Sink<'_> {
+    fn lengths(&self) -> [Option<(&'static str, usize)>; 2] {
+        match self {
+            Sink::Sum(f) => [Some(("forces", f.len())), None],
+            Sink::Split { real, mesh } => [real.as_ref().map(|f| ("real", f.len())), mesh.as_ref().map(|f| ("mesh", f.len()))],
+        }
+    }
+
+    /// The array the real-space forces go to, if they are computed.
+    fn real(&mut self) -> Option<&mut [[f64; 3]]> {
+        match self {
+            Sink::Sum(f) => Some(f),
+            Sink::Split { real, .. } => real.as_deref_mut(),
+        }
+    }
+
+    /// The array the mesh forces are added to (zeroed first when split), if they are
+    /// computed.
+    fn mesh(&mut self) -> Option<&mut [[f64; 3]]> {
+        match self {
+            Sink::Sum(f) => Some(f),
+            Sink::Split { mesh, .. } => mesh.as_deref_mut().map(|f| {
+                f.fill([0.0; 3]);
+                f
+            }),
+        }
     }
 }
 
