@@ -52,6 +52,9 @@ fn main() {
     if let Some(c) = sys.coulomb() {
         let ev = c.state().evaluations - ev0;
         println!("coulomb: {:?} lz {:.3e}", c.state().params, c.state().lz);
+        if let Some(r) = c.report() {
+            println!("coulomb: target {:.3e} N, predicted solver error {:.3e} N ({:.2} of the target)", r.target_newton, r.predicted_rms_error_newton, r.predicted_rms_error_newton / r.target_newton);
+        }
         println!("coulomb: {:?}; {} evaluations in {} steps ({:.1} steps per evaluation); {} real-space pair-list builds in all", c.state().policy, ev, steps, steps as f64 / ev.max(1) as f64, c.pair_list_builds());
     }
 }

@@ -5,6 +5,8 @@
 //!
 //! After a 200-step warm-up the bed is stepped 40 times by a random 1–40 steps (fixed seed);
 //! after each, staleness = rms|F_cached − F_fresh| / rms|F_fresh| over the charges.
+//! `STALENESS_HALF_BUDGET=1`: `extrap` with the budget of sessions 10–20 (half the target);
+//! `STALENESS_EXACT=1`: also the error against the exact 2D Ewald forces.
 //! `old` is the previous Auto rule (largest absolute displacement ½ ΔF d/F_near); `rel`
 //! scales the pair and z limits of the current Auto rule by C_PAIR/AUTO_PAIR and C_Z/AUTO_Z.
 
@@ -46,7 +48,18 @@ fn main() {
     };
     // Same tuned solver, new policy: restore from the term's state with the policy swapped.
     let mut sys = if let Some(variant) = mode.strip_prefix("extrap") {
-        let sys = common::bed::charged(if bed == "small" { common::bed::small_bed() } else { common::bed::reference_bed() }, UpdatePolicy::AutoExtrapolated);
+        let mut sys = common::bed::charged(if bed == "small" { common::bed::small_bed() } else { common::bed::reference_bed() }, UpdatePolicy::AutoExtrapolated);
+        if std::env::var("STALENESS_HALF_BUDGET").is_ok_and(|v| v == "1") {
+            // The budget before session 21: half the target, whatever the solver's error.
+            let r = sys.coulomb().unwrap().report().unwrap().clone();
+            let s = r.predicted_rms_error_newton / r.target_newton;
+            let mut snap = sys.snapshot();
+            let cs = snap.coulomb.as_mut().unwrap();
+            if let UpdatePolicy::Extrapolated { budget, width, max_interval, order } = cs.policy {
+                cs.policy = UpdatePolicy::Extrapolated { budget: 0.5 * budget / (1.0 - s * s).sqrt(), width, max_interval, order };
+            }
+            sys = chargedem_core::System::restore(snap, sys.params().clone()).unwrap();
+        }
         if variant.is_empty() {
             sys
         } else {
@@ -87,6 +100,10 @@ fn main() {
     let (ev0, steps0) = { let s = sys.coulomb().unwrap().state(); (s.evaluations, s.steps) };
     let mut worst: f64 = 0.0;
     let mut sum = 0.0;
+    // STALENESS_EXACT=1: also the error of the forces in use against the exact 2D Ewald sum
+    // (the solver's error and the staleness together).
+    let exact_probe = std::env::var("STALENESS_EXACT").is_ok_and(|v| v == "1");
+    let (mut worst_total, mut sum_total): (f64, f64) = (0.0, 0.0);
     let t0 = std::time::Instant::now();
     let mut stepped = 0;
     let mut tstep = 0.0;
@@ -102,6 +119,17 @@ fn main() {
         let s = (num / den).sqrt();
         worst = worst.max(s);
         sum += s;
+        if exact_probe {
+            let c = sys.coulomb().unwrap();
+            let pos: Vec<[f64; 3]> = c.charged().iter().map(|&i| sys.state.position[i as usize]).collect();
+            let mut exact = vec![[0.0; 3]; q.len()];
+            chargedem_core::electrostatics::ewald2d::Ewald2d::with_tolerance(sys.domain.lx, sys.domain.ly, 1e-12).unwrap().compute(&pos, &q, &mut exact);
+            let num: f64 = exact.iter().zip(&cached).map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>()).sum();
+            let den: f64 = exact.iter().map(|a| a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sum();
+            let e = (num / den).sqrt();
+            worst_total = worst_total.max(e);
+            sum_total += e;
+        }
     }
     let _ = t0;
     let s = sys.coulomb().unwrap().state();
@@ -109,7 +137,13 @@ fn main() {
     let _ = ev;
     let evals = s.evaluations - ev0;
     println!(
-        "{bed} {mode}: policy {:?}\n  worst staleness {:.2e}, mean {:.2e} (target 1e-4, half 5e-5); {} evaluations in {} steps = {:.1} steps/evaluation; {:.0} steps/s",
+        "{bed} {mode}: policy {:?}\n  worst staleness {:.2e}, mean {:.2e} (target 1e-4); {} evaluations in {} steps = {:.1} steps/evaluation; {:.0} steps/s",
         s.policy, worst, sum / probes as f64, evals, s.steps - steps0, (s.steps - steps0) as f64 / evals.max(1) as f64, stepped as f64 / tstep
     );
+    if let Some(r) = sys.coulomb().unwrap().report() {
+        println!("  P3M predicted error {:.2e} of the rms force (tuner)", r.predicted_rms_error_newton / r.rms_force_newton);
+    }
+    if exact_probe {
+        println!("  against the exact 2D Ewald forces: worst {worst_total:.2e}, mean {:.2e}", sum_total / probes as f64);
+    }
 }

@@ -69,6 +69,36 @@
 //!
 //! Checkpoints written before carry no order and continue with the linear form, bit for bit.
 //!
+//! The budget (session 21). Sessions 10–20 took half the target, whatever the solver's own
+//! error. P3M's error (mesh and cutoff: a function of the configuration) and the staleness
+//! (the configuration's drift since the last evaluation) are independent and add in
+//! quadrature, so `AutoExtrapolated` now takes what the target leaves beside the tuner's
+//! prediction, √(1 − s²) of the target with s the predicted P3M error over the target
+//! ([`staleness_budget`]; never below [`AUTO_BUDGET_FLOOR`], half the target for the solvers
+//! without a prediction), and the forces in use stay within the target at the end of every
+//! interval. `examples/staleness.rs … extrap` with `STALENESS_PROBES=300` (200 at v_s = 60) and
+//! `STALENESS_EXACT=1`, which also measures the forces in use against the exact 2D Ewald sum;
+//! `STALENESS_HALF_BUDGET=1` gives the old budget:
+//!
+//! | bed | s | budget / target | steps/eval. (half → now) | worst (mean) staleness, now | worst (mean) error against exact, half → now |
+//! |---|---|---|---|---|---|
+//! | reference, v_s = 10 | 0.57 | 0.82 | 28.2 → 33.9 | 6.21e-5 (2.09e-5) | 5.64e-5 (4.58e-5) → 7.47e-5 (4.98e-5) |
+//! | small, v_s = 10 | 0.60 | 0.80 | 17.6 → 21.0 | 5.55e-5 (2.12e-5) | 6.87e-5 (5.63e-5) → 7.85e-5 (5.98e-5) |
+//! | reference, v_s = 60 | 0.57 | 0.82 | 21.4 → 25.9 | 6.13e-5 (2.27e-5) | 5.51e-5 (4.53e-5) → 7.56e-5 (5.01e-5) |
+//!
+//! (s is the tuner's prediction; P3M's measured error on these beds is below it, 3.8e-5 of
+//! F_rms on the reference bed, `examples/p3m_scan`, so the totals stay well inside the target.)
+//!
+//! Evaluating the two parts of the Ewald split on intervals of their own buys nothing here:
+//! the mesh part (99 % of the rms force, 1.94e-9 N of 1.96e-9 on the reference bed; the
+//! slab's mean field is in it) and the real-space
+//! part age at the same rate in absolute terms (`examples/split_predictor.rs`: quadratic
+//! extrapolation over τ = 25 steps, rms error at the end of the interval 1.92e-5 of F_rms for
+//! the real space, 1.93e-5 for the mesh, 2.32e-5 for the sum); and extrapolating with cubics
+//! or quartics in time does not lengthen the intervals (end-of-interval error at τ = 35:
+//! quadratic 5.67e-5, cubic 5.12e-5, quartic 6.40e-5): the forces are only as smooth in time
+//! as the grains' paths, whose accelerations jump at every contact.
+//!
 //! The slab mesh box height L_z is fixed when the term is created, from the span between the
 //! two walls (so that no configuration between the walls can outgrow it) plus the vacuum gap
 //! of the setting the tuner chose (`p3m::slab_box_height`); the solver never re-fits during
@@ -162,8 +192,9 @@ pub enum UpdatePolicy {
         /// evaluations, error ∝ τ²) or 2 (through the last three, error ∝ τ³).
         order: u8,
     },
-    /// `Extrapolated`, with the budget half the accuracy target, order 2 and no mean-field
-    /// split; resolved when the term is made.
+    /// `Extrapolated`, with the budget that the accuracy target leaves beside the solver's
+    /// predicted error ([`staleness_budget`]), order 2 and no mean-field split; resolved when
+    /// the term is made.
     AutoExtrapolated,
 }
 
@@ -171,6 +202,29 @@ pub enum UpdatePolicy {
 /// contact time, so that the velocities (hence the forces' rates of change) cannot turn over
 /// unseen between two evaluations.
 pub const AUTO_MAX_INTERVAL: u64 = 100;
+
+/// Least staleness budget of `AutoExtrapolated`, as a fraction of the accuracy target (see
+/// [`staleness_budget`]).
+pub const AUTO_BUDGET_FLOOR: f64 = 0.25;
+
+/// Budget of `AutoExtrapolated` [N]: the rms error the extrapolated forces may reach at the
+/// end of an interval, given the accuracy target `target` [N] and the solver's own predicted
+/// rms error relative to that target, `solver_relative` (P3M: the tuner's prediction; `None`
+/// for the other solvers).
+///
+/// The two errors are independent (one is the mesh and cutoff error of a configuration, the
+/// other the drift of the configuration since the last evaluation), so they add in
+/// quadrature; the budget is what the target leaves beside the solver's error,
+/// √(1 − s²)·target, so that the total stays within the target at every step. It is never
+/// below [`AUTO_BUDGET_FLOOR`] of the target (a solver tuned to within 3 % of the target would
+/// otherwise force an evaluation nearly every step; the total is then at most 1.03 × the
+/// target). Without a prediction it is half the target.
+pub fn staleness_budget(target: f64, solver_relative: Option<f64>) -> f64 {
+    match solver_relative {
+        Some(s) if s.is_finite() && s >= 0.0 => target * (1.0 - s.min(1.0).powi(2)).sqrt().max(AUTO_BUDGET_FLOOR),
+        _ => 0.5 * target,
+    }
+}
 
 /// Degree of the extrapolation of `AutoExtrapolated` (see the module docs).
 pub const AUTO_ORDER: u8 = 2;
@@ -429,7 +483,8 @@ impl CoulombTerm {
                     // the split does, at no per-step cost (module docs).
                     let width = None;
                     term.state.extrapolation = Some(Extrapolation { interval: 1, last_step: term.state.steps, ..Default::default() });
-                    UpdatePolicy::Extrapolated { budget: 0.5 * target, width, max_interval: AUTO_MAX_INTERVAL, order: AUTO_ORDER }
+                    let solver_relative = term.report.as_ref().map(|r| r.predicted_rms_error_newton / r.target_newton);
+                    UpdatePolicy::Extrapolated { budget: staleness_budget(target, solver_relative), width, max_interval: AUTO_MAX_INTERVAL, order: AUTO_ORDER }
                 }
                 _ => relative,
             };
@@ -1119,6 +1174,20 @@ fn z_span(pos: &[[f64; 3]]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_staleness_budget_is_what_the_target_leaves_beside_the_solver_error() {
+        let t = 2.0e-13;
+        assert!((staleness_budget(t, Some(0.6)) - 0.8 * t).abs() < 1e-12 * t);
+        assert_eq!(staleness_budget(t, Some(0.0)), t);
+        // Within 3 % of the target, and beyond it, the floor.
+        assert_eq!(staleness_budget(t, Some(0.99)), AUTO_BUDGET_FLOOR * t);
+        assert_eq!(staleness_budget(t, Some(1.5)), AUTO_BUDGET_FLOOR * t);
+        // No prediction (or a meaningless one): half the target, as before.
+        assert_eq!(staleness_budget(t, None), 0.5 * t);
+        assert_eq!(staleness_budget(t, Some(f64::NAN)), 0.5 * t);
+        assert_eq!(staleness_budget(t, Some(-0.1)), 0.5 * t);
+    }
 
     /// The quadratic extrapolation reproduces any quadratic in time exactly, at unequal
     /// intervals and beyond the last node (where the policy uses it); the linear form any line.
