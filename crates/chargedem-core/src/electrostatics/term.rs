@@ -216,9 +216,10 @@ pub const AUTO_BUDGET_FLOOR: f64 = 0.25;
 /// other the drift of the configuration since the last evaluation), so they add in
 /// quadrature; the budget is what the target leaves beside the solver's error,
 /// √(1 − s²)·target, so that the total stays within the target at every step. It is never
-/// below [`AUTO_BUDGET_FLOOR`] of the target (a solver tuned to within 3 % of the target would
-/// otherwise force an evaluation nearly every step; the total is then at most 1.03 × the
-/// target). Without a prediction it is half the target.
+/// below [`AUTO_BUDGET_FLOOR`] of the target: as s → 1 the budget would vanish and force an
+/// evaluation every step. The floor holds from s = 0.968 on, where the total is at most
+/// √(1 + 1/16) = 1.03 of the target (the tuner keeps s ≤ 1). Without a prediction the budget
+/// is half the target.
 pub fn staleness_budget(target: f64, solver_relative: Option<f64>) -> f64 {
     match solver_relative {
         Some(s) if s.is_finite() && s >= 0.0 => target * (1.0 - s.min(1.0).powi(2)).sqrt().max(AUTO_BUDGET_FLOOR),

@@ -638,7 +638,8 @@ impl P3m {
     /// with the rest [N] (the mesh forces and, for a slab, the slab term); either may be
     /// left out, and its part is then not computed. `real + mesh` is the force of
     /// [`P3m::try_compute_forces`] to rounding (the sum there adds the parts in another
-    /// order). The parts age at different rates, so a caller may reevaluate them apart.
+    /// order). For callers that follow the parts apart (`examples/split_predictor.rs` measures how
+    /// each ages between evaluations).
     ///
     /// # Errors
     /// As for [`P3m::try_compute`].
