@@ -35,8 +35,11 @@ validate: build
 	$(PY) -m pytest -m validation
 	$(PY) -m chargedem validate
 
+# The reference system's steps per second with its stage split, then the criterion benches of
+# the kernels (their own workspace in benches/, so that the tests never build criterion).
 bench: build
 	$(PY) -m chargedem bench
+	CARGO_TARGET_DIR=$(CURDIR)/target cargo bench --manifest-path benches/Cargo.toml
 
 clean:
 	cargo clean

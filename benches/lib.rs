@@ -1,0 +1,1 @@
+//! Nothing but the benches (`kernels.rs`); see `Cargo.toml`.
