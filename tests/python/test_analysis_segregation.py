@@ -265,3 +265,23 @@ def test_sheared_neighbour_pairs_equal_brute_force(offset):
 def test_sheared_neighbour_pairs_refuse_positions_outside_the_cell():
     with pytest.raises(ValueError, match=r"\[0, L_z"):
         seg.neighbour_pairs(np.array([[0.1, 0.1, 1.5], [0.2, 0.2, 0.2]]), (1.0, 1.0, 1.0), 0.3, (True, True, True), shear_offset=0.1)
+
+
+@pytest.mark.parametrize("species", [2, 3])
+def test_shuffles_at_once_give_the_bits_of_one_shuffle_at_a_time(species):
+    """The shuffled baseline counts the like neighbours of every permutation in one sparse
+    product; the oracle is the permutations drawn and counted one at a time."""
+    rng = np.random.default_rng(21)
+    n, box = 600, (0.01, 0.01, 0.006)
+    pos = rng.random((n, 3)) * box
+    pos[:3, 2] = [0.05, 0.06, 0.07]  # alone, far above the open z axis
+    labels = rng.integers(0, species, n) + 1
+    pairs, _ = seg.neighbour_pairs(pos, box, 1.4e-3)
+    gen = np.random.default_rng(4)
+    expected = [seg.segregation_from_counts(*seg._counts_from_pairs(pairs, gen.permutation(labels), n)) for _ in range(25)]
+    got = seg._shuffled_values(pairs, labels, 25, np.random.default_rng(4))
+    assert np.array_equal(got, np.array(expected))
+    # Some grains without a neighbour (skipped, as in S), and the public mean and spread.
+    assert np.any(np.bincount(pairs.ravel(), minlength=n) == 0)
+    mean, std = seg.segregation_shuffled(pos, labels, box, 1.4e-3, n_shuffles=25, rng=4)
+    assert mean == float(np.mean(expected)) and std == float(np.std(expected, ddof=1))

@@ -393,10 +393,40 @@ def segregation_shuffled(positions, labels, box, r_cut, n_shuffles=100, rng=None
 
 def _shuffled_values(pairs, lab, n_shuffles, gen):
     n = lab.shape[0]
-    values = np.empty(n_shuffles)
-    for k in range(n_shuffles):
-        values[k] = segregation_from_counts(*_counts_from_pairs(pairs, gen.permutation(lab), n))
-    return values
+    # The permutations drawn one after another, as one shuffle at a time would draw them.
+    perms = np.stack([gen.permutation(lab) for _ in range(n_shuffles)])
+    n_like = _like_counts(pairs, perms, n)
+    # The neighbour count of a grain does not depend on the labels: the grains with n_i = 0
+    # are the same in every shuffle, so the checks of `segregation_from_counts` hold once.
+    total = np.bincount(pairs.ravel(), minlength=n)
+    _check_counts(n_like[0], total - n_like[0])
+    used = total > 0
+    like = n_like[:, used].astype(np.float64)
+    unlike = total[used].astype(np.float64) - like
+    # Row by row the arithmetic of `segregation_from_counts` on 1-D rows (the same bits; a
+    # mean along an axis of the 2-D array sums in another order).
+    return np.array([np.mean(((x - y) / (x + y)) ** 2) for x, y in zip(like, unlike)])
+
+
+def _like_counts(pairs, labels, n):
+    """Like-labelled neighbours of every particle under each row of ``labels`` (k, n): the
+    counts n_e of :func:`_counts_from_pairs` for k labellings at once, (k, n) int.
+
+    n_e[k, i] = Σ_j A_ij [L_ki = L_kj] with A the symmetric pair-count matrix: for each label
+    value s, with M = [Lᵀ = s] (n, k), the term M ⊙ (A M), one sparse product for all k rows
+    (exact: sums of small integers in float64).
+    """
+    from scipy.sparse import csr_matrix
+
+    i, j = pairs[:, 0], pairs[:, 1]
+    rows, cols = np.concatenate([i, j]), np.concatenate([j, i])
+    a = csr_matrix((np.ones(rows.shape[0]), (rows, cols)), shape=(n, n))
+    by_grain = np.ascontiguousarray(labels.T)
+    out = np.zeros(by_grain.shape)
+    for value in np.unique(labels):
+        m = (by_grain == value).astype(np.float64)
+        out += m * (a @ m)
+    return np.rint(out).astype(np.int64).T
 
 
 @dataclasses.dataclass(frozen=True)
