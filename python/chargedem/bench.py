@@ -122,6 +122,13 @@ def run_bench(
     ``model="full"`` charges the bed (+q/+2q, q = 0.05 pC) and adds Coulomb forces at
     1e-4 relative rms accuracy, recomputed every step, adaptively (held between evaluations) or
     extrapolated (the default of a run).
+
+    The timed steps are taken as a production run takes them: every ``observables.interval``
+    a row of observables (segregation with its shuffled baseline, profiles, the three
+    electrostatic energies) and every ``observables.msd_interval`` a z frame for the MSD, timed
+    as the stage "observables" (at N = 1000 one row per 20 000 steps, ~2 % of them). Shorter
+    runs hold fewer rows (none below 20 000 steps at the defaults), as the same stretch of a
+    production run would.
     """
     if config is not None:
         cfg, base = config, prepared_state(config, quiet=quiet)
@@ -135,6 +142,7 @@ def run_bench(
         base.step(COULOMB_WARMUP_STEPS)
     elif model != "mechanics":
         raise ValueError(f"model = {model!r} is not allowed: use 'mechanics' or 'full'")
+    events = production_events(base.config)
     snapshot_path = cache_dir() / f"bench-current-{os.getpid()}.h5"
     base.save_checkpoint(snapshot_path)
     # One simulation in memory at a time, so that peak_rss_bytes is that of one run.
@@ -153,14 +161,14 @@ def run_bench(
                 sim.step(1)
             info0 = sim.electrostatics_info()
             evals0, builds0 = info0.get("evaluations", 0), info0.get("pair_list_builds", 0)
+            labels, geom = _production_observers(sim)
             sim.reset_timers()
-            t0 = time.perf_counter()
-            sim.step(steps)
-            elapsed = time.perf_counter() - t0
+            elapsed, observing, samples = _timed_production(sim, steps, events, labels, geom)
             rates.append(steps / elapsed)
             info = sim.electrostatics_info()
             runs.append({
-                "timers": sim.timers(),
+                "timers": {**sim.timers(), "observables": observing},
+                "samples": samples,
                 "evaluations": info.get("evaluations", 0) - evals0,
                 "list_builds": info.get("pair_list_builds", 0) - builds0,
                 "contacts": sim.contact_count(),
@@ -187,6 +195,9 @@ def run_bench(
         "steps_per_second_max": max(rates),
         "ns_per_particle_step": 1e9 / (median * n_free),
         "stages": _stage_split(stages),
+        "observables_samples": run["samples"],
+        "observables_interval_steps": events[0],
+        "msd_interval_steps": events[1],
         "contacts": run["contacts"],
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
     }
@@ -210,6 +221,56 @@ def run_bench(
     return result
 
 
+def production_events(cfg: Config) -> tuple[int, int]:
+    """Steps between two rows of observables and between two z frames of the MSD in a
+    production run of ``cfg`` (:func:`chargedem.run.schedule`)."""
+    from chargedem.run import resolve, schedule
+
+    sc = schedule(resolve(cfg))
+    return sc.sample, sc.msd
+
+
+def _production_observers(sim: Simulation) -> tuple[np.ndarray, "object"]:
+    """What a production run samples with: the strong/weak label of every free grain (id
+    order; from the charges if the grains carry two magnitudes, else drawn as a run draws
+    them) and the sampling geometry."""
+    from chargedem import observables as obs
+
+    cfg = sim.config
+    fr = obs.frame(sim)
+    q = fr.charges[fr.free]
+    if np.any(q != 0.0):
+        labels = (q > 1.5 * np.min(q[q != 0.0])).astype(np.int64)
+    else:
+        labels = obs.draw_labels(len(q), cfg.seed, cfg.charges.split, cfg.charges.strong_fraction)
+    return labels, obs.geometry(sim, cfg.observables.n_slices, cfg.observables.r_cut)
+
+
+def _timed_production(sim: Simulation, steps: int, events: tuple[int, int], labels: np.ndarray, geom) -> tuple[float, float, int]:
+    """``steps`` steps as the production loop takes them (:meth:`chargedem.run.Pipeline.production`):
+    a z frame for the MSD every ``events[1]`` steps and a row of observables every
+    ``events[0]``. Returns the wall time [s], the part of it spent observing [s] and the
+    number of rows."""
+    from chargedem import observables as obs
+
+    sample_every, msd_every = events
+    cfg = sim.config
+    observing, samples, done = 0.0, 0, 0
+    t0 = time.perf_counter()
+    while done < steps:
+        nxt = min((done // msd_every + 1) * msd_every, (done // sample_every + 1) * sample_every, steps)
+        sim.step(nxt - done)
+        done = nxt
+        ta = time.perf_counter()
+        if done % msd_every == 0:
+            obs.free_z(sim)
+        if done % sample_every == 0:
+            obs.sample(sim, labels, geom, t=done * sim.dt, sample_index=samples, seed=cfg.seed, n_shuffles=cfg.observables.n_shuffles)
+            samples += 1
+        observing += time.perf_counter() - ta
+    return time.perf_counter() - t0, observing, samples
+
+
 def _stage_split(timers: dict) -> dict:
     """Seconds per stage as a partition of the step: the electrostatics timer is split into
     the P3M real-space and mesh parts, and its remainder (update policy, gathering the
@@ -225,6 +286,7 @@ def _stage_split(timers: dict) -> dict:
         "electrostatics real-space": real,
         "electrostatics mesh": mesh,
         "integration": t.pop("integration", 0.0),
+        "observables": t.pop("observables", 0.0),
         "other": t.pop("other", 0.0) + max(total - real - mesh, 0.0) + sum(t.values()),
     }
 

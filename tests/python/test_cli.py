@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import numpy as np
+
 from chargedem.bench import run_bench
 from conftest import small_config
 
@@ -32,15 +34,51 @@ def test_bench_reports_rate_and_stages(tmp_path, monkeypatch):
     assert r["model"] == "mechanics" and r["n_particles"] == 150
     assert r["steps_per_second"] > 0
     assert r["ns_per_particle_step"] == 1e9 / (r["steps_per_second"] * 150)
-    assert set(r["stages"]) == {"neighbors", "contacts", "electrostatics real-space", "electrostatics mesh", "integration", "other"}
+    assert set(r["stages"]) == {"neighbors", "contacts", "electrostatics real-space", "electrostatics mesh", "integration", "observables", "other"}
     assert r["stages"]["electrostatics real-space"] == 0.0 and r["stages"]["electrostatics mesh"] == 0.0
     assert r["stages"]["contacts"] > 0
+    # 200 steps are shorter than the production sampling interval (1 s = 20 000 steps): no rows.
+    assert r["observables_interval_steps"] == 20_000 and r["observables_samples"] == 0
     # The prepared state is cached: a second bench does not prepare again.
     cached = list(tmp_path.glob("bench-*.h5"))
     assert len(cached) == 1
     mtime = cached[0].stat().st_mtime_ns
     run_bench(steps=10, repeats=1, config=small_config())
     assert cached[0].stat().st_mtime_ns == mtime
+
+
+def test_bench_takes_the_production_observables_on_their_schedule(tmp_path, monkeypatch):
+    """The timed steps sample the observables as a production run does: one row every
+    observables.interval, a z frame every msd_interval; the rows' time is the stage
+    "observables", within the timed loop, and sampling leaves the trajectory alone."""
+    monkeypatch.setenv("CHARGEDEM_CACHE", str(tmp_path))
+    cfg = small_config()
+    dt = cfg.integrator.dt
+    cfg = cfg.with_updates(**{"observables.interval": 100 * dt, "observables.msd_interval": 20 * dt})
+    r = run_bench(steps=250, repeats=1, model="full", config=cfg)
+    assert r["observables_interval_steps"] == 100 and r["msd_interval_steps"] == 20
+    assert r["observables_samples"] == 2
+    assert r["stages"]["observables"] > 0
+    assert sum(r["stages"].values()) <= 250 / r["steps_per_second"] * (1 + 1e-9)
+
+    from chargedem import observables as obs
+    from chargedem.bench import _production_observers, _timed_production, prepared_state, reference_charges
+
+    def charged():
+        sim = prepared_state(cfg)
+        sim.assign_charges(reference_charges(sim))
+        return sim
+
+    a, b = charged(), charged()
+    labels, geom = _production_observers(a)
+    # The labels are those of the charges: +2q strong.
+    fr = obs.frame(a)
+    q = fr.charges[fr.free]
+    assert set(np.unique(labels)) == {0, 1} and np.array_equal(labels == 1, q == q.max())
+    _, observing, rows = _timed_production(a, 250, (100, 20), labels, geom)
+    b.step(250)
+    assert rows == 2 and observing > 0
+    assert np.array_equal(a.positions, b.positions) and np.array_equal(a.forces, b.forces)
 
 
 def test_bench_tiles_the_reference_bed_for_multiples_of_1000(tmp_path, monkeypatch):
