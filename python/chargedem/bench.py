@@ -18,6 +18,7 @@ from typing import Callable, Literal, Optional
 import numpy as np
 
 from chargedem import _core
+from chargedem import observables as obs
 from chargedem.config import Config
 from chargedem.simulation import SOLVER_KEYS, Simulation
 
@@ -230,15 +231,13 @@ def production_events(cfg: Config) -> tuple[int, int]:
     return sc.sample, sc.msd
 
 
-def _production_observers(sim: Simulation) -> tuple[np.ndarray, "object"]:
+def _production_observers(sim: Simulation) -> tuple[np.ndarray, "obs.Geometry"]:
     """What a production run samples with: the strong/weak label of every free grain (id
-    order; from the charges if the grains carry two magnitudes, else drawn as a run draws
-    them) and the sampling geometry."""
-    from chargedem import observables as obs
-
+    order; strong where |q| exceeds 1.5 times the least nonzero |q|, as +2q against +q; drawn
+    as a run draws them if the grains are neutral) and the sampling geometry."""
     cfg = sim.config
     fr = obs.frame(sim)
-    q = fr.charges[fr.free]
+    q = np.abs(fr.charges[fr.free])
     if np.any(q != 0.0):
         labels = (q > 1.5 * np.min(q[q != 0.0])).astype(np.int64)
     else:
@@ -247,12 +246,10 @@ def _production_observers(sim: Simulation) -> tuple[np.ndarray, "object"]:
 
 
 def _timed_production(sim: Simulation, steps: int, events: tuple[int, int], labels: np.ndarray, geom) -> tuple[float, float, int]:
-    """``steps`` steps as the production loop takes them (:meth:`chargedem.run.Pipeline.production`):
+    """``steps`` steps as the production loop takes them (:meth:`chargedem.run.Run.production`):
     a z frame for the MSD every ``events[1]`` steps and a row of observables every
     ``events[0]``. Returns the wall time [s], the part of it spent observing [s] and the
     number of rows."""
-    from chargedem import observables as obs
-
     sample_every, msd_every = events
     cfg = sim.config
     observing, samples, done = 0.0, 0, 0
