@@ -7,7 +7,10 @@
 //! These are the paper's E = (k_e/2) Σ_{i≠j} q_i q_j / r_ij (Yoshimatsu, Araújo, Shinbrot,
 //! Herrmann 2017) made well defined; see physics.md §4 "Energy observables". They are
 //! observables, not the energy that drives the dynamics (that is E_2D, see
-//! [`super::ewald2d`] and [`super::p3m`]). O(N²).
+//! [`super::ewald2d`] and [`super::p3m`]). O(N²): each row i sums its partners j > i in four
+//! interleaved lanes that vectorize (2.6× the one-accumulator loop on 2·10⁴ charges, 1.08 s
+//! for both energies on this host), and with a pool the rows run on its threads; at 10⁵
+//! charges a production row's energies took 73 s with the one-accumulator loops.
 //!
 //! Parameters: positions [m], charges [C], lateral lengths [m]; results in [J] and [N].
 
@@ -27,23 +30,19 @@ fn min_image(d: f64, l: f64) -> f64 {
 /// # Panics
 /// If `pos` and `q` differ in length, or two charges coincide.
 pub fn energy_minimum_image(pos: &[[f64; 3]], q: &[f64], lx: f64, ly: f64) -> f64 {
-    assert_eq!(pos.len(), q.len(), "pos and q must have the same length");
-    let mut e = 0.0;
-    for i in 0..pos.len() {
-        let mut ei = 0.0;
-        for j in (i + 1)..pos.len() {
-            let dx = min_image(pos[j][0] - pos[i][0], lx);
-            let dy = min_image(pos[j][1] - pos[i][1], ly);
-            let dz = pos[j][2] - pos[i][2];
-            let r = (dx * dx + dy * dy + dz * dz).sqrt();
-            assert!(r > 0.0, "charges {i} and {j} coincide");
-            ei += q[j] / r;
-        }
-        e += q[i] * ei;
-    }
-    K_E * e
+    energy_minimum_image_on(None, pos, q, lx, ly)
 }
 
+/// [`energy_minimum_image`], its rows on `pool` if given: the same bits for any thread count
+/// (each row's sum is formed as on one thread, and the rows are added in order).
+///
+/// # Panics
+/// As for [`energy_minimum_image`].
+pub fn energy_minimum_image_on(pool: Option<&rayon::ThreadPool>, pos: &[[f64; 3]], q: &[f64], lx: f64, ly: f64) -> f64 {
+    assert_eq!(pos.len(), q.len(), "pos and q must have the same length");
+    let (x, y, z) = columns(pos);
+    K_E * rows_sum(pool, q, |i| row_sum::<true>(i, &x, &y, &z, q, [lx, ly]))
+}
 /// E_MI [J] in a Lees–Edwards box `l` = [L_x, L_y, L_z] [m] with image offset `offset` Δ [m]:
 /// the pair vector takes n = round(dz/L_z), dz −= n L_z, dx −= n Δ, then the minimum image in
 /// x and y (physics.md §5), i.e. the nearest image of the sheared lattice up to the tilt.
@@ -75,8 +74,85 @@ pub fn energy_minimum_image_sheared(pos: &[[f64; 3]], q: &[f64], l: [f64; 3], of
 /// # Panics
 /// If `pos` and `q` differ in length, or two charges coincide.
 pub fn energy_no_images(pos: &[[f64; 3]], q: &[f64]) -> f64 {
-    let mut f = vec![[0.0; 3]; pos.len()];
-    forces_no_images(pos, q, &mut f)
+    energy_no_images_on(None, pos, q)
+}
+
+/// [`energy_no_images`], its rows on `pool` if given (the same bits for any thread count).
+///
+/// # Panics
+/// As for [`energy_no_images`].
+pub fn energy_no_images_on(pool: Option<&rayon::ThreadPool>, pos: &[[f64; 3]], q: &[f64]) -> f64 {
+    assert_eq!(pos.len(), q.len(), "pos and q must have the same length");
+    let (x, y, z) = columns(pos);
+    K_E * rows_sum(pool, q, |i| row_sum::<false>(i, &x, &y, &z, q, [1.0, 1.0]))
+}
+
+fn columns(pos: &[[f64; 3]]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    (pos.iter().map(|p| p[0]).collect(), pos.iter().map(|p| p[1]).collect(), pos.iter().map(|p| p[2]).collect())
+}
+
+/// Σ_i q_i · row(i) [C²/m], the rows formed on `pool` if given and added in increasing i.
+fn rows_sum(pool: Option<&rayon::ThreadPool>, q: &[f64], row: impl Fn(usize) -> f64 + Sync) -> f64 {
+    let n = q.len();
+    let rows: Vec<f64> = match pool {
+        Some(pool) if pool.current_num_threads() > 1 => {
+            use rayon::prelude::*;
+            // Rows shorten with i: small chunks keep the workers even.
+            pool.install(|| (0..n).into_par_iter().with_min_len(16).map(&row).collect())
+        }
+        _ => (0..n).map(&row).collect(),
+    };
+    rows.iter().zip(q).fold(0.0, |e, (r, qi)| e + qi * r)
+}
+
+/// Lanes of the row sums: the partners j > i go round-robin into this many partial sums.
+const LANES: usize = 4;
+
+/// Σ_{j>i} q_j / r_ij [C/m] for row i, with the minimum image in x and y (periods `l` [m]) if
+/// `MINIMUM_IMAGE`:
+/// four interleaved partial sums (lane k takes j = i + 1 + k, i + 5 + k, …), joined as
+/// (s₀ + s₁) + (s₂ + s₃), so that the body vectorizes (the image by `floor`, branch-free, for
+/// the same reason).
+///
+/// # Panics
+/// If a partner coincides with charge i (naming both).
+fn row_sum<const MINIMUM_IMAGE: bool>(i: usize, x: &[f64], y: &[f64], z: &[f64], q: &[f64], l: [f64; 2]) -> f64 {
+    let (xi, yi, zi) = (x[i], y[i], z[i]);
+    let inv = [1.0 / l[0], 1.0 / l[1]];
+    // The nearest image by floor(d/L + ½): at an exact half period either image is as near.
+    let image = |d: f64, l: f64, inv: f64| d - l * (d * inv + 0.5).floor();
+    let r2 = |xj: f64, yj: f64, zj: f64| {
+        let (mut dx, mut dy) = (xj - xi, yj - yi);
+        if MINIMUM_IMAGE {
+            dx = image(dx, l[0], inv[0]);
+            dy = image(dy, l[1], inv[1]);
+        }
+        let dz = zj - zi;
+        dx * dx + dy * dy + dz * dz
+    };
+    let (xs, ys, zs, qs) = (&x[i + 1..], &y[i + 1..], &z[i + 1..], &q[i + 1..]);
+    let (mut acc, mut least) = ([0.0f64; LANES], [f64::INFINITY; LANES]);
+    let lanes = xs.chunks_exact(LANES).zip(ys.chunks_exact(LANES)).zip(zs.chunks_exact(LANES)).zip(qs.chunks_exact(LANES));
+    for (((cx, cy), cz), cq) in lanes {
+        for k in 0..LANES {
+            let d2 = r2(cx[k], cy[k], cz[k]);
+            least[k] = if d2 < least[k] { d2 } else { least[k] };
+            acc[k] += cq[k] / d2.sqrt();
+        }
+    }
+    let rest = xs.len() / LANES * LANES;
+    let (mut tail, mut least_tail) = (0.0, f64::INFINITY);
+    for j in rest..xs.len() {
+        let d2 = r2(xs[j], ys[j], zs[j]);
+        least_tail = if d2 < least_tail { d2 } else { least_tail };
+        tail += qs[j] / d2.sqrt();
+    }
+    // A NaN separation compares false everywhere, so it is caught here as well.
+    if !(least.iter().fold(least_tail, |a, &b| a.min(b)) > 0.0) || acc.iter().any(|a| a.is_nan()) || tail.is_nan() {
+        let j = (0..xs.len()).find(|&j| !(r2(xs[j], ys[j], zs[j]) > 0.0)).map_or(i + 1, |j| i + 1 + j);
+        panic!("charges {i} and {j} coincide");
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail
 }
 
 /// Brute-force open-boundary Coulomb forces [N] (overwritten into `forces`); returns E_dir [J].
@@ -113,6 +189,63 @@ pub fn forces_no_images(pos: &[[f64; 3]], q: &[f64], forces: &mut [[f64; 3]]) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The pair sums as first written (one partial sum per row, `f64::round`): the oracle.
+    fn plain_sum(pos: &[[f64; 3]], q: &[f64], l: Option<[f64; 2]>) -> f64 {
+        let mut e = 0.0;
+        for i in 0..pos.len() {
+            let mut ei = 0.0;
+            for j in (i + 1)..pos.len() {
+                let (mut dx, mut dy) = (pos[j][0] - pos[i][0], pos[j][1] - pos[i][1]);
+                if let Some([lx, ly]) = l {
+                    dx -= lx * (dx / lx).round();
+                    dy -= ly * (dy / ly).round();
+                }
+                let dz = pos[j][2] - pos[i][2];
+                ei += q[j] / (dx * dx + dy * dy + dz * dz).sqrt();
+            }
+            e += q[i] * ei;
+        }
+        K_E * e
+    }
+
+    #[test]
+    fn the_lane_sums_match_the_plain_sums_and_do_not_depend_on_the_threads() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        // Lateral values beyond [0, L) and exact half-period separations (the rounding's ties).
+        for n in [1, 2, 5, 8, 203] {
+            let (lx, ly) = (0.01, 0.008);
+            let mut pos: Vec<[f64; 3]> = (0..n).map(|_| [rng.gen_range(-0.02..0.03), rng.gen_range(-0.01..0.02), rng.gen_range(0.0..0.006)]).collect();
+            if n > 2 {
+                pos[1] = [pos[0][0] + 0.5 * lx, pos[0][1] - 0.5 * ly, pos[0][2] + 1e-3];
+            }
+            let q: Vec<f64> = (0..n).map(|_| if rng.gen::<bool>() { 1e-13 } else { 5e-14 }).collect();
+            let (mi, dir) = (energy_minimum_image(&pos, &q, lx, ly), energy_no_images(&pos, &q));
+            let (mi0, dir0) = (plain_sum(&pos, &q, Some([lx, ly])), plain_sum(&pos, &q, None));
+            assert!((mi - mi0).abs() <= 1e-13 * mi0.abs(), "n = {n}: E_MI {mi:e} vs {mi0:e}");
+            assert!((dir - dir0).abs() <= 1e-13 * dir0.abs(), "n = {n}: E_dir {dir:e} vs {dir0:e}");
+            let mut f = vec![[0.0; 3]; n];
+            assert!((forces_no_images(&pos, &q, &mut f) - dir0).abs() <= 1e-13 * dir0.abs());
+            for threads in [2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                assert_eq!(energy_minimum_image_on(Some(&pool), &pos, &q, lx, ly).to_bits(), mi.to_bits(), "n = {n}, {threads} threads");
+                assert_eq!(energy_no_images_on(Some(&pool), &pos, &q).to_bits(), dir.to_bits(), "n = {n}, {threads} threads");
+            }
+        }
+    }
+
+    #[test]
+    fn coinciding_charges_are_named() {
+        let pos = [[0.0, 0.0, 0.0], [1e-3, 0.0, 0.0], [2e-3, 1e-3, 0.0], [3e-3, 0.0, 0.0], [0.0, 1e-3, 0.0], [2e-3, 1e-3, 0.0]];
+        let q = [1e-13; 6];
+        let err = std::panic::catch_unwind(|| energy_no_images(&pos, &q)).unwrap_err();
+        assert_eq!(err.downcast_ref::<String>().map(String::as_str), Some("charges 2 and 5 coincide"));
+        // One period apart in x: the same point under the minimum image.
+        let pos = [[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]];
+        let err = std::panic::catch_unwind(|| energy_minimum_image(&pos, &q[..2], 0.01, 0.01)).unwrap_err();
+        assert_eq!(err.downcast_ref::<String>().map(String::as_str), Some("charges 0 and 1 coincide"));
+    }
 
     #[test]
     fn two_charges() {

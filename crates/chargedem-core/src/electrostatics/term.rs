@@ -974,9 +974,9 @@ impl CoulombTerm {
         self.gather(particles);
         let e_mi = match self.periodic {
             Some(b) => direct::energy_minimum_image_sheared(&self.pos, &self.q, b.0, domain.shear_offset()),
-            None => direct::energy_minimum_image(&self.pos, &self.q, domain.lx, domain.ly),
+            None => direct::energy_minimum_image_on(self.pool.as_deref(), &self.pos, &self.q, domain.lx, domain.ly),
         };
-        let e_dir = direct::energy_no_images(&self.pos, &self.q);
+        let e_dir = direct::energy_no_images_on(self.pool.as_deref(), &self.pos, &self.q);
         let e_2d = self.solver.compute(&self.pos, &self.q, &mut self.scratch, self.periodic, domain.shear_offset(), true)?;
         Ok((e_mi, e_dir, e_2d))
     }
