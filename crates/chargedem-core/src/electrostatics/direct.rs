@@ -43,6 +43,7 @@ pub fn energy_minimum_image_on(pool: Option<&rayon::ThreadPool>, pos: &[[f64; 3]
     let (x, y, z) = columns(pos);
     K_E * rows_sum(pool, q, |i| row_sum::<true>(i, &x, &y, &z, q, [lx, ly]))
 }
+
 /// E_MI [J] in a Lees–Edwards box `l` = [L_x, L_y, L_z] [m] with image offset `offset` Δ [m]:
 /// the pair vector takes n = round(dz/L_z), dz −= n L_z, dx −= n Δ, then the minimum image in
 /// x and y (physics.md §5), i.e. the nearest image of the sheared lattice up to the tilt.
@@ -109,8 +110,7 @@ fn rows_sum(pool: Option<&rayon::ThreadPool>, q: &[f64], row: impl Fn(usize) -> 
 const LANES: usize = 4;
 
 /// Σ_{j>i} q_j / r_ij [C/m] for row i, with the minimum image in x and y (periods `l` [m]) if
-/// `MINIMUM_IMAGE`:
-/// four interleaved partial sums (lane k takes j = i + 1 + k, i + 5 + k, …), joined as
+/// `MINIMUM_IMAGE`: four interleaved partial sums (lane k takes j = i + 1 + k, i + 5 + k, …), joined as
 /// (s₀ + s₁) + (s₂ + s₃), so that the body vectorizes (the image by `floor`, branch-free, for
 /// the same reason).
 ///
