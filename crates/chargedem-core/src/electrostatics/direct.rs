@@ -131,28 +131,27 @@ fn row_sum<const MINIMUM_IMAGE: bool>(i: usize, x: &[f64], y: &[f64], z: &[f64],
         dx * dx + dy * dy + dz * dz
     };
     let (xs, ys, zs, qs) = (&x[i + 1..], &y[i + 1..], &z[i + 1..], &q[i + 1..]);
-    let (mut acc, mut least) = ([0.0f64; LANES], [f64::INFINITY; LANES]);
+    let mut acc = [0.0f64; LANES];
     let lanes = xs.chunks_exact(LANES).zip(ys.chunks_exact(LANES)).zip(zs.chunks_exact(LANES)).zip(qs.chunks_exact(LANES));
     for (((cx, cy), cz), cq) in lanes {
         for k in 0..LANES {
-            let d2 = r2(cx[k], cy[k], cz[k]);
-            least[k] = if d2 < least[k] { d2 } else { least[k] };
-            acc[k] += cq[k] / d2.sqrt();
+            acc[k] += cq[k] / r2(cx[k], cy[k], cz[k]).sqrt();
         }
     }
     let rest = xs.len() / LANES * LANES;
-    let (mut tail, mut least_tail) = (0.0, f64::INFINITY);
+    let mut tail = 0.0;
     for j in rest..xs.len() {
-        let d2 = r2(xs[j], ys[j], zs[j]);
-        least_tail = if d2 < least_tail { d2 } else { least_tail };
-        tail += qs[j] / d2.sqrt();
+        tail += qs[j] / r2(xs[j], ys[j], zs[j]).sqrt();
     }
-    // A NaN separation compares false everywhere, so it is caught here as well.
-    if !(least.iter().fold(least_tail, |a, &b| a.min(b)) > 0.0) || acc.iter().any(|a| a.is_nan()) || tail.is_nan() {
-        let j = (0..xs.len()).find(|&j| !(r2(xs[j], ys[j], zs[j]) > 0.0)).map_or(i + 1, |j| i + 1 + j);
-        panic!("charges {i} and {j} coincide");
+    let sum = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail;
+    // A partner at r = 0 (or NaN) makes its term ±∞ or NaN, and the sum stays non-finite:
+    // only then look for it, so that the loops above carry no test.
+    if !sum.is_finite() {
+        if let Some(j) = (0..xs.len()).find(|&j| !(r2(xs[j], ys[j], zs[j]) > 0.0)) {
+            panic!("charges {i} and {} coincide", i + 1 + j);
+        }
     }
-    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + tail
+    sum
 }
 
 /// Brute-force open-boundary Coulomb forces [N] (overwritten into `forces`); returns E_dir [J].
