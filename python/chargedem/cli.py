@@ -64,7 +64,7 @@ def bench(
     n: int = typer.Option(1000, "--n", min=1, help="free grains (box widened in x, y at fixed phi)"),
     steps: int = typer.Option(20_000, "--steps", min=1, help="timed steps per repeat"),
     repeats: int = typer.Option(5, "--repeats", min=1, help="repeats (median reported, min-max as noise)"),
-    threads: int = typer.Option(1, "--threads", min=1, help="threads of a step (mechanics; used from 10 000 particles on)"),
+    threads: int = typer.Option(1, "--threads", min=1, help="threads of a step, the Coulomb evaluation included (used from 10 000 particles on)"),
     model: str = typer.Option("mechanics", "--model", help="mechanics | full (with Coulomb forces at 1e-4)"),
     update: str = typer.Option("extrapolated", "--update", help="full model: extrapolated | adaptive | every-step"),
     dimension: int = typer.Option(3, "--dimension", help="3: the reference bed; 2: the reference 2D bed (preset paper-2d: 400 disks, area fraction 0.75, MMM1D)"),

@@ -65,7 +65,7 @@ pub struct SystemParams {
 /// Steps between spatial sorts by default (LAMMPS `atom_modify sort` sorts every 1000 steps,
 /// HOOMD-blue's sorter every 300). A sheared bed of 10⁵ grains tiled from one of 10³, so in
 /// good order at the start, slowed from 62 to 115 ns per particle-step within 10 000 steps
-/// unsorted (docs/performance.md).
+/// unsorted (docs/performance-history.md, session 12).
 pub const DEFAULT_SORT_INTERVAL: u64 = 1000;
 
 /// Fewest particles for which the periodic sort runs: below, the whole state fits in the

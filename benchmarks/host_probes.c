@@ -1,0 +1,117 @@
+/* Two probes of what the host's two vCPUs share (docs/performance.md, "Two threads").
+ *
+ *   cc -O2 -pthread benchmarks/host_probes.c -o /tmp/host_probes
+ *   /tmp/host_probes pingpong      one cache line bounced between threads pinned to vCPUs 0
+ *                                  and 1, 10^6 round trips: the core-to-core latency
+ *   /tmp/host_probes barrier W P   two threads, P phases of W iterations of dependent
+ *                                  arithmetic each, a spinning barrier after every phase:
+ *                                  their time over one thread doing one thread's share
+ *                                  without barriers (1.0: barriers and jitter cost nothing)
+ */
+#define _GNU_SOURCE
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+static double now(void) {
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+
+static void pin(int cpu) {
+  cpu_set_t s;
+  CPU_ZERO(&s);
+  CPU_SET(cpu, &s);
+  pthread_setaffinity_np(pthread_self(), sizeof s, &s);
+}
+
+#define ROUND_TRIPS 1000000L
+static _Atomic long ball __attribute__((aligned(64)));
+
+static void *return_ball(void *arg) {
+  (void)arg;
+  pin(1);
+  for (long i = 0; i < ROUND_TRIPS; i++) {
+    while (atomic_load_explicit(&ball, memory_order_acquire) != 2 * i + 1) {}
+    atomic_store_explicit(&ball, 2 * i + 2, memory_order_release);
+  }
+  return NULL;
+}
+
+static void pingpong(void) {
+  pthread_t t;
+  pin(0);
+  pthread_create(&t, NULL, return_ball, NULL);
+  double t0 = now();
+  for (long i = 0; i < ROUND_TRIPS; i++) {
+    atomic_store_explicit(&ball, 2 * i + 1, memory_order_release);
+    while (atomic_load_explicit(&ball, memory_order_acquire) != 2 * i + 2) {}
+  }
+  double t1 = now();
+  pthread_join(t, NULL);
+  printf("cache-line round trip between vCPUs 0 and 1: %.1f ns\n", (t1 - t0) / ROUND_TRIPS * 1e9);
+}
+
+static atomic_int arrived, generation;
+static long work_per_phase;
+static int phases;
+static volatile double sink;
+
+static void barrier(void) {
+  int g = atomic_load(&generation);
+  if (atomic_fetch_add(&arrived, 1) == 1) {
+    atomic_store(&arrived, 0);
+    atomic_fetch_add(&generation, 1);
+  } else {
+    while (atomic_load(&generation) == g) {}
+  }
+}
+
+static double work(long n) {
+  double x = 1.0;
+  for (long i = 0; i < n; i++) x = x * 1.0000001 + 1e-9;
+  return x;
+}
+
+static void *phased(void *arg) {
+  pin((int)(long)arg);
+  double s = 0;
+  for (int p = 0; p < phases; p++) {
+    s += work(work_per_phase);
+    barrier();
+  }
+  sink = s;
+  return NULL;
+}
+
+static void barriers(void) {
+  double t0 = now(), s = 0;
+  for (int p = 0; p < phases; p++) s += work(work_per_phase);
+  double one = now() - t0;
+  sink = s;
+  pthread_t a, b;
+  t0 = now();
+  pthread_create(&a, NULL, phased, (void *)0L);
+  pthread_create(&b, NULL, phased, (void *)1L);
+  pthread_join(a, NULL);
+  pthread_join(b, NULL);
+  double two = now() - t0;
+  printf("phases of %.0f us: two threads meeting after each take %.3f of one thread's time\n", one / phases * 1e6, two / one);
+}
+
+int main(int argc, char **argv) {
+  if (argc == 2 && strcmp(argv[1], "pingpong") == 0) {
+    pingpong();
+  } else if (argc == 4 && strcmp(argv[1], "barrier") == 0 && (work_per_phase = atol(argv[2])) > 0 && (phases = atoi(argv[3])) > 0) {
+    barriers();
+  } else {
+    fprintf(stderr, "usage: %s pingpong | barrier WORK_PER_PHASE PHASES (both > 0)\n", argv[0]);
+    return 2;
+  }
+  return 0;
+}
