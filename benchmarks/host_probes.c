@@ -1,4 +1,4 @@
-/* Two probes of what the host's two vCPUs share (docs/performance.md, "Two threads").
+/* Three probes of what the host's two vCPUs share (docs/performance.md, "Two threads").
  *
  *   cc -O2 -pthread benchmarks/host_probes.c -o /tmp/host_probes
  *   /tmp/host_probes pingpong      one cache line bounced between threads pinned to vCPUs 0
@@ -7,6 +7,8 @@
  *                                  arithmetic each, a spinning barrier after every phase:
  *                                  their time over one thread doing one thread's share
  *                                  without barriers (1.0: barriers and jitter cost nothing)
+ *   /tmp/host_probes throughput    16 independent multiply-add chains on one vCPU, then on both
+ *                                  at once: ~2x for two cores, ~1x for two hyperthreads of one
  */
 #define _GNU_SOURCE
 #include <pthread.h>
@@ -104,13 +106,41 @@ static void barriers(void) {
   printf("phases of %.0f us: two threads meeting after each take %.3f of one thread's time\n", one / phases * 1e6, two / one);
 }
 
+static void *chains(void *arg) {
+  pin((int)(long)arg);
+  double x[16];
+  for (int k = 0; k < 16; k++) x[k] = 1.0 + 1e-3 * k;
+  for (long i = 0; i < 200000000 / 16; i++)
+    for (int k = 0; k < 16; k++) x[k] = x[k] * 1.0000001 + 1e-9;
+  double s = 0;
+  for (int k = 0; k < 16; k++) s += x[k];
+  sink = s;
+  return NULL;
+}
+
+static void throughput(void) {
+  double t0 = now();
+  chains((void *)0L);
+  double one = now() - t0;
+  pthread_t a, b;
+  t0 = now();
+  pthread_create(&a, NULL, chains, (void *)0L);
+  pthread_create(&b, NULL, chains, (void *)1L);
+  pthread_join(a, NULL);
+  pthread_join(b, NULL);
+  double two = now() - t0;
+  printf("independent arithmetic on both vCPUs: %.2fx the throughput of one\n", 2.0 * one / two);
+}
+
 int main(int argc, char **argv) {
   if (argc == 2 && strcmp(argv[1], "pingpong") == 0) {
     pingpong();
+  } else if (argc == 2 && strcmp(argv[1], "throughput") == 0) {
+    throughput();
   } else if (argc == 4 && strcmp(argv[1], "barrier") == 0 && (work_per_phase = atol(argv[2])) > 0 && (phases = atoi(argv[3])) > 0) {
     barriers();
   } else {
-    fprintf(stderr, "usage: %s pingpong | barrier WORK_PER_PHASE PHASES (both > 0)\n", argv[0]);
+    fprintf(stderr, "usage: %s pingpong | throughput | barrier WORK_PER_PHASE PHASES (both > 0)\n", argv[0]);
     return 2;
   }
   return 0;
