@@ -91,18 +91,23 @@ static void *phased(void *arg) {
   return NULL;
 }
 
+/* Wall time [s] of `f` run at once on vCPU 0 and vCPU 1 (its argument the vCPU). */
+static double on_both(void *(*f)(void *)) {
+  pthread_t a, b;
+  double t0 = now();
+  pthread_create(&a, NULL, f, (void *)0L);
+  pthread_create(&b, NULL, f, (void *)1L);
+  pthread_join(a, NULL);
+  pthread_join(b, NULL);
+  return now() - t0;
+}
+
 static void barriers(void) {
   double t0 = now(), s = 0;
   for (int p = 0; p < phases; p++) s += work(work_per_phase);
   double one = now() - t0;
   sink = s;
-  pthread_t a, b;
-  t0 = now();
-  pthread_create(&a, NULL, phased, (void *)0L);
-  pthread_create(&b, NULL, phased, (void *)1L);
-  pthread_join(a, NULL);
-  pthread_join(b, NULL);
-  double two = now() - t0;
+  double two = on_both(phased);
   printf("phases of %.0f us: two threads meeting after each take %.3f of one thread's time\n", one / phases * 1e6, two / one);
 }
 
@@ -122,13 +127,7 @@ static void throughput(void) {
   double t0 = now();
   chains((void *)0L);
   double one = now() - t0;
-  pthread_t a, b;
-  t0 = now();
-  pthread_create(&a, NULL, chains, (void *)0L);
-  pthread_create(&b, NULL, chains, (void *)1L);
-  pthread_join(a, NULL);
-  pthread_join(b, NULL);
-  double two = now() - t0;
+  double two = on_both(chains);
   printf("independent arithmetic on both vCPUs: %.2fx the throughput of one\n", 2.0 * one / two);
 }
 
