@@ -1,8 +1,8 @@
 #!/bin/bash
 # The thread target of docs/performance.md in one window: `chargedem bench` at N = 10^5 with
 # 1 and 2 threads, alternating, ROUNDS times, for each model; prints each run and the ratio of
-# the medians. This host's speed drifts by up to ~30 % over minutes, so only runs taken back
-# to back compare.
+# the medians, with the vCPUs' cache-line round trip before and after. This host's speed drifts
+# by up to ~30 % over minutes, so only runs taken back to back compare.
 #
 #   benchmarks/threads.sh [ROUNDS] [STEPS]      (defaults 3, 300)
 #
@@ -14,6 +14,11 @@ steps=${2:-300}
 chargedem=${CHARGEDEM:-$here/../.venv/bin/chargedem}
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
+# The vCPUs' cache-line round trip before and after (host_probes.c, if a C compiler is here):
+# on this host it varies five-fold from hour to hour, and the two-thread ratio with it.
+probe() { if [ -x "$dir/probes" ]; then "$dir/probes" pingpong; fi; }
+if command -v cc >/dev/null 2>&1; then cc -O2 -pthread "$here/host_probes.c" -o "$dir/probes" 2>/dev/null || true; fi
+probe
 for model in mechanics full; do
   for r in $(seq "$rounds"); do
     for t in 1 2; do
@@ -34,3 +39,4 @@ m1, m2 = statistics.median(runs[1]), statistics.median(runs[2])
 print(f"{model}: median {m1:.1f} (1 thread) and {m2:.1f} (2 threads) steps/s: {m2 / m1:.2f}x")
 PY
 done
+probe
