@@ -15,7 +15,7 @@ chargedem=${CHARGEDEM:-$here/../.venv/bin/chargedem}
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 # The vCPUs' cache-line round trip before and after (host_probes.c, if a C compiler is here):
-# on this host it varies five-fold from hour to hour, and the two-thread ratio with it.
+# on this host it varies several-fold within an hour, and the two-thread ratio with it.
 probe() { if [ -x "$dir/probes" ]; then "$dir/probes" pingpong; fi; }
 if command -v cc >/dev/null 2>&1; then cc -O2 -pthread "$here/host_probes.c" -o "$dir/probes" 2>/dev/null || true; fi
 probe
