@@ -73,10 +73,7 @@ def main() -> None:
     from chargedem import bench
 
     _, base = bench.bench_bed(100_000)
-    if args.model == "full":
-        base.config = base.config.with_updates(**{"electrostatics.update": "extrapolated"})
-        base.assign_charges(bench.reference_charges(base))
-        base.step(bench.COULOMB_WARMUP_STEPS)
+    bench.charge_for_model(base, args.model)
     with tempfile.TemporaryDirectory() as tmp:
         snapshot = Path(tmp) / "bed.h5"
         base.save_checkpoint(snapshot)

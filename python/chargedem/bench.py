@@ -108,6 +108,20 @@ def reference_charges(sim: Simulation, seed: int = 0, q: float = 5e-14) -> np.nd
     return charges
 
 
+def charge_for_model(sim: Simulation, model: str, update: str = "extrapolated") -> None:
+    """Sets ``sim`` up for ``model``: ``"mechanics"`` leaves it as it is; ``"full"`` charges it
+    (``reference_charges``) with the Coulomb ``update`` policy and steps it
+    ``COULOMB_WARMUP_STEPS`` steps, so that what is timed next is the production loop."""
+    if model == "full":
+        sim.config = sim.config.with_updates(**{"electrostatics.update": update})
+        sim.assign_charges(reference_charges(sim))
+        # The extrapolated update starts at an interval of one step and doubles it while its
+        # error allows: time the production loop, not that ramp.
+        sim.step(COULOMB_WARMUP_STEPS)
+    elif model != "mechanics":
+        raise ValueError(f"model = {model!r} is not allowed: use 'mechanics' or 'full'")
+
+
 def run_bench(
     n: int = 1000,
     steps: int = 20_000,
@@ -135,14 +149,7 @@ def run_bench(
         cfg, base = config, prepared_state(config, quiet=quiet)
     else:
         cfg, base = bench_bed(n, quiet=quiet)
-    if model == "full":
-        base.config = base.config.with_updates(**{"electrostatics.update": update})
-        base.assign_charges(reference_charges(base))
-        # The extrapolated update starts at an interval of one step and doubles it while its
-        # error allows: time the production loop, not that ramp.
-        base.step(COULOMB_WARMUP_STEPS)
-    elif model != "mechanics":
-        raise ValueError(f"model = {model!r} is not allowed: use 'mechanics' or 'full'")
+    charge_for_model(base, model, update)
     events = production_events(base.config)
     snapshot_path = cache_dir() / f"bench-current-{os.getpid()}.h5"
     base.save_checkpoint(snapshot_path)
