@@ -379,9 +379,12 @@ mod avx2 {
             let touching = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_loadu_pd(reach2.as_ptr().add(c)))) as usize;
             _mm_storeu_si128(dst.add(count) as *mut __m128i, pack32(kv, touching));
             count += touching.count_ones() as usize;
-            let dm = k.map(|k| *h.delta_max.add(k));
-            let state = _mm256_castpd_si256(_mm256_set_pd(dm[3], dm[2], dm[1], dm[0]));
-            let stateless = _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_cmpeq_epi64(state, _mm256_setzero_si256()))) as usize;
+            // The state test on the bits in general-purpose registers: the same test as a
+            // vector `_mm256_cmpeq_epi64` of the bits against zero, which, built for AVX-512
+            // (`target-cpu=native` on a Zen 4/5 or Xeon host, rustc 1.95), gave the pooled
+            // path a −0.0 as stateless (`touching_test_matches_brute_force`).
+            let dm = k.map(|k| (*h.delta_max.add(k)).to_bits());
+            let stateless = (dm[0] == 0) as usize | ((dm[1] == 0) as usize) << 1 | ((dm[2] == 0) as usize) << 2 | ((dm[3] == 0) as usize) << 3;
             // One branch, taken only when a contact has just ended.
             let ended = !(stateless | touching) & 0xF;
             if ended != 0 {
