@@ -89,7 +89,11 @@ pub struct ContactHistory {
     pub delta_max: Vec<f64>,
     /// Tangential spring [m] (Cundall–Strack only; zero otherwise).
     pub xi: Vec<[f64; 3]>,
+    /// The stashed contacts (pair key, δ_max, ξ), sorted by key.
     carried: Vec<(u64, f64, [f64; 3])>,
+    /// `carried[by_low_id[a]..by_low_id[a + 1]]` are the stashed contacts whose lower id is a
+    /// (empty when the ids are too sparse for a table, see [`ContactHistory::index_carried`]).
+    by_low_id: Vec<u32>,
 }
 
 /// Key of an unordered pair of stable ids.
@@ -120,6 +124,52 @@ impl ContactHistory {
             Some(pool) => pool.install(|| self.carried.par_sort_unstable_by_key(|c| c.0)),
             None => self.carried.sort_unstable_by_key(|c| c.0),
         }
+        self.index_carried(ids);
+    }
+
+    /// Sets `by_low_id`, the start of each lower id's contacts in the sorted `carried`, so
+    /// that a lookup scans the few contacts of one grain instead of bisecting all of them: at
+    /// 10⁵ grains the bisection (~18 dependent loads per listed pair, most of them misses)
+    /// took 8.6 % of the mechanics step's samples, the table takes 1.5 % (`perf record`).
+    /// Left empty, for the bisection, when the ids reach beyond 4 n + 1024 (a table that
+    /// large would cost more than it saves).
+    fn index_carried(&mut self, ids: &[u32]) {
+        self.by_low_id.clear();
+        let Some(&max_id) = ids.iter().max() else { return };
+        let table = max_id as usize + 2;
+        if table > 4 * ids.len() + 1024 || self.carried.len() >= u32::MAX as usize {
+            return;
+        }
+        // A restored contact may name an id that is not here: the bisection then.
+        if self.carried.last().is_some_and(|c| (c.0 >> 32) > max_id as u64) {
+            return;
+        }
+        self.by_low_id.resize(table, 0);
+        // Counts per lower id, then their running sum: by_low_id[a] = #contacts with lower id < a.
+        for c in &self.carried {
+            self.by_low_id[(c.0 >> 32) as usize + 1] += 1;
+        }
+        for a in 1..table {
+            self.by_low_id[a] += self.by_low_id[a - 1];
+        }
+    }
+
+    /// The stashed (δ_max, ξ) of the pair with key `key`, or zeros: the same answer from the
+    /// table or the bisection.
+    #[inline]
+    fn carried_state(carried: &[(u64, f64, [f64; 3])], by_low_id: &[u32], key: u64) -> (f64, [f64; 3]) {
+        let found = if by_low_id.is_empty() {
+            carried.binary_search_by_key(&key, |c| c.0).ok()
+        } else if let (Some(&start), Some(&end)) = (by_low_id.get((key >> 32) as usize), by_low_id.get((key >> 32) as usize + 1)) {
+            let (start, end) = (start as usize, end as usize);
+            carried[start..end].iter().position(|c| c.0 == key).map(|p| start + p)
+        } else {
+            None
+        };
+        match found {
+            Some(p) => (carried[p].1, carried[p].2),
+            None => (0.0, [0.0; 3]),
+        }
     }
 
     /// Align the state with the rebuilt `list`, restoring the contacts saved by [`stash`](Self::stash).
@@ -135,14 +185,11 @@ impl ContactHistory {
         // serial clear was a twentieth of a rebuild on two threads).
         self.delta_max.resize(list.len(), 0.0);
         self.xi.resize(list.len(), [0.0; 3]);
-        let (first, second, carried) = (list.first(), list.second(), &self.carried[..]);
+        let (first, second, carried, by_low_id) = (list.first(), list.second(), &self.carried[..], &self.by_low_id[..]);
         let look_up = |lo: usize, dm: &mut [f64], xi: &mut [[f64; 3]]| {
             for (k, (d, x)) in dm.iter_mut().zip(xi.iter_mut()).enumerate() {
                 let key = pair_key(ids[first[lo + k] as usize], ids[second[lo + k] as usize]);
-                (*d, *x) = match carried.binary_search_by_key(&key, |c| c.0) {
-                    Ok(p) => (carried[p].1, carried[p].2),
-                    Err(_) => (0.0, [0.0; 3]),
-                };
+                (*d, *x) = Self::carried_state(carried, by_low_id, key);
             }
         };
         match pool {
@@ -164,6 +211,7 @@ impl ContactHistory {
         self.carried.clear();
         self.carried.extend(contacts.iter().map(|c| (pair_key(c.0, c.1), c.2, c.3)));
         self.carried.sort_unstable_by_key(|c| c.0);
+        self.index_carried(ids);
         self.carry_over(list, ids);
     }
 }
@@ -565,5 +613,60 @@ mod tests {
             }
         }
         assert_eq!(lengths_mod_4, [true; 4], "near-list lengths modulo 4 not all covered");
+    }
+
+    /// The contact state follows its pair of ids across a rebuild after the particles were
+    /// reordered and moved: each pair of the new list gets what the same two ids held
+    /// before (a brute-force map) or zeros, with dense ids (the per-id table) and sparse ones
+    /// (the bisection), serial and on a pool; and a restored contact naming an absent id
+    /// changes nothing else.
+    #[test]
+    fn history_follows_the_ids_across_a_reordered_rebuild() {
+        use super::lanes::tests::bed;
+        use std::collections::HashMap;
+        let l = [8e-3, 7e-3, 6e-3];
+        let domain = Domain::slab(l[0], l[1], [0.0, l[2]]).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        for (seed, sparse) in [(0u64, false), (1, true), (2, false), (3, true)] {
+            let (mut s, mut list, mut h) = bed(seed, &domain, l, true);
+            if sparse {
+                for id in s.id.iter_mut() {
+                    *id = *id * 1000 + 7;
+                }
+            }
+            let before: HashMap<u64, (f64, [f64; 3])> = (0..list.len()).filter(|&k| h.delta_max[k] > 0.0).map(|k| (pair_key(s.id[list.first()[k] as usize], s.id[list.second()[k] as usize]), (h.delta_max[k], h.xi[k]))).collect();
+            assert!(before.len() > 200, "only {} contacts", before.len());
+            h.stash(&list, &s.id);
+            assert_eq!(h.by_low_id.is_empty(), sparse, "the table is for dense ids only");
+            // A new order and a small move, so that pairs come and go.
+            let mut rng = ChaCha8Rng::seed_from_u64(seed + 100);
+            let mut order: Vec<u32> = (0..s.len() as u32).collect();
+            for a in (1..order.len()).rev() {
+                order.swap(a, rng.gen_range(0..=a));
+            }
+            s.permute(&order);
+            for x in s.position.iter_mut() {
+                for (a, c) in x.iter_mut().enumerate() {
+                    *c = (*c + 2e-5 * (rng.gen::<f64>() - 0.5)).clamp(1e-9, l[a] - 1e-9);
+                }
+            }
+            list.build(&s.position, &s.radius, &s.kind, &domain).unwrap();
+            let want = |k: usize| before.get(&pair_key(s.id[list.first()[k] as usize], s.id[list.second()[k] as usize])).copied().unwrap_or((0.0, [0.0; 3]));
+            let kept = (0..list.len()).filter(|&k| want(k).0 > 0.0).count();
+            assert!(kept > 100, "{kept} of {} contacts still listed", before.len());
+            for p in [None, Some(&pool)] {
+                let mut got = h.clone();
+                got.carry_over_on(&list, &s.id, p);
+                let wrong = (0..list.len()).find(|&k| (got.delta_max[k].to_bits(), got.xi[k].map(f64::to_bits)) != (want(k).0.to_bits(), want(k).1.map(f64::to_bits)));
+                assert!(wrong.is_none(), "seed {seed}, sparse {sparse}: pair {wrong:?} has the wrong state");
+            }
+            // From a checkpoint with one contact of an id not in the bed.
+            h.carry_over(&list, &s.id);
+            let mut contacts = h.active(&list, &s.id);
+            let (dm, xi) = (h.delta_max.clone(), h.xi.clone());
+            contacts.push((u32::MAX - 1, u32::MAX, 1e-6, [0.0; 3]));
+            h.restore(&list, &s.id, &contacts);
+            assert!(h.delta_max == dm && h.xi == xi, "seed {seed}: a restore changed the state");
+        }
     }
 }
