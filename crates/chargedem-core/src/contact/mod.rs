@@ -275,7 +275,7 @@ pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut Con
     let (first, second, image) = (&list.first()[..n], &list.second()[..n], &list.image()[..n]);
     assert!(list.max_index() <= pos.len(), "neighbor list does not match the particle arrays");
     assert!(near.last().map_or(true, |&k| (k as usize) < n) && reach2.len() == near.len(), "near list does not match the pairs");
-    let pairs = PairArrays { first, second, image, images: list.images(), pos };
+    let pairs = PairArrays { first, second, image, images: list.images(), pos, prefetch: pos.len() >= lanes::PREFETCH_MIN_PARTICLES };
     let history = SharedHistory::new(history, n);
     out.clear();
     match pool {
@@ -311,7 +311,16 @@ struct PairArrays<'a> {
     image: &'a [u8],
     images: &'a [[f64; 3]; crate::neighbor::verlet_list::IMAGE_CODES],
     pos: &'a [[f64; 3]],
+    /// Whether to ask the cache for the pairs [`TOUCH_PREFETCH_AHEAD`] ahead (the grains
+    /// outgrow L2, see [`lanes::PREFETCH_MIN_PARTICLES`]).
+    prefetch: bool,
 }
+
+/// How many near pairs ahead the touching test asks the cache for the two grains' positions
+/// and the pair's δ_max. Mechanics at N = 10⁵, one thread (`perf record` of `chargedem bench
+/// --n 100000 --steps 600`, three pairs of runs): the test's samples fell from 0.26–0.28 of
+/// the pair loop's to 0.19–0.22, the contact stage by ~10 %; 32 ahead gave the same.
+const TOUCH_PREFETCH_AHEAD: usize = 16;
 
 /// Raw views of the pair states δ_max and ξ of the first `len` pairs, shared by the tasks of
 /// the threaded passes ([`find_touching`], the pair loop of `System`), each of which writes
@@ -421,6 +430,16 @@ mod avx2 {
         let mut count = 0;
         let mut c = 0;
         while c + 4 <= ks.len() {
+            if p.prefetch && c + super::TOUCH_PREFETCH_AHEAD + 4 <= ks.len() {
+                for l in 0..4 {
+                    let k = *ks.get_unchecked(c + super::TOUCH_PREFETCH_AHEAD + l) as usize;
+                    // SAFETY: k indexes the pair arrays and its grains the positions (caller);
+                    // a prefetch reads nothing.
+                    _mm_prefetch::<_MM_HINT_T0>(p.pos.as_ptr().add(*p.first.get_unchecked(k) as usize) as *const i8);
+                    _mm_prefetch::<_MM_HINT_T0>(p.pos.as_ptr().add(*p.second.get_unchecked(k) as usize) as *const i8);
+                    _mm_prefetch::<_MM_HINT_T0>(h.delta_max.add(k) as *const i8);
+                }
+            }
             let kv = _mm_loadu_si128(ks.as_ptr().add(c) as *const __m128i);
             let k = [0, 1, 2, 3].map(|l| *ks.get_unchecked(c + l) as usize);
             let r2 = separation2_of_four(k, p.first, p.second, p.image, p.images, p.pos);
