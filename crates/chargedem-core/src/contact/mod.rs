@@ -448,8 +448,8 @@ mod avx2 {
             count += touching.count_ones() as usize;
             // The state test on the bits in general-purpose registers: the same test as a
             // vector `_mm256_cmpeq_epi64` of the bits against zero, which, built for AVX-512
-            // (`target-cpu=native` on a Zen 4/5 or Xeon host, rustc 1.95), gave the pooled
-            // path a −0.0 as stateless (`touching_test_matches_brute_force`).
+            // (`-C target-cpu=native` on a Zen 5 host, or `znver4`; rustc 1.95), gave the
+            // pooled path a −0.0 as stateless (`touching_test_matches_brute_force`).
             let dm = k.map(|k| (*h.delta_max.add(k)).to_bits());
             let stateless = (dm[0] == 0) as usize | ((dm[1] == 0) as usize) << 1 | ((dm[2] == 0) as usize) << 2 | ((dm[3] == 0) as usize) << 3;
             // One branch, taken only when a contact has just ended.
