@@ -16,9 +16,14 @@
 //! range (small boxes, triclinic cells) are handled exactly. The slab's z axis is not periodic.
 //!
 //! Slab with r_c (1 + [`SKIN`]) < min(L_x, L_y)/2 (the usual case): a pair list with a skin,
-//! kept while no charge has moved more than half the skin since it was built (granular
-//! charges move little between evaluations), so that a call visits ~1.3 candidates per pair
-//! instead of ~4.6. Each pair's separation is the minimum image of the current positions and
+//! kept while no charge has moved more than half the skin since it was built, less the
+//! displacement c that all share (granular charges move little between evaluations), so that
+//! a call visits ~1.3 candidates per pair instead of ~4.6. Any common c keeps the list exact:
+//! an unlisted pair was farther than r_c + s apart, and since then its separation changed by
+//! |d_i − d_j| ≤ |d_i − c| + |d_j − c| ≤ s. c is the centre of the displacements' bounding
+//! box. On the reference bed the fastest grains' own motion outweighs the flow's, so this
+//! saves little there (88 → 84 builds in 643 evaluations, `chargedem bench --model full`); a
+//! bed that drifts as a whole keeps its list. Each pair's separation is the minimum image of the current positions and
 //! the list is in a canonical order (i ascending, then j ascending), so the forces do not
 //! depend on when the list was built: a run continued from a checkpoint (fresh list) gives
 //! the same bits.
@@ -245,6 +250,27 @@ fn min_image(xi: &[f64; 3], xj: &[f64; 3], l: [f64; 2], inv: [f64; 2]) -> [f64; 
     let mut dy = xi[1] - xj[1];
     dy -= l[1] * (dy * inv[1]).round_ties_even();
     [dx, dy, xi[2] - xj[2]]
+}
+
+/// Whether some charge at `cart` has moved more than √`limit2` [m] from its `reference`
+/// position (minimum image in x, y with box lengths `l`, inverses `inv`), less the common
+/// displacement c: the centre of the displacements' bounding box (see the module docs).
+fn moved_beyond(cart: &[[f64; 3]], reference: &[[f64; 3]], l: [f64; 2], inv: [f64; 2], limit2: f64) -> bool {
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for (p, r) in cart.iter().zip(reference) {
+        let d = min_image(p, r, l, inv);
+        for a in 0..3 {
+            lo[a] = lo[a].min(d[a]);
+            hi[a] = hi[a].max(d[a]);
+        }
+    }
+    // f64::min/max pass a NaN over; below, a NaN displacement asks for a rebuild.
+    let c = [0, 1, 2].map(|a| if lo[a] <= hi[a] { 0.5 * (lo[a] + hi[a]) } else { 0.0 });
+    cart.iter().zip(reference).any(|(p, r)| {
+        let d = min_image(p, r, l, inv);
+        let e = [d[0] - c[0], d[1] - c[1], d[2] - c[2]];
+        !(e[0] * e[0] + e[1] * e[1] + e[2] * e[2] <= limit2)
+    })
 }
 
 /// Geometry of the short-range sum for one call.
@@ -545,11 +571,8 @@ impl RealSpace {
         let half_skin2 = (0.5 * SKIN * self.r_cut).powi(2);
         let inv = [1.0 / l[0], 1.0 / l[1]];
         let list = &mut self.list;
-        let moved = |(p, r): (&[f64; 3], &[f64; 3])| {
-            let d = min_image(p, r, l, inv);
-            d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > half_skin2
-        };
-        if !list.built || list.reference.len() != n || list.lengths != l || cart.iter().zip(&list.reference).any(moved) {
+        let same_frame = list.built && list.reference.len() == n && list.lengths == l;
+        if !same_frame || moved_beyond(cart, &list.reference, l, inv, half_skin2) {
             list.build(cart, l, self.r_cut * (1.0 + SKIN), self.pool.as_deref());
         }
         let rc2 = self.r_cut * self.r_cut;
@@ -1227,11 +1250,58 @@ mod tests {
                 assert!((a[d] - b[d]).abs() <= 1e-12 * scale, "{a:?} vs {b:?}");
             }
         }
-        // A move beyond half the skin rebuilds it.
-        cart[0][2] += 0.6 * SKIN * rc;
+        // A move beyond the skin rebuilds it: the others' z moves, within ±0.26 s, put the
+        // centre of the displacements at most halfway to this one, > 0.5 s from it.
+        cart[0][2] += 1.2 * SKIN * rc;
         let mut f = vec![[0.0; 3]; cart.len()];
         listed.compute(&cart, &binning(&cart, l, h), &q, &g, &mut f, true);
         assert_eq!(listed.list_builds(), 2);
+    }
+
+    /// What all charges share does not count against the skin: a uniform translation by
+    /// 0.8 s (across the periodic sides) and a shear profile d_x from 0 at the bottom to 0.9 s
+    /// at the top, each with the small random moves of the test above, keep the list, and the
+    /// forces and energy have the bits of a fresh list's and agree with the cell-list path.
+    #[test]
+    fn slab_pair_list_is_kept_through_common_and_sheared_displacements() {
+        use rand::{Rng, SeedableRng};
+        let (l, h, alpha, rc) = (10.0, 9.0, 1.05, 2.5);
+        let s = SKIN * rc;
+        for (case, seed) in [("uniform", 21u64), ("sheared", 22)] {
+            let mut listed = RealSpace::new(alpha, rc);
+            let (mut cart, _, q, g) = slab(600, l, h, seed, &listed);
+            let mut f = vec![[0.0; 3]; cart.len()];
+            listed.compute(&cart, &binning(&cart, l, h), &q, &g, &mut f, true);
+            let zmin = cart.iter().map(|p| p[2]).fold(f64::INFINITY, f64::min);
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + 1);
+            let step = 0.5 * s / 3f64.sqrt() * 0.1;
+            for p in cart.iter_mut() {
+                let common = match case {
+                    "uniform" => [0.8 * s / 3f64.sqrt(), -0.8 * s / 3f64.sqrt(), 0.8 * s / 3f64.sqrt()],
+                    _ => [0.9 * s * (p[2] - zmin) / h, 0.0, 0.0],
+                };
+                for (a, c) in p.iter_mut().enumerate() {
+                    *c += common[a] + step * (2.0 * rng.gen::<f64>() - 1.0);
+                }
+                p[0] = p[0].rem_euclid(l);
+                p[1] = p[1].rem_euclid(l);
+            }
+            let cc = binning(&cart, l, h);
+            let mut f_kept = vec![[0.0; 3]; cart.len()];
+            let e_kept = listed.compute(&cart, &cc, &q, &g, &mut f_kept, true);
+            assert_eq!(listed.list_builds(), 1, "{case}: the list is kept");
+            let mut fresh = RealSpace::new(alpha, rc);
+            let mut f_fresh = vec![[0.0; 3]; cart.len()];
+            let e_fresh = fresh.compute(&cart, &cc, &q, &g, &mut f_fresh, true);
+            assert_eq!(e_kept.to_bits(), e_fresh.to_bits(), "{case}");
+            assert!(f_kept.iter().zip(&f_fresh).all(|(a, b)| (0..3).all(|d| a[d].to_bits() == b[d].to_bits())), "{case}: a kept list gives the bits of a fresh one");
+            let mut cells = RealSpace::new(alpha, rc);
+            let mut f_cells = vec![[0.0; 3]; cart.len()];
+            let e_cells = cells.compute_cells(&cart, &cc, &q, &g, &mut f_cells);
+            let scale = f_cells.iter().map(|f| f[0].abs().max(f[1].abs()).max(f[2].abs())).fold(0.0, f64::max);
+            assert!((e_kept - e_cells).abs() <= 1e-12 * e_cells.abs(), "{case}: {e_kept} vs {e_cells}");
+            assert!(f_kept.iter().zip(&f_cells).all(|(a, b)| (0..3).all(|d| (a[d] - b[d]).abs() <= 1e-12 * scale)), "{case}: forces differ from the cell list's");
+        }
     }
 
     #[test]
