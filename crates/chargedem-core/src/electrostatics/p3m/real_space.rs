@@ -1207,6 +1207,29 @@ mod tests {
         cart.iter().map(|p| [(p[0] / l).rem_euclid(1.0), (p[1] / l).rem_euclid(1.0), ((p[2] - zmin) / h).clamp(0.0, 1.0)]).collect()
     }
 
+    /// Evaluates `listed` (built once) at `cart` and asserts that it kept its list, that its
+    /// energy and forces have the bits of a fresh list's, and that they agree with the cell-list
+    /// path to 1e-12; returns the fresh list's forces. `box_` is (L, h, α, r_c).
+    fn assert_kept_list_is_exact(listed: &mut RealSpace, cart: &[[f64; 3]], q: &[f64], g: &PairGeometry, box_: (f64, f64, f64, f64), what: &str) -> Vec<[f64; 3]> {
+        let (l, h, alpha, rc) = box_;
+        let cc = binning(cart, l, h);
+        let mut f_kept = vec![[0.0; 3]; cart.len()];
+        let e_kept = listed.compute(cart, &cc, q, g, &mut f_kept, true);
+        assert_eq!(listed.list_builds(), 1, "{what}: the list is kept");
+        let mut fresh = RealSpace::new(alpha, rc);
+        let mut f_fresh = vec![[0.0; 3]; cart.len()];
+        let e_fresh = fresh.compute(cart, &cc, q, g, &mut f_fresh, true);
+        assert_eq!(e_kept.to_bits(), e_fresh.to_bits(), "{what}");
+        assert!(f_kept.iter().zip(&f_fresh).all(|(a, b)| (0..3).all(|d| a[d].to_bits() == b[d].to_bits())), "{what}: a kept list gives the bits of a fresh one");
+        let mut cells = RealSpace::new(alpha, rc);
+        let mut f_cells = vec![[0.0; 3]; cart.len()];
+        let e_cells = cells.compute_cells(cart, &cc, q, g, &mut f_cells);
+        let scale = f_cells.iter().map(|f| f[0].abs().max(f[1].abs()).max(f[2].abs())).fold(0.0, f64::max);
+        assert!((e_kept - e_cells).abs() <= 1e-12 * e_cells.abs(), "{what}: {e_kept} vs {e_cells}");
+        assert!(f_kept.iter().zip(&f_cells).all(|(a, b)| (0..3).all(|d| (a[d] - b[d]).abs() <= 1e-12 * scale)), "{what}: forces differ from the cell list's");
+        f_fresh
+    }
+
     #[test]
     fn slab_pair_list_matches_the_cell_list_and_does_not_depend_on_its_build_time() {
         use rand::{Rng, SeedableRng};
@@ -1226,30 +1249,12 @@ mod tests {
             p[0] = p[0].rem_euclid(l);
             p[1] = p[1].rem_euclid(l);
         }
-        let cc = binning(&cart, l, h);
-        let mut f_kept = vec![[0.0; 3]; cart.len()];
-        let e_kept = listed.compute(&cart, &cc, &q, &g, &mut f_kept, true);
-        assert_eq!(listed.list_builds(), 1, "moves below half the skin keep the list");
-        let mut fresh = RealSpace::new(alpha, rc);
-        let mut f_fresh = vec![[0.0; 3]; cart.len()];
-        let e_fresh = fresh.compute(&cart, &cc, &q, &g, &mut f_fresh, true);
-        assert_eq!(e_kept.to_bits(), e_fresh.to_bits());
+        let f_fresh = assert_kept_list_is_exact(&mut listed, &cart, &q, &g, (l, h, alpha, rc), "moves below half the skin");
         // Forces only: the same force bits, no energy.
+        let mut fresh = RealSpace::new(alpha, rc);
         let mut f_only = vec![[0.0; 3]; cart.len()];
-        assert_eq!(fresh.compute(&cart, &cc, &q, &g, &mut f_only, false), 0.0);
+        assert_eq!(fresh.compute(&cart, &binning(&cart, l, h), &q, &g, &mut f_only, false), 0.0);
         assert!(f_only.iter().zip(&f_fresh).all(|(a, b)| (0..3).all(|d| a[d].to_bits() == b[d].to_bits())), "forces without the energy keep their bits");
-        assert!(f_kept.iter().zip(&f_fresh).all(|(a, b)| (0..3).all(|d| a[d].to_bits() == b[d].to_bits())), "a kept list gives the bits of a fresh one");
-        // Against the general cell-list path.
-        let mut cells = RealSpace::new(alpha, rc);
-        let mut f_cells = vec![[0.0; 3]; cart.len()];
-        let e_cells = cells.compute_cells(&cart, &cc, &q, &g, &mut f_cells);
-        let scale = f_cells.iter().map(|f| f[0].abs().max(f[1].abs()).max(f[2].abs())).fold(0.0, f64::max);
-        assert!((e_kept - e_cells).abs() <= 1e-12 * e_cells.abs(), "{e_kept} vs {e_cells}");
-        for (a, b) in f_kept.iter().zip(&f_cells) {
-            for d in 0..3 {
-                assert!((a[d] - b[d]).abs() <= 1e-12 * scale, "{a:?} vs {b:?}");
-            }
-        }
         // A move beyond the skin rebuilds it: the others' z moves, within ±0.26 s, put the
         // centre of the displacements at most halfway to this one, > 0.5 s from it.
         cart[0][2] += 1.2 * SKIN * rc;
@@ -1286,21 +1291,7 @@ mod tests {
                 p[0] = p[0].rem_euclid(l);
                 p[1] = p[1].rem_euclid(l);
             }
-            let cc = binning(&cart, l, h);
-            let mut f_kept = vec![[0.0; 3]; cart.len()];
-            let e_kept = listed.compute(&cart, &cc, &q, &g, &mut f_kept, true);
-            assert_eq!(listed.list_builds(), 1, "{case}: the list is kept");
-            let mut fresh = RealSpace::new(alpha, rc);
-            let mut f_fresh = vec![[0.0; 3]; cart.len()];
-            let e_fresh = fresh.compute(&cart, &cc, &q, &g, &mut f_fresh, true);
-            assert_eq!(e_kept.to_bits(), e_fresh.to_bits(), "{case}");
-            assert!(f_kept.iter().zip(&f_fresh).all(|(a, b)| (0..3).all(|d| a[d].to_bits() == b[d].to_bits())), "{case}: a kept list gives the bits of a fresh one");
-            let mut cells = RealSpace::new(alpha, rc);
-            let mut f_cells = vec![[0.0; 3]; cart.len()];
-            let e_cells = cells.compute_cells(&cart, &cc, &q, &g, &mut f_cells);
-            let scale = f_cells.iter().map(|f| f[0].abs().max(f[1].abs()).max(f[2].abs())).fold(0.0, f64::max);
-            assert!((e_kept - e_cells).abs() <= 1e-12 * e_cells.abs(), "{case}: {e_kept} vs {e_cells}");
-            assert!(f_kept.iter().zip(&f_cells).all(|(a, b)| (0..3).all(|d| (a[d] - b[d]).abs() <= 1e-12 * scale)), "{case}: forces differ from the cell list's");
+            assert_kept_list_is_exact(&mut listed, &cart, &q, &g, (l, h, alpha, rc), case);
         }
     }
 
