@@ -23,10 +23,10 @@
 //! |d_i − d_j| ≤ |d_i − c| + |d_j − c| ≤ s. c is the centre of the displacements' bounding
 //! box. On the reference bed the fastest grains' own motion outweighs the flow's, so this
 //! saves little there (88 → 84 builds in 643 evaluations, `chargedem bench --model full`); a
-//! bed that drifts as a whole keeps its list. Each pair's separation is the minimum image of the current positions and
-//! the list is in a canonical order (i ascending, then j ascending), so the forces do not
-//! depend on when the list was built: a run continued from a checkpoint (fresh list) gives
-//! the same bits.
+//! bed that drifts as a whole keeps its list. Each pair's separation is the minimum image of
+//! the current positions and the list is in a canonical order (i ascending, then j
+//! ascending), so the forces do not depend on when the list was built: a run continued from
+//! a checkpoint (fresh list) gives the same bits.
 
 use super::super::special::{erf, FRAC_1_SQRT_PI};
 
