@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.deps-stamp
 DEMO_OUT ?= demo-output
 
-.PHONY: all build demo test test-rust test-python validate bench clean
+.PHONY: all build demo test test-rust test-python validate bench doc clean
 
 all: build
 
@@ -40,6 +40,11 @@ validate: build
 bench: build
 	$(PY) -m chargedem bench
 	CARGO_TARGET_DIR=$(CURDIR)/target cargo bench --manifest-path benches/Cargo.toml
+
+# The API docs of both crates (target/doc), refusing any rustdoc warning: a unit in brackets
+# that rustdoc would read as a link is written \[m\] in the sources.
+doc:
+	RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace
 
 clean:
 	cargo clean

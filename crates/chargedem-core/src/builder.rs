@@ -27,27 +27,27 @@ use crate::state::{Kind, ParticleState};
 pub struct BedParams {
     /// Number of free grains.
     pub n_free: usize,
-    /// Mean radius R̄ [m].
+    /// Mean radius R̄ \[m\].
     pub radius_mean: f64,
-    /// Relative standard deviation of the radii [1].
+    /// Relative standard deviation of the radii \[1\].
     pub radius_rel_sd: f64,
     /// Grain density ρ [kg/m³].
     pub density: f64,
-    /// Box length along x [m].
+    /// Box length along x \[m\].
     pub lx: f64,
-    /// Box length along y [m].
+    /// Box length along y \[m\].
     pub ly: f64,
     /// Wall grains per wall along x.
     pub wall_nx: usize,
     /// Wall grains per wall along y.
     pub wall_ny: usize,
-    /// Solid fraction at insertion [1] (physics.md §6.1: 0.25).
+    /// Solid fraction at insertion \[1\] (physics.md §6.1: 0.25).
     pub phi_insert: f64,
     /// 3 for spheres in a box, 2 for disks in the x–z plane.
     pub dimension: u8,
 }
 
-/// Grain mass m = (4/3)π R̄³ ρ [kg].
+/// Grain mass m = (4/3)π R̄³ ρ \[kg\].
 pub fn grain_mass(radius_mean: f64, density: f64) -> f64 {
     4.0 / 3.0 * std::f64::consts::PI * radius_mean.powi(3) * density
 }
@@ -69,15 +69,15 @@ pub fn draw_radii(rng: &mut ChaCha8Rng, n: usize, mean: f64, rel_sd: f64) -> Vec
     out
 }
 
-/// Height H_eff [m] between the inner tangent planes of the walls that gives solid fraction
-/// `phi` for grains of the given radii in cross-section `area` [m²].
+/// Height H_eff \[m\] between the inner tangent planes of the walls that gives solid fraction
+/// `phi` for grains of the given radii in cross-section `area` \[m²\].
 pub fn height_for_phi(radius: &[f64], area: f64, phi: f64) -> f64 {
     let volume: f64 = radius.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)).sum();
     volume / (phi * area)
 }
 
-/// Height H_eff [m] between the inner tangent lines of the walls that gives area fraction
-/// `phi` for disks of the given radii in a strip of length `lx` [m].
+/// Height H_eff \[m\] between the inner tangent lines of the walls that gives area fraction
+/// `phi` for disks of the given radii in a strip of length `lx` \[m\].
 pub fn height_for_area_fraction(radius: &[f64], lx: f64, phi: f64) -> f64 {
     let area: f64 = radius.iter().map(|r| std::f64::consts::PI * r * r).sum();
     area / (phi * lx)

@@ -79,7 +79,7 @@ pub const CHUNK: usize = 2048;
 /// result is bit-identical to calling them one after the other; two kicks are the closing
 /// half kick of one step and the opening one of the next (the forces do not change between).
 /// `list_ref`/`near_ref` are the reference positions and `list_limit2`/`near_limit2` the
-/// squared displacement limits [m²]; a reference array of the wrong length counts as stale,
+/// squared displacement limits \[m²\]; a reference array of the wrong length counts as stale,
 /// and a limit of +∞ is never exceeded, so that reference array is not read (24 bytes per
 /// particle less to stream).
 /// With a `pool`, runs of [`CHUNK`] particles go to its threads (the same bits: nothing is
@@ -151,8 +151,8 @@ pub fn kick_drift_check<const KICKS: usize>(
     stale
 }
 
-/// The load that does not depend on the motion: m g + F_ext [N] on a free grain of mass `mass`
-/// [kg] (gravity `g` (3,) [m/s²], constant external force `external` (3,) [N]), 0 on a wall
+/// The load that does not depend on the motion: m g + F_ext \[N\] on a free grain of mass `mass`
+/// \[kg\] (gravity `g` (3,) [m/s²], constant external force `external` (3,) \[N\]), 0 on a wall
 /// grain. Added to zero, as the force sums start from zero: the one expression both the
 /// kick–drift pass and `System`'s body-force pass use, so that they give the same bits.
 #[inline(always)]

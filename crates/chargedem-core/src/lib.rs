@@ -1,6 +1,6 @@
 //! chargedem-core: a discrete-element engine for charged granular matter.
 //!
-//! Pure Rust, no Python and no I/O. SI units throughout ([m], [kg], [s], [N], [C]).
+//! Pure Rust, no Python and no I/O. SI units throughout (\[m\], \[kg\], \[s\], \[N\], \[C\]).
 //! Modules follow the stages of a step: [`state`] (particles), [`domain`] (box and walls),
 //! [`neighbor`] (cell and Verlet lists), [`contact`] (one law per file), [`electrostatics`],
 //! [`integrate`], [`observe`]; [`system`] owns everything and advances it with `step(n)`.

@@ -22,12 +22,12 @@ pub fn mean_speed(s: &ParticleState) -> f64 {
     }
 }
 
-/// Granular temperature of the paper, T = Σ ½ m v_z² over free grains [J].
+/// Granular temperature of the paper, T = Σ ½ m v_z² over free grains \[J\].
 pub fn kinetic_energy_z(s: &ParticleState) -> f64 {
     (0..s.len()).filter(|&i| s.kind[i] == Kind::Free).map(|i| 0.5 * s.mass[i] * s.velocity[i][2] * s.velocity[i][2]).sum()
 }
 
-/// Largest overlap δ = R_i + R_j − r over listed pairs [m] (0 if none touch).
+/// Largest overlap δ = R_i + R_j − r over listed pairs \[m\] (0 if none touch).
 pub fn max_overlap(s: &ParticleState, list: &VerletList) -> f64 {
     let mut best = 0.0f64;
     for k in 0..list.len() {
@@ -40,7 +40,7 @@ pub fn max_overlap(s: &ParticleState, list: &VerletList) -> f64 {
     best
 }
 
-/// Total force on the grains of each wall, [bottom, top] (2, 3) [N].
+/// Total force on the grains of each wall, [bottom, top] (2, 3) \[N\].
 pub fn wall_forces(s: &ParticleState) -> [[f64; 3]; 2] {
     let mut out = [[0.0; 3]; 2];
     for i in 0..s.len() {
@@ -56,7 +56,7 @@ pub fn wall_forces(s: &ParticleState) -> [[f64; 3]; 2] {
     out
 }
 
-/// Effective bed height H_eff = z_top − z_bot − 2R̄ between the inner tangent planes [m].
+/// Effective bed height H_eff = z_top − z_bot − 2R̄ between the inner tangent planes \[m\].
 pub fn effective_height(domain: &Domain, wall_radius: f64) -> f64 {
     domain.wall_z[1] - domain.wall_z[0] - 2.0 * wall_radius
 }

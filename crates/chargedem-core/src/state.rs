@@ -39,27 +39,27 @@ pub struct ParticleState {
     pub id: Vec<u32>,
     /// Free or wall grain.
     pub kind: Vec<Kind>,
-    /// Centre position (n, 3) [m].
+    /// Centre position (n, 3) \[m\].
     pub position: Vec<[f64; 3]>,
     /// Centre velocity (n, 3) [m/s].
     pub velocity: Vec<[f64; 3]>,
     /// Angular velocity (n, 3) [rad/s].
     pub omega: Vec<[f64; 3]>,
-    /// Total force of the last evaluation (n, 3) [N].
+    /// Total force of the last evaluation (n, 3) \[N\].
     pub force: Vec<[f64; 3]>,
     /// Total torque of the last evaluation (n, 3) [N m].
     pub torque: Vec<[f64; 3]>,
-    /// Constant external force applied every step (n, 3) [N]; zero unless set.
+    /// Constant external force applied every step (n, 3) \[N\]; zero unless set.
     pub external_force: Vec<[f64; 3]>,
-    /// Radius (n,) [m].
+    /// Radius (n,) \[m\].
     pub radius: Vec<f64>,
-    /// Mass (n,) [kg]; for wall grains the nominal grain mass (they move as if infinitely heavy).
+    /// Mass (n,) \[kg\]; for wall grains the nominal grain mass (they move as if infinitely heavy).
     pub mass: Vec<f64>,
     /// Inverse mass (n,) [1/kg]; zero for wall grains.
     pub inv_mass: Vec<f64>,
     /// Inverse moment of inertia (n,) [1/(kg m²)]; zero for wall grains.
     pub inv_inertia: Vec<f64>,
-    /// Charge (n,) [C]; wall grains are neutral.
+    /// Charge (n,) \[C\]; wall grains are neutral.
     pub charge: Vec<f64>,
 }
 

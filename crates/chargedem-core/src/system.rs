@@ -43,15 +43,15 @@ use crate::state::{Kind, ParticleState};
 /// Run parameters of a [`System`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct SystemParams {
-    /// Time step [s].
+    /// Time step \[s\].
     pub dt: f64,
-    /// Verlet skin [m].
+    /// Verlet skin \[m\].
     pub skin: f64,
     /// Contact model.
     pub contact: ContactModel,
     /// Gravitational acceleration applied to free grains (3,) [m/s²].
     pub gravity: [f64; 3],
-    /// Relaxation time τ_d [s] of the preparation drag F = −m v/τ_d; `None` for no drag.
+    /// Relaxation time τ_d \[s\] of the preparation drag F = −m v/τ_d; `None` for no drag.
     pub drag_time: Option<f64>,
     /// Worker threads for the pair loop (1 = serial).
     pub threads: usize,
@@ -76,23 +76,23 @@ pub const SORT_MIN_PARTICLES: usize = PARALLEL_MIN_PARTICLES;
 /// Seconds spent per stage of the step since the last reset.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StageTimes {
-    /// Neighbor-list checks and rebuilds [s].
+    /// Neighbor-list checks and rebuilds \[s\].
     pub neighbors: f64,
-    /// Contact forces [s].
+    /// Contact forces \[s\].
     pub contacts: f64,
-    /// Electrostatic forces [s] (all of it: solver, update policy, bookkeeping).
+    /// Electrostatic forces \[s\] (all of it: solver, update policy, bookkeeping).
     pub electrostatics: f64,
-    /// Of `electrostatics`: the P3M real-space pair sum [s].
+    /// Of `electrostatics`: the P3M real-space pair sum \[s\].
     pub electrostatics_real: f64,
     /// Of `electrostatics`: the P3M mesh part (assignment, FFTs, interpolation, slab
-    /// correction) [s].
+    /// correction) \[s\].
     pub electrostatics_mesh: f64,
     /// Of `electrostatics`: the evaluations (solver, gathering, the policy's bookkeeping at
-    /// an evaluation) [s]; the remainder is the policy's per-step work and adding the forces.
+    /// an evaluation) \[s\]; the remainder is the policy's per-step work and adding the forces.
     pub electrostatics_evaluation: f64,
-    /// Kicks and drifts [s].
+    /// Kicks and drifts \[s\].
     pub integration: f64,
-    /// Everything else: the pass that clears the forces and sets the body forces, bookkeeping [s].
+    /// Everything else: the pass that clears the forces and sets the body forces, bookkeeping \[s\].
     pub other: f64,
 }
 
@@ -103,16 +103,16 @@ pub struct Snapshot {
     pub state: ParticleState,
     /// Domain, including the wall positions and velocities.
     pub domain: Domain,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub time: f64,
     /// Steps taken.
     pub step: u64,
-    /// Positions at the last neighbor-list build (n, 3) [m].
+    /// Positions at the last neighbor-list build (n, 3) \[m\].
     pub reference: Vec<[f64; 3]>,
-    /// Lees–Edwards offset Δ [m] at the last neighbor-list build (0 without Lees–Edwards); the
+    /// Lees–Edwards offset Δ \[m\] at the last neighbor-list build (0 without Lees–Edwards); the
     /// current Δ and γ̇ are in `domain.lees_edwards`.
     pub reference_offset: f64,
-    /// Active contacts: (id_a, id_b, δ_max [m], ξ [m]).
+    /// Active contacts: (id_a, id_b, δ_max \[m\], ξ \[m\]).
     pub contacts: Vec<(u32, u32, f64, [f64; 3])>,
     /// The Coulomb term, if any.
     pub coulomb: Option<CoulombState>,
@@ -132,7 +132,7 @@ pub struct System {
     pair_buffer: Vec<PairForce>,
     touching_runs: Vec<Vec<u32>>,
     pool: Option<std::sync::Arc<rayon::ThreadPool>>,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub time: f64,
     /// Steps taken.
     pub step_count: u64,
@@ -140,7 +140,7 @@ pub struct System {
     pub timers: StageTimes,
 }
 
-/// Shortest binary contact time [s] of the model for free grains of mass `mass` [kg]
+/// Shortest binary contact time \[s\] of the model for free grains of mass `mass` \[kg\]
 /// (grain–grain, reduced mass m/2).
 pub fn shortest_contact_time(contact: &ContactModel, mass: f64) -> f64 {
     contact.normal.contact_time(0.5 * mass)
@@ -237,7 +237,7 @@ impl System {
         self.params.gravity = g;
     }
 
-    /// Change the preparation drag time [s] (`None` switches drag off).
+    /// Change the preparation drag time \[s\] (`None` switches drag off).
     ///
     /// # Errors
     /// A non-positive drag time.
@@ -456,7 +456,7 @@ impl System {
         self.coulomb.as_ref()
     }
 
-    /// Fresh Coulomb energies (E_MI, E_dir, E_2D) [J] of the current configuration.
+    /// Fresh Coulomb energies (E_MI, E_dir, E_2D) \[J\] of the current configuration.
     ///
     /// # Errors
     /// Electrostatics not enabled, or the solver failed.
@@ -467,7 +467,7 @@ impl System {
         }
     }
 
-    /// Fresh Coulomb forces on the charged particles [N] and the cached ones in use.
+    /// Fresh Coulomb forces on the charged particles \[N\] and the cached ones in use.
     ///
     /// # Errors
     /// Electrostatics not enabled, or the solver failed.

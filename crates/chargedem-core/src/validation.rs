@@ -12,17 +12,17 @@ use crate::system::{System, SystemParams};
 /// Material and step of a validation case (SI).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CaseParams {
-    /// Grain radius R̄ [m].
+    /// Grain radius R̄ \[m\].
     pub radius: f64,
-    /// Grain mass m [kg].
+    /// Grain mass m \[kg\].
     pub mass: f64,
     /// Loading stiffness k_l [N/m].
     pub k_load: f64,
     /// Unloading stiffness k_u [N/m].
     pub k_unload: f64,
-    /// Friction coefficient μ [1].
+    /// Friction coefficient μ \[1\].
     pub mu: f64,
-    /// Time step [s].
+    /// Time step \[s\].
     pub dt: f64,
     /// Moment of inertia factor I/(m R²): 2/5 for spheres, 1/2 for disks.
     pub moment_factor: f64,
@@ -72,13 +72,13 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 /// Outcome of a head-on collision.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Collision {
-    /// Measured restitution |v_rel after| / |v_rel before| [1].
+    /// Measured restitution |v_rel after| / |v_rel before| \[1\].
     pub restitution: f64,
-    /// Measured time with a non-zero contact force [s] (resolution dt).
+    /// Measured time with a non-zero contact force \[s\] (resolution dt).
     pub duration: f64,
     /// Analytic restitution sqrt(k_l/k_u).
     pub expected_restitution: f64,
-    /// Analytic duration (π/2)(sqrt(m*/k_l) + sqrt(m*/k_u)) [s].
+    /// Analytic duration (π/2)(sqrt(m*/k_l) + sqrt(m*/k_u)) \[s\].
     pub expected_duration: f64,
 }
 
@@ -126,9 +126,9 @@ pub fn head_on_collision(p: &CaseParams, speed: f64, against_wall: bool) -> Resu
 /// Outcome of the sliding-under-load case.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sliding {
-    /// Largest |(|F_t|/(μ F_n)) − 1| over the run [1].
+    /// Largest |(|F_t|/(μ F_n)) − 1| over the run \[1\].
     pub worst_friction_ratio_error: f64,
-    /// Largest relative deviation of the torque from −l n̂ × F_t [1].
+    /// Largest relative deviation of the torque from −l n̂ × F_t \[1\].
     pub worst_torque_error: f64,
     /// Measured acceleration of the grain along the sliding direction [m/s²].
     pub acceleration: f64,
@@ -140,7 +140,7 @@ pub struct Sliding {
     pub expected_spin_up: f64,
 }
 
-/// A grain pressed by a constant load `load` [N] onto a wall grain that slides under it at
+/// A grain pressed by a constant load `load` \[N\] onto a wall grain that slides under it at
 /// `v_slide` [m/s], for `steps` steps.
 ///
 /// # Errors

@@ -9,14 +9,14 @@
 //! Reference: P. A. Cundall and O. D. L. Strack, Géotechnique 29, 47 (1979),
 //! doi:10.1680/geot.1979.29.1.47.
 //!
-//! Parameters: `mu` μ [1]; `k_tangential` k_t [N/m] (default (2/7) k_l).
+//! Parameters: `mu` μ \[1\]; `k_tangential` k_t [N/m] (default (2/7) k_l).
 
 use super::TangentialLaw;
 
 /// Cundall–Strack tangential spring.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CundallStrack {
-    /// Friction coefficient μ [1].
+    /// Friction coefficient μ \[1\].
     pub mu: f64,
     /// Tangential stiffness k_t [N/m].
     pub k_tangential: f64,

@@ -13,7 +13,7 @@
 //! doi:10.1016/0032-5910(86)80044-4; T. Pöschel and T. Schwager, *Computational Granular
 //! Dynamics* (Springer 2005), §2.3.
 //!
-//! Parameters: `mu` μ [1]; `gamma_grain`, `gamma_wall` γ_t [kg/s] for grain–grain and grain–wall
+//! Parameters: `mu` μ \[1\]; `gamma_grain`, `gamma_wall` γ_t [kg/s] for grain–grain and grain–wall
 //! pairs (default 0.2 m_t/dt with m_t = (2/7) m*, so that sticking relaxes in about 5 steps).
 
 use super::lanes::{Lanes, LANES};
@@ -22,7 +22,7 @@ use super::TangentialLaw;
 /// Haff–Werner kinetic friction.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HaffWerner {
-    /// Friction coefficient μ [1].
+    /// Friction coefficient μ \[1\].
     pub mu: f64,
     /// Tangential damping of grain–grain pairs γ_t [kg/s].
     pub gamma_grain: f64,

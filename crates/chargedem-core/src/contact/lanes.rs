@@ -22,7 +22,7 @@ use super::{PairForce, SharedHistory, TangentialLaw, WaltonBraun};
 use crate::neighbor::VerletList;
 use crate::state::ParticleState;
 
-/// Pairs per call of [`evaluate_lanes`].
+/// Pairs per call of `evaluate_lanes`.
 pub const LANES: usize = 8;
 
 /// One f64 per lane.
@@ -153,7 +153,7 @@ pub(crate) unsafe fn evaluate_lanes<T: TangentialLaw, const SHEARED: bool>(
     }
 }
 
-/// Fewest particles (free and wall) for which the pair loop uses [`prefetch_grains`]. Reference
+/// Fewest particles (free and wall) for which the pair loop uses `prefetch_grains`. Reference
 /// bed, one thread (`examples/shear_bed`, `chargedem bench --model mechanics`): at N = 1000,
 /// where the grains fit in L2, the hints cost 12 % of the contact stage (0.57 → 0.64 s per
 /// 20 000 steps); at N = 10⁵ they save 8–25 % of it (1.23–1.51 → 1.10–1.12 s per 300 steps).

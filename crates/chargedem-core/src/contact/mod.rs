@@ -35,18 +35,18 @@ use crate::state::ParticleState;
 /// A tangential force law. Implementations are small `Copy` structs; the pair loop is generic
 /// over them so the law inlines into the loop (no dynamic dispatch per pair).
 pub trait TangentialLaw: Copy + Send + Sync {
-    /// Tangential force on grain i [N] for tangential contact velocity `v_t` [m/s], normal force
-    /// `f_n` [N], unit normal `normal`, spring state `xi` [m], whether one partner is a wall
-    /// grain, and the time step `dt` [s].
+    /// Tangential force on grain i \[N\] for tangential contact velocity `v_t` [m/s], normal force
+    /// `f_n` \[N\], unit normal `normal`, spring state `xi` \[m\], whether one partner is a wall
+    /// grain, and the time step `dt` \[s\].
     fn force(&self, v_t: [f64; 3], f_n: f64, normal: [f64; 3], xi: &mut [f64; 3], wall_pair: bool, dt: f64) -> [f64; 3];
 
     /// Whether [`force`](Self::force) reads or writes `xi` (if not, the lane kernel leaves
     /// the springs in memory alone).
     const SPRING: bool = true;
 
-    /// [`force`](Self::force) for the lanes of [`lanes::evaluate_lanes`]: `v_t` [m/s], `f_n`
-    /// [N], `normal` and `wall_pair` per lane, `xi` [m] the lanes' springs (in and out),
-    /// `active` the lanes to evaluate. Returns F_t [N] per lane (unspecified where inactive).
+    /// [`force`](Self::force) for the lanes of `lanes::evaluate_lanes`: `v_t` [m/s], `f_n`
+    /// \[N\], `normal` and `wall_pair` per lane, `xi` \[m\] the lanes' springs (in and out),
+    /// `active` the lanes to evaluate. Returns F_t \[N\] per lane (unspecified where inactive).
     /// Override it with a form that vectorizes, giving the same bits lane by lane.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
@@ -85,9 +85,9 @@ pub struct ContactModel {
 /// Per-pair contact state, aligned with the pairs of a [`VerletList`].
 #[derive(Debug, Clone, Default)]
 pub struct ContactHistory {
-    /// Largest overlap of the current contact [m]; zero when the pair is not in contact.
+    /// Largest overlap of the current contact \[m\]; zero when the pair is not in contact.
     pub delta_max: Vec<f64>,
-    /// Tangential spring [m] (Cundall–Strack only; zero otherwise).
+    /// Tangential spring \[m\] (Cundall–Strack only; zero otherwise).
     pub xi: Vec<[f64; 3]>,
     /// The stashed contacts (pair key, δ_max, ξ), sorted by key.
     carried: Vec<(u64, f64, [f64; 3])>,
@@ -198,7 +198,7 @@ impl ContactHistory {
         }
     }
 
-    /// Active contacts as (id_a, id_b, δ_max [m], ξ [m]) in pair order.
+    /// Active contacts as (id_a, id_b, δ_max \[m\], ξ \[m\]) in pair order.
     pub fn active(&self, list: &VerletList, ids: &[u32]) -> Vec<(u32, u32, f64, [f64; 3])> {
         (0..list.len())
             .filter(|&k| self.delta_max[k] > 0.0)
@@ -220,11 +220,11 @@ impl ContactHistory {
 /// threaded pair loop stores one per touching pair (`owner_scatter`).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct PairForce {
-    /// Force on the first grain [N] (the second gets its negative).
+    /// Force on the first grain \[N\] (the second gets its negative).
     pub force: [f64; 3],
-    /// n × F_t [N], the factor the two torques share.
+    /// n × F_t \[N\], the factor the two torques share.
     pub n_cross_ft: [f64; 3],
-    /// Lever arms [l_i, l_j] = R − δ/2 of the two grains [m]; NaN in [`PairForce::APART`].
+    /// Lever arms [l_i, l_j] = R − δ/2 of the two grains \[m\]; NaN in [`PairForce::APART`].
     pub lever: [f64; 2],
 }
 

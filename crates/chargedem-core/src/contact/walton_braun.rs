@@ -47,7 +47,7 @@ impl WaltonBraun {
         Ok(WaltonBraun { k_load, k_unload, plastic_fraction: 1.0 - k_load / k_unload })
     }
 
-    /// Normal force magnitude [N] at overlap `delta` [m] > 0, updating the contact's `delta_max` [m].
+    /// Normal force magnitude \[N\] at overlap `delta` \[m\] > 0, updating the contact's `delta_max` \[m\].
     #[inline(always)]
     pub fn force(&self, delta: f64, delta_max: &mut f64) -> f64 {
         // Both branches are evaluated and one is selected by a bit mask: whether a contact
@@ -69,7 +69,7 @@ impl WaltonBraun {
         (self.k_load / self.k_unload).sqrt()
     }
 
-    /// Duration [s] of a binary contact with reduced mass `reduced_mass` [kg]:
+    /// Duration \[s\] of a binary contact with reduced mass `reduced_mass` \[kg\]:
     /// (π/2)(sqrt(m*/k_l) + sqrt(m*/k_u)), the time during which the force is non-zero.
     pub fn contact_time(&self, reduced_mass: f64) -> f64 {
         std::f64::consts::FRAC_PI_2 * ((reduced_mass / self.k_load).sqrt() + (reduced_mass / self.k_unload).sqrt())

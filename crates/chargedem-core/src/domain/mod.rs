@@ -1,7 +1,7 @@
 //! The simulation domain: a box periodic in x and y, and in z either bounded by two walls of
 //! embedded grains or periodic (used for tests of conservation laws).
 //!
-//! Lengths [m], velocities [m/s]. Periodic coordinates are wrapped lazily (only when the
+//! Lengths \[m\], velocities [m/s]. Periodic coordinates are wrapped lazily (only when the
 //! neighbor list is rebuilt), so between rebuilds a coordinate may lie slightly outside [0, L).
 //!
 //! Lees–Edwards (physics.md §5). A periodic-z box may carry a [`LeesEdwards`] shear: the image
@@ -21,13 +21,13 @@ pub const TOP: usize = 1;
 /// Box geometry and wall motion.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Domain {
-    /// Periodic length along x [m].
+    /// Periodic length along x \[m\].
     pub lx: f64,
-    /// Periodic length along y [m].
+    /// Periodic length along y \[m\].
     pub ly: f64,
-    /// Periodic length along z [m] if z is periodic; `None` when walls bound z.
+    /// Periodic length along z \[m\] if z is periodic; `None` when walls bound z.
     pub lz: Option<f64>,
-    /// Height of the centre plane of each wall's grains, [bottom, top] [m].
+    /// Height of the centre plane of each wall's grains, [bottom, top] \[m\].
     pub wall_z: [f64; 2],
     /// Prescribed velocity of each wall, [bottom, top] (n=2, 3) [m/s].
     pub wall_velocity: [[f64; 3]; 2],
@@ -40,7 +40,7 @@ pub struct Domain {
 pub struct LeesEdwards {
     /// Shear rate γ̇ [1/s] (the mean flow is u_x = γ̇ (z − L_z/2)).
     pub rate: f64,
-    /// Current image offset Δ [m]; in [0, L_x) right after a neighbor-list rebuild, advanced
+    /// Current image offset Δ \[m\]; in [0, L_x) right after a neighbor-list rebuild, advanced
     /// continuously by γ̇ L_z dt in between.
     pub offset: f64,
 }
@@ -71,7 +71,7 @@ impl Domain {
     }
 
     /// A fully periodic box with Lees–Edwards images: shear rate `rate` γ̇ [1/s] and initial
-    /// offset `offset` Δ [m] (wrapped into [0, L_x)).
+    /// offset `offset` Δ \[m\] (wrapped into [0, L_x)).
     ///
     /// # Errors
     /// Non-positive lengths, or a non-finite rate or offset.
@@ -97,7 +97,7 @@ impl Domain {
         }
     }
 
-    /// Current Lees–Edwards offset Δ [m] (0 without Lees–Edwards).
+    /// Current Lees–Edwards offset Δ \[m\] (0 without Lees–Edwards).
     #[inline]
     pub fn shear_offset(&self) -> f64 {
         self.lees_edwards.map_or(0.0, |le| le.offset)
@@ -142,7 +142,7 @@ impl Domain {
         }
     }
 
-    /// Area of the periodic cross-section A = L_x L_y [m²].
+    /// Area of the periodic cross-section A = L_x L_y \[m²\].
     pub fn area(&self) -> f64 {
         self.lx * self.ly
     }
@@ -167,7 +167,7 @@ impl Domain {
         [-self.lx * (d[0] / self.lx).round(), -self.ly * (d[1] / self.ly).round(), sz]
     }
 
-    /// Lees–Edwards minimum image of `d = a − b` [m]: returns (shift, n) with n = round(d_z/L_z)
+    /// Lees–Edwards minimum image of `d = a − b` \[m\]: returns (shift, n) with n = round(d_z/L_z)
     /// the z image, such that `d + shift` is the separation to the nearest image of b, found
     /// by removing n a3 = (nΔ, 0, nL_z) and then the x and y lattice images. Without
     /// Lees–Edwards n is the ordinary z image and the shift is [`Domain::minimum_image_shift`].

@@ -3,7 +3,7 @@
 //! r = Σ_d s_d a_d (s the fractional coordinates), s_d = b_d · r with b_d · a_e = δ_de,
 //! reciprocal lattice k = 2π Σ_d n_d b_d, volume V = a_1 · (a_2 × a_3), perpendicular
 //! width along d w_d = 1/|b_d| (the distance between the two faces of the cell that the
-//! other two vectors span). General (triclinic) cells are supported; lengths in [m].
+//! other two vectors span). General (triclinic) cells are supported; lengths in \[m\].
 //!
 //! Lees–Edwards cell (physics.md §5): the images of a sheared periodic box form the exact
 //! lattice a_1 = (L_x,0,0), a_2 = (0,L_y,0), a_3 = (δ,0,L_z) with δ the image offset. δ and
@@ -11,14 +11,14 @@
 //! δ ∈ [−L_x/2, L_x/2) ([`lees_edwards_tilt`]): the least skewed cell, whose widths stay
 //! ≥ L_z/√(1 + L_x²/4L_z²) and whose mesh stays closest to orthorhombic.
 
-/// A parallelepiped cell given by its three cell vectors a_d (rows of `a`) [m].
+/// A parallelepiped cell given by its three cell vectors a_d (rows of `a`) \[m\].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Cell {
-    /// Cell vectors a_1, a_2, a_3 (one per row) [m].
+    /// Cell vectors a_1, a_2, a_3 (one per row) \[m\].
     pub a: [[f64; 3]; 3],
     /// Dual vectors b_1, b_2, b_3 (one per row) with b_d · a_e = δ_de [1/m].
     pub b: [[f64; 3]; 3],
-    /// Volume |a_1 · (a_2 × a_3)| [m³].
+    /// Volume |a_1 · (a_2 × a_3)| \[m³\].
     pub volume: f64,
 }
 
@@ -31,7 +31,7 @@ fn dot(u: [f64; 3], v: [f64; 3]) -> f64 {
 }
 
 impl Cell {
-    /// Builds the cell from its three vectors (rows) [m].
+    /// Builds the cell from its three vectors (rows) \[m\].
     ///
     /// # Errors
     /// If the vectors are not finite or span a degenerate (zero-volume) cell.
@@ -52,7 +52,7 @@ impl Cell {
         Ok(Cell { a, b, volume: det.abs() })
     }
 
-    /// Orthorhombic cell with side lengths `l` [m].
+    /// Orthorhombic cell with side lengths `l` \[m\].
     ///
     /// # Errors
     /// If a length is not finite and positive.
@@ -60,8 +60,8 @@ impl Cell {
         Cell::new([[l[0], 0.0, 0.0], [0.0, l[1], 0.0], [0.0, 0.0, l[2]]])
     }
 
-    /// The Lees–Edwards cell of a sheared periodic box L_x × L_y × L_z [m] with image offset
-    /// `offset` Δ [m] (any real value): a_3 = (δ, 0, L_z) with δ = [`lees_edwards_tilt`](Δ, L_x).
+    /// The Lees–Edwards cell of a sheared periodic box L_x × L_y × L_z \[m\] with image offset
+    /// `offset` Δ \[m\] (any real value): a_3 = (δ, 0, L_z) with δ = [`lees_edwards_tilt`](Δ, L_x).
     ///
     /// # Errors
     /// If a length is not finite and positive or the offset is not finite.
@@ -83,7 +83,7 @@ impl Cell {
         [dot(self.b[0], r), dot(self.b[1], r), dot(self.b[2], r)]
     }
 
-    /// Cartesian position Σ_d s_d a_d [m].
+    /// Cartesian position Σ_d s_d a_d \[m\].
     #[inline]
     pub fn cart(&self, s: [f64; 3]) -> [f64; 3] {
         let mut r = [0.0; 3];
@@ -108,12 +108,12 @@ impl Cell {
         k
     }
 
-    /// Perpendicular widths w_d = 1/|b_d| [m].
+    /// Perpendicular widths w_d = 1/|b_d| \[m\].
     pub fn widths(&self) -> [f64; 3] {
         [0, 1, 2].map(|d| 1.0 / dot(self.b[d], self.b[d]).sqrt())
     }
 
-    /// Lengths |a_d| [m].
+    /// Lengths |a_d| \[m\].
     pub fn lengths(&self) -> [f64; 3] {
         [0, 1, 2].map(|d| dot(self.a[d], self.a[d]).sqrt())
     }
@@ -130,8 +130,8 @@ pub fn wrap_unit(s: f64) -> f64 {
     }
 }
 
-/// The representative δ ∈ [−L_x/2, L_x/2) [m] of the Lees–Edwards offset `offset` [m] modulo
-/// the period `lx` [m] (δ and δ + n L_x span the same lattice).
+/// The representative δ ∈ [−L_x/2, L_x/2) \[m\] of the Lees–Edwards offset `offset` \[m\] modulo
+/// the period `lx` \[m\] (δ and δ + n L_x span the same lattice).
 #[inline]
 pub fn lees_edwards_tilt(offset: f64, lx: f64) -> f64 {
     let half = 0.5 * lx;

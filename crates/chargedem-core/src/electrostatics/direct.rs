@@ -12,7 +12,7 @@
 //! for both energies on this host), and with a pool the rows run on its threads; at 10⁵
 //! charges a production row's energies took 73 s with the one-accumulator loops.
 //!
-//! Parameters: positions [m], charges [C], lateral lengths [m]; results in [J] and [N].
+//! Parameters: positions \[m\], charges \[C\], lateral lengths \[m\]; results in \[J\] and \[N\].
 
 use crate::units::K_E;
 
@@ -22,10 +22,10 @@ fn min_image(d: f64, l: f64) -> f64 {
     d - l * (d / l).round()
 }
 
-/// E_MI [J]: k_e Σ_{i<j} q_i q_j / r_ij with the minimum image in x and y.
+/// E_MI \[J\]: k_e Σ_{i<j} q_i q_j / r_ij with the minimum image in x and y.
 ///
-/// `pos` [m] (any lateral values; they are reduced by the minimum-image rule), `q` [C],
-/// `lx`, `ly` [m] the lateral periods.
+/// `pos` \[m\] (any lateral values; they are reduced by the minimum-image rule), `q` \[C\],
+/// `lx`, `ly` \[m\] the lateral periods.
 ///
 /// # Panics
 /// If `pos` and `q` differ in length, or two charges coincide.
@@ -44,7 +44,7 @@ pub fn energy_minimum_image_on(pool: Option<&rayon::ThreadPool>, pos: &[[f64; 3]
     K_E * rows_sum(pool, q, |i| row_sum::<true>(i, &x, &y, &z, q, [lx, ly]))
 }
 
-/// E_MI [J] in a Lees–Edwards box `l` = [L_x, L_y, L_z] [m] with image offset `offset` Δ [m]:
+/// E_MI \[J\] in a Lees–Edwards box `l` = [L_x, L_y, L_z] \[m\] with image offset `offset` Δ \[m\]:
 /// the pair vector takes n = round(dz/L_z), dz −= n L_z, dx −= n Δ, then the minimum image in
 /// x and y (physics.md §5), i.e. the nearest image of the sheared lattice up to the tilt.
 ///
@@ -70,7 +70,7 @@ pub fn energy_minimum_image_sheared(pos: &[[f64; 3]], q: &[f64], l: [f64; 3], of
     K_E * e
 }
 
-/// E_dir [J]: k_e Σ_{i<j} q_i q_j / r_ij with no periodic images.
+/// E_dir \[J\]: k_e Σ_{i<j} q_i q_j / r_ij with no periodic images.
 ///
 /// # Panics
 /// If `pos` and `q` differ in length, or two charges coincide.
@@ -154,7 +154,7 @@ fn row_sum<const MINIMUM_IMAGE: bool>(i: usize, x: &[f64], y: &[f64], z: &[f64],
     sum
 }
 
-/// Brute-force open-boundary Coulomb forces [N] (overwritten into `forces`); returns E_dir [J].
+/// Brute-force open-boundary Coulomb forces \[N\] (overwritten into `forces`); returns E_dir \[J\].
 ///
 /// F_i = k_e q_i Σ_{j≠i} q_j (r_i − r_j)/|r_i − r_j|³.
 ///

@@ -24,7 +24,7 @@
 //! e^{ik·r_i} are built by angle addition and the transcendental part is evaluated once
 //! per shell of equal |k|.
 //!
-//! Parameters: `lx`, `ly` [m]; `alpha` [1/m]; `r_cut` [m] real-space cutoff (any size:
+//! Parameters: `lx`, `ly` \[m\]; `alpha` [1/m]; `r_cut` \[m\] real-space cutoff (any size:
 //! all lateral images within it are summed); `k_cut` [1/m] reciprocal cutoff.
 
 use super::special::{erf, erfc, erfcx, FRAC_1_SQRT_PI};
@@ -58,8 +58,8 @@ fn image_range(r_cut: f64, l: f64) -> i32 {
 }
 
 impl Ewald2d {
-    /// Builds the solver for lateral periods `lx`, `ly` [m], splitting parameter `alpha`
-    /// [1/m], real-space cutoff `r_cut` [m] and reciprocal cutoff `k_cut` [1/m].
+    /// Builds the solver for lateral periods `lx`, `ly` \[m\], splitting parameter `alpha`
+    /// [1/m], real-space cutoff `r_cut` \[m\] and reciprocal cutoff `k_cut` [1/m].
     ///
     /// # Errors
     /// If a length or parameter is not finite and positive.
@@ -142,7 +142,7 @@ impl Ewald2d {
         self.alpha
     }
 
-    /// Real-space cutoff [m] and reciprocal cutoff [1/m].
+    /// Real-space cutoff \[m\] and reciprocal cutoff [1/m].
     pub fn cutoffs(&self) -> (f64, f64) {
         (self.r_cut, self.k_cut)
     }
@@ -152,15 +152,15 @@ impl Ewald2d {
         self.kn.len()
     }
 
-    /// Energy E_2D [J] only (forces are computed and discarded).
+    /// Energy E_2D \[J\] only (forces are computed and discarded).
     pub fn energy(&self, pos: &[[f64; 3]], q: &[f64]) -> f64 {
         let mut f = vec![[0.0; 3]; pos.len()];
         self.compute(pos, q, &mut f)
     }
 
-    /// Computes the Coulomb forces [N] (overwriting `forces`) and returns E_2D [J].
+    /// Computes the Coulomb forces \[N\] (overwriting `forces`) and returns E_2D \[J\].
     ///
-    /// `pos` [m]: any x, y (periodic), any z; `q` [C].
+    /// `pos` \[m\]: any x, y (periodic), any z; `q` \[C\].
     ///
     /// # Panics
     /// If the slice lengths differ.

@@ -10,7 +10,7 @@
 //! physics.md §4 (Hub et al., JCTC 10, 381 (2014)). O(N² images + N K); the oracle for the
 //! fully periodic mode of [`super::p3m`] and for the NaCl Madelung test.
 //!
-//! Parameters: cell vectors [m], `alpha` [1/m], `r_cut` [m] (any size; every image within
+//! Parameters: cell vectors \[m\], `alpha` [1/m], `r_cut` \[m\] (any size; every image within
 //! it is summed), `k_cut` [1/m].
 
 use super::cell::Cell;
@@ -32,8 +32,8 @@ pub struct Ewald3d {
 }
 
 impl Ewald3d {
-    /// Builds the solver for cell vectors `cell` (rows) [m], `alpha` [1/m], real-space
-    /// cutoff `r_cut` [m] and reciprocal cutoff `k_cut` [1/m].
+    /// Builds the solver for cell vectors `cell` (rows) \[m\], `alpha` [1/m], real-space
+    /// cutoff `r_cut` \[m\] and reciprocal cutoff `k_cut` [1/m].
     ///
     /// # Errors
     /// If the cell is degenerate or a parameter is not finite and positive.
@@ -101,7 +101,7 @@ impl Ewald3d {
         Ewald3d::new(cell, alpha, r_cut, 2.0 * alpha * s)
     }
 
-    /// Computes forces [N] (overwriting `forces`) and returns the energy [J].
+    /// Computes forces \[N\] (overwriting `forces`) and returns the energy \[J\].
     ///
     /// # Panics
     /// If the slice lengths differ.

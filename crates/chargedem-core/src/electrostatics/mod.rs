@@ -1,7 +1,7 @@
 //! Electrostatics of point charges in slab (2D-periodic) and fully periodic geometries.
 //!
 //! Coulomb's law U = k_e q_i q_j / r with k_e = 1/(4π ε0) ([`crate::units::K_E`]), SI units
-//! throughout: positions [m], charges [C], energies [J], forces [N].
+//! throughout: positions \[m\], charges \[C\], energies \[J\], forces \[N\].
 //!
 //! Solvers, one per file, each with its short-range and long-range parts side by side:
 //! - [`direct`]: the pair sum over one cell, minimum image in x, y (E_MI) or no images (E_dir);
@@ -14,7 +14,7 @@
 //!   Ballenegger–Arnold–Cerdà correction for a non-neutral slab, or fully periodic.
 //! - [`tune`]: picks α, r_c, mesh and assignment order from a-priori error estimates.
 //! - [`special`]: erf, erfc and erfcx (the standard library has no erfc).
-//! - [`line`]: 1D-periodic (x) 3D Coulomb for the 2D bed: the exact Ewald1d oracle and MMM1D.
+//! - [`line`](mod@line): 1D-periodic (x) 3D Coulomb for the 2D bed: the exact Ewald1d oracle and MMM1D.
 //!
 //! Energy conventions. E_MI and E_dir are plain pair sums. E_2D (returned by
 //! [`ewald2d::Ewald2d::compute`] and by [`p3m::P3m::compute`] in slab geometry) is the

@@ -14,7 +14,7 @@
 //! smoothed over a width w = 2 d so that it is a smooth function of the positions; see
 //! `mean_field`): the cached part is F − F_mf. (2) The rest is recomputed when the rms over
 //! neighbor-list pairs of charges of |δr_i − δr_j| exceeds δ_pair = C_PAIR ΔF d/F_near, with
-//! ΔF the target rms error [N], F_near = k_e⟨q²⟩/d² and d = (V_occ/N)^{1/3}, or when the
+//! ΔF the target rms error \[N\], F_near = k_e⟨q²⟩/d² and d = (V_occ/N)^{1/3}, or when the
 //! q²-weighted rms of δz_i − ⟨δz⟩ exceeds δ_z = C_Z ΔF ε0 A H/(q_rms |Q|) (a guard on the
 //! mean-field smoothing; it does not bind on the beds below). rms rather than max, because
 //! the target is an rms error: a few fast grains (the layer sliding on a wall) must not set
@@ -154,20 +154,20 @@ pub enum Method {
 pub enum UpdatePolicy {
     /// Every step.
     EveryStep,
-    /// When some charge has moved more than this distance [m] since the last evaluation.
+    /// When some charge has moved more than this distance \[m\] since the last evaluation.
     Displacement(f64),
     /// When the displacements since the last evaluation are large *relative to each other*,
     /// in the rms sense of the accuracy target: the rms over neighbor-list pairs of charges
-    /// of |δr_i − δr_j| exceeds `pair` [m], or the q²-weighted rms over charges of
-    /// δz_i − ⟨δz⟩ exceeds `z` [m] (lateral components of δ by minimum image). A common
+    /// of |δr_i − δr_j| exceeds `pair` \[m\], or the q²-weighted rms over charges of
+    /// δz_i − ⟨δz⟩ exceeds `z` \[m\] (lateral components of δ by minimum image). A common
     /// motion of neighbours (the streaming of a sheared bed) does not age the forces, and a
     /// few fast grains (rattlers, the layer sliding on a wall) do not set the rate.
     Relative {
-        /// Limit on the relative displacement of neighbouring charges [m].
+        /// Limit on the relative displacement of neighbouring charges \[m\].
         pair: f64,
-        /// Limit on the z displacement relative to the mean z displacement [m].
+        /// Limit on the z displacement relative to the mean z displacement \[m\].
         z: f64,
-        /// Smoothing width of the mean field that is recomputed every step [m] (see
+        /// Smoothing width of the mean field that is recomputed every step \[m\] (see
         /// [`CoulombTerm::add_forces`]).
         width: f64,
     },
@@ -177,16 +177,16 @@ pub enum UpdatePolicy {
     /// Evaluations at intervals set by a controller, with the forces between them extrapolated
     /// in time from the last two (linear) or three (quadratic) evaluations, optionally less a
     /// mean field that is fresh every step, as for `Relative`. At each evaluation the
-    /// extrapolation to that step is compared with the fresh forces: the rms error e [N] sets
+    /// extrapolation to that step is compared with the fresh forces: the rms error e \[N\] sets
     /// the next interval, τ ← τ·clamp(0.9 (budget/e)^(1/(order+1)), ½, 2), since the error of
     /// a degree-d extrapolation grows as τ^(d+1). See the module docs.
     Extrapolated {
-        /// Allowed rms error of the extrapolated forces at the end of an interval [N].
+        /// Allowed rms error of the extrapolated forces at the end of an interval \[N\].
         budget: f64,
-        /// Smoothing width of the mean field [m] (as for `Relative`); none: no mean-field split
+        /// Smoothing width of the mean field \[m\] (as for `Relative`); none: no mean-field split
         /// (2D beds, where the slab's sheet field does not apply).
         width: Option<f64>,
-        /// Longest interval [steps].
+        /// Longest interval \[steps\].
         max_interval: u64,
         /// Degree of the extrapolating polynomial in time: 1 (through the last two
         /// evaluations, error ∝ τ²) or 2 (through the last three, error ∝ τ³).
@@ -198,7 +198,7 @@ pub enum UpdatePolicy {
     AutoExtrapolated,
 }
 
-/// Longest interval of `AutoExtrapolated` [steps]: 5 ms at dt = 50 µs, about half the binary
+/// Longest interval of `AutoExtrapolated` \[steps\]: 5 ms at dt = 50 µs, about half the binary
 /// contact time, so that the velocities (hence the forces' rates of change) cannot turn over
 /// unseen between two evaluations.
 pub const AUTO_MAX_INTERVAL: u64 = 100;
@@ -207,8 +207,8 @@ pub const AUTO_MAX_INTERVAL: u64 = 100;
 /// [`staleness_budget`]).
 pub const AUTO_BUDGET_FLOOR: f64 = 0.25;
 
-/// Budget of `AutoExtrapolated` [N]: the rms error the extrapolated forces may reach at the
-/// end of an interval, given the accuracy target `target` [N] and the solver's own predicted
+/// Budget of `AutoExtrapolated` \[N\]: the rms error the extrapolated forces may reach at the
+/// end of an interval, given the accuracy target `target` \[N\] and the solver's own predicted
 /// rms error relative to that target, `solver_relative` (P3M: the tuner's prediction; `None`
 /// for the other solvers).
 ///
@@ -234,11 +234,11 @@ pub const AUTO_ORDER: u8 = 2;
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Extrapolation {
     /// Forces less the mean field (the part that is extrapolated) at the evaluation before the
-    /// last [N], in particle order of `charged`; empty until there have been two evaluations.
+    /// last \[N\], in particle order of `charged`; empty until there have been two evaluations.
     pub previous: Vec<[f64; 3]>,
     /// Term step (`CoulombState::steps`) of that evaluation.
     pub previous_step: u64,
-    /// Forces less the mean field at the evaluation before `previous` [N] (order 2 only);
+    /// Forces less the mean field at the evaluation before `previous` \[N\] (order 2 only);
     /// empty until there have been three evaluations.
     pub older: Vec<[f64; 3]>,
     /// Term step of that evaluation.
@@ -247,7 +247,7 @@ pub struct Extrapolation {
     pub last_step: u64,
     /// Steps from the last evaluation to the next.
     pub interval: u64,
-    /// rms error of the extrapolation at the last evaluation [N] (0 before the second).
+    /// rms error of the extrapolation at the last evaluation \[N\] (0 before the second).
     pub last_error: f64,
 }
 
@@ -258,16 +258,16 @@ pub struct CoulombState {
     pub method: Method,
     /// P3M parameters (mesh as in use); unused for Ewald2d.
     pub params: P3mParams,
-    /// Mesh box height L_z [m] (P3M; the domain's L_z in a periodic domain) or the Ewald
+    /// Mesh box height L_z \[m\] (P3M; the domain's L_z in a periodic domain) or the Ewald
     /// tolerance (Ewald2d, Ewald3d).
     pub lz: f64,
     /// Update policy.
     pub policy: UpdatePolicy,
-    /// Cached forces on the charged particles [N], in particle order of `charged`.
+    /// Cached forces on the charged particles \[N\], in particle order of `charged`.
     pub forces: Vec<[f64; 3]>,
-    /// Positions of the charged particles at the last evaluation [m].
+    /// Positions of the charged particles at the last evaluation \[m\].
     pub reference: Vec<[f64; 3]>,
-    /// Energy E_2D of the last evaluation [J]; `None` where that evaluation computed forces
+    /// Energy E_2D of the last evaluation \[J\]; `None` where that evaluation computed forces
     /// only (P3M in a run: [`CoulombTerm::energies`] gives fresh energies).
     pub energy: Option<f64>,
     /// Evaluations so far.
@@ -894,7 +894,7 @@ impl CoulombTerm {
         sum2 > pair * pair * count
     }
 
-    /// Add the Coulomb forces in use to `force` (n, 3) [N]: the cached ones, or for the
+    /// Add the Coulomb forces in use to `force` (n, 3) \[N\]: the cached ones, or for the
     /// `Relative` policy the cached forces less their mean field plus the current mean field.
     pub fn add_forces(&self, force: &mut [[f64; 3]]) {
         let charged = &self.charged;
@@ -920,7 +920,7 @@ impl CoulombTerm {
         }
     }
 
-    /// The Coulomb forces in use on the charged particles [N] (see [`CoulombTerm::add_forces`]).
+    /// The Coulomb forces in use on the charged particles \[N\] (see [`CoulombTerm::add_forces`]).
     pub fn applied_forces(&self) -> Vec<[f64; 3]> {
         let mut out = vec![[0.0; 3]; self.charged.len()];
         self.for_each_in_use(|k, v| out[k] = v);
@@ -964,7 +964,7 @@ impl CoulombTerm {
         }
     }
 
-    /// Fresh energies of the current configuration [J]: (E_MI, E_dir, E_2D), without touching
+    /// Fresh energies of the current configuration \[J\]: (E_MI, E_dir, E_2D), without touching
     /// the cached forces. In a periodic (Lees–Edwards) domain the third is the 3D Ewald energy
     /// of the tilted cell and E_MI takes the Lees–Edwards minimum image (module docs).
     ///
@@ -981,7 +981,7 @@ impl CoulombTerm {
         Ok((e_mi, e_dir, e_2d))
     }
 
-    /// Fresh forces of the current configuration on the charged particles [N] (for staleness checks).
+    /// Fresh forces of the current configuration on the charged particles \[N\] (for staleness checks).
     ///
     /// # Errors
     /// The solver failed.
@@ -1090,7 +1090,7 @@ fn for_each_extrapolated(w: Weights, rest: &[[f64; 3]], previous: &[[f64; 3]], o
     }
 }
 
-/// Limits of [`UpdatePolicy::Auto`] for the target rms force error `target` [N]:
+/// Limits of [`UpdatePolicy::Auto`] for the target rms force error `target` \[N\]:
 /// pair = C_PAIR ΔF d/F_near, with d = (V_occ/N)^{1/3} the mean spacing and
 /// F_near = k_e⟨q²⟩/d² the near-field force scale (the near-field staleness grows as
 /// F_near |δr_i − δr_j|/d); z = C_Z ΔF ε0 A H/(q_rms |Q|), the displacement that changes
@@ -1121,7 +1121,7 @@ pub fn auto_line_policy(target: f64, pos: &[[f64; 3]], q: &[f64], domain: &Domai
     UpdatePolicy::Displacement(0.5 * target * d / f_near)
 }
 
-/// `Auto` for a periodic (Lees–Edwards) box [L_x, L_y, L_z] `l` [m]: `Relative` with
+/// `Auto` for a periodic (Lees–Edwards) box [L_x, L_y, L_z] `l` \[m\]: `Relative` with
 /// pair = C_PAIR ΔF d/F_near, d = (L_x L_y L_z/N)^{1/3}, F_near = k_e⟨q²⟩/d²; no mean field,
 /// so `z` (set equal to `pair`) and `width` (2d) are unused (module docs).
 pub fn auto_periodic_policy(target: f64, q: &[f64], l: [f64; 3]) -> UpdatePolicy {
@@ -1133,7 +1133,7 @@ pub fn auto_periodic_policy(target: f64, q: &[f64], l: [f64; 3]) -> UpdatePolicy
     UpdatePolicy::Relative { pair, z: pair, width: AUTO_WIDTH * d }
 }
 
-/// P3M parameters for `accuracy` in the periodic Lees–Edwards box `l` = [L_x, L_y, L_z] [m],
+/// P3M parameters for `accuracy` in the periodic Lees–Edwards box `l` = [L_x, L_y, L_z] \[m\],
 /// valid at every tilt: tuned on the most skewed representative cell, δ = −L_x/2 (longest a_3,
 /// smallest widths, hence the largest predicted mesh and real-space errors). The mesh is then
 /// kept for the whole run while the cell follows the offset.

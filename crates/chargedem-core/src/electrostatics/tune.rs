@@ -2,7 +2,7 @@
 //! precision) for a target rms force error.
 //!
 //! For each order p ∈ {3…7}, each cutoff r_c on a grid of 25 between 1.5 d and
-//! min(L_min/2, [`R_CUT_MAX_SPACINGS`] d), d = (V_occ/N)^{1/3} the mean spacing, and each
+//! min(L_min/2, `R_CUT_MAX_SPACINGS` d), d = (V_occ/N)^{1/3} the mean spacing, and each
 //! split of the budget s ΔF into a real-space share σ ∈ `REAL_SPACE_SHARES` and a mesh share √(1 − σ²): α is fixed by the Kolafa–Perram
 //! estimate ΔF_r(α, r_c) = σ s ΔF, then the smallest mesh (near-uniform spacing, FFT-friendly
 //! sizes, even M_z for a slab) with the Deserno–Holm estimate ΔF_k ≤ √(1 − σ²) s ΔF is taken
@@ -29,7 +29,7 @@
 //! [`SINGLE_PRECISION_MIN_RELATIVE`] up ([`mesh_precision`]; the cost model is that of `f64`,
 //! so the other parameters do not depend on it).
 //!
-//! Estimates: see [`super::p3m::error`]. Units: forces [N], lengths [m].
+//! Estimates: see [`super::p3m::error`]. Units: forces \[N\], lengths \[m\].
 
 use super::cell::Cell;
 use super::p3m::error::{kspace_error, kspace_error_numeric, real_space_error};
@@ -40,7 +40,7 @@ use crate::units::{EPSILON_0, K_E};
 /// The accuracy asked for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Accuracy {
-    /// Target rms force error [N].
+    /// Target rms force error \[N\].
     Absolute(f64),
     /// Target rms force error relative to the rms Coulomb force of the configuration.
     Relative(f64),
@@ -53,21 +53,21 @@ pub struct TuneReport {
     pub params: P3mParams,
     /// Geometry to build the solver with (a slab with its L_z fixed).
     pub geometry: Geometry,
-    /// Predicted rms force error √(ΔF_r² + ΔF_k² + ΔF_gap²) [N].
+    /// Predicted rms force error √(ΔF_r² + ΔF_k² + ΔF_gap²) \[N\].
     pub predicted_rms_error_newton: f64,
-    /// Predicted real-space part ΔF_r [N].
+    /// Predicted real-space part ΔF_r \[N\].
     pub predicted_real_space_newton: f64,
-    /// Predicted k-space part ΔF_k [N].
+    /// Predicted k-space part ΔF_k \[N\].
     pub predicted_kspace_newton: f64,
-    /// Modelled error from the z-images of a slab [N] (see [`gap_error`]).
+    /// Modelled error from the z-images of a slab \[N\] (see [`gap_error`]).
     pub predicted_gap_newton: f64,
     /// Predicted error relative to the measured rms force.
     pub predicted_relative: f64,
-    /// Target rms force error [N].
+    /// Target rms force error \[N\].
     pub target_newton: f64,
-    /// Measured rms Coulomb force of the configuration [N] (coarse P3M evaluation).
+    /// Measured rms Coulomb force of the configuration \[N\] (coarse P3M evaluation).
     pub rms_force_newton: f64,
-    /// Cost-model estimate of one evaluation [s].
+    /// Cost-model estimate of one evaluation \[s\].
     pub estimated_cost_seconds: f64,
     /// Number of (order, r_c) candidates compared.
     pub candidates: usize,
@@ -219,7 +219,7 @@ fn problem(pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) -> Result<Problem, 
     }
 }
 
-/// Modelled rms force error [N] left by the image correction of a slab
+/// Modelled rms force error \[N\] left by the image correction of a slab
 /// ([`super::p3m::images`]): the Gaussian part of the kernel at the nearest image, which is
 /// g' = L_z − H_w − (p + 1) h_z away from the charges' stencils: ΔF_gap = F_near e^{−(α g')²},
 /// with F_near = k_e ⟨q²⟩/d² the near-field force scale (d the mean spacing). Below 1e-10
@@ -381,7 +381,7 @@ fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f
     best.map(|(p, lz, a, b, c)| (p, lz, a, b, c, count))
 }
 
-/// Chooses P3M parameters for `target` on the configuration (`pos` [m], `q` [C]) in
+/// Chooses P3M parameters for `target` on the configuration (`pos` \[m\], `q` \[C\]) in
 /// `geometry`, preferring the cheapest setting; see the module docs.
 ///
 /// # Errors
@@ -391,8 +391,8 @@ pub fn tune(target: Accuracy, pos: &[[f64; 3]], q: &[f64], geometry: &Geometry) 
     tune_with_room(target, pos, q, geometry, 0.0)
 }
 
-/// As [`tune`] for a slab (periods `lx`, `ly` [m], L_z from the data) whose charges may later
-/// span up to `span` [m] in z (the distance between the walls): the box gets the gap that the
+/// As [`tune`] for a slab (periods `lx`, `ly` \[m\], L_z from the data) whose charges may later
+/// span up to `span` \[m\] in z (the distance between the walls): the box gets the gap that the
 /// target needs plus span − H_w, and the mesh is searched in that box.
 ///
 /// # Errors
@@ -471,10 +471,10 @@ pub fn mesh_precision(relative: f64, differentiation: Differentiation) -> Precis
     }
 }
 
-/// Predicted rms force error [N] of `params` on this configuration (Kolafa–Perram plus
+/// Predicted rms force error \[N\] of `params` on this configuration (Kolafa–Perram plus
 /// Deserno–Holm for ik, the aliasing-sum estimate for analytical differentiation), in the
 /// given slab box or, for a slab without a fixed L_z, the box of the gap rule
-/// ([`box_height`]).
+/// (`box_height`).
 ///
 /// # Errors
 /// As [`tune`] for invalid input.
@@ -491,7 +491,7 @@ pub fn predicted_error(params: &P3mParams, pos: &[[f64; 3]], q: &[f64], geometry
     Ok((dfr * dfr + dfk * dfk).sqrt())
 }
 
-/// The cost model's estimate [s] of one evaluation of `params` on this configuration, the
+/// The cost model's estimate \[s\] of one evaluation of `params` on this configuration, the
 /// figure [`tune`] minimises (to check the model against measured times).
 ///
 /// # Errors

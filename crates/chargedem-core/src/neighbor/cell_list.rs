@@ -24,14 +24,14 @@ pub struct CellGrid {
 }
 
 /// A run of consecutive slots `start..end` of [`CellGrid::particles_by_cell`] whose particles
-/// share the image `shift` [m] (see [`CellGrid::half_runs`]).
+/// share the image `shift` \[m\] (see [`CellGrid::half_runs`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlotRun {
     /// First slot.
     pub start: usize,
     /// One past the last slot.
     pub end: usize,
-    /// Image shift [m]: the candidate separation is x_i − x_j + shift.
+    /// Image shift \[m\]: the candidate separation is x_i − x_j + shift.
     pub shift: [f64; 3],
 }
 
@@ -41,9 +41,9 @@ impl CellGrid {
         Self::default()
     }
 
-    /// Bin `positions` (n, 3) [m] into cells of edge ≥ `cutoff` [m].
+    /// Bin `positions` (n, 3) \[m\] into cells of edge ≥ `cutoff` \[m\].
     ///
-    /// `period[d]` is the period [m] of axis d, or `None` for an open axis (the grid then spans
+    /// `period[d]` is the period \[m\] of axis d, or `None` for an open axis (the grid then spans
     /// the particles' extent). Coordinates on periodic axes must lie in [0, period).
     ///
     /// # Errors
@@ -140,7 +140,7 @@ impl CellGrid {
     }
 
     /// Call `f(j, shift)` for every particle `j` in the 27 cells around particle `i`'s cell,
-    /// where `shift` [m] is the image offset such that `d = x_i − x_j + shift` is the candidate
+    /// where `shift` \[m\] is the image offset such that `d = x_i − x_j + shift` is the candidate
     /// separation vector. Includes `i` itself (with zero shift) and may visit a particle more
     /// than once through distinct images on short periodic axes.
     #[inline]
@@ -249,7 +249,7 @@ impl CellGrid {
     }
 
     /// Lees–Edwards candidates of particle `i` (at x coordinate `xi`, the value binned) when the
-    /// z images are offset along x by `delta` [m]: call `f(j, shift, n)` for every particle `j`
+    /// z images are offset along x by `delta` \[m\]: call `f(j, shift, n)` for every particle `j`
     /// in the full 27-cell stencil, where `n` ∈ {−1, 0, 1} is the z image of `j` (its image
     /// displaced by n a3 = (nΔ, 0, nL_z)) and `shift` holds the x/y lattice shifts and the z
     /// shift −nL_z, but not the shear part, so that the candidate separation is

@@ -33,7 +33,7 @@ use crate::state::Kind;
 /// `images()[image()[k]]`).
 #[derive(Debug, Clone)]
 pub struct VerletList {
-    /// Skin distance added to the contact distance [m].
+    /// Skin distance added to the contact distance \[m\].
     pub skin: f64,
     first: Vec<u32>,
     second: Vec<u32>,
@@ -43,7 +43,7 @@ pub struct VerletList {
     /// Periods [m] of the last build (0 for an open axis); whether it was a Lees–Edwards build.
     periods: [f64; 3],
     sheared: bool,
-    /// Positions at the last build (n, 3) [m].
+    /// Positions at the last build (n, 3) \[m\].
     pub reference: Vec<[f64; 3]>,
     /// Number of builds so far.
     pub builds: u64,
@@ -191,7 +191,7 @@ impl NearPairs<'_> {
 pub const NEAR_FRACTION: f64 = 0.1;
 
 /// Size of the table of image shifts ([`VerletList::images`]): code = d_x + 8 d_y + 32 d_z,
-/// with the digit d of a component taken from [`image_component`] (x: 0..6; y, z: 0..4).
+/// with the digit d of a component taken from `image_component` (x: 0..6; y, z: 0..4).
 pub const IMAGE_CODES: usize = 128;
 
 /// The index of an image code into the table (a no-op on valid codes, and what lets the
@@ -239,7 +239,7 @@ fn code_z_image(code: usize) -> i8 {
 }
 
 impl VerletList {
-    /// An empty list with the given skin [m].
+    /// An empty list with the given skin \[m\].
     pub fn new(skin: f64) -> Self {
         VerletList { skin, first: Vec::new(), second: Vec::new(), image: Vec::new(), images: [[0.0; 3]; IMAGE_CODES], periods: [0.0; 3], sheared: false, reference: Vec::new(), builds: 0, grid: CellGrid::new(), max_index: 0, near: Vec::new(), near_reach2: Vec::new(), near_reference: Vec::new(), near_builds: 0, build_offset: 0.0, offset: 0.0, near_offset: 0.0, near_drift: f64::INFINITY, runs: Vec::new(), near_runs: Vec::new(), by_slot: BySlot::default() }
     }
@@ -262,13 +262,13 @@ impl VerletList {
         &self.image
     }
 
-    /// Image shift [m] of each code at the current offset (see the module docs).
+    /// Image shift \[m\] of each code at the current offset (see the module docs).
     #[inline]
     pub fn images(&self) -> &[[f64; 3]; IMAGE_CODES] {
         &self.images
     }
 
-    /// Image shift [m] to add to x_first − x_second of pair `k`.
+    /// Image shift \[m\] to add to x_first − x_second of pair `k`.
     #[inline]
     pub fn shift(&self, k: usize) -> [f64; 3] {
         self.images[image_index(self.image[k])]
@@ -286,17 +286,17 @@ impl VerletList {
         }
     }
 
-    /// Lees–Edwards offset Δ [m] at the last build.
+    /// Lees–Edwards offset Δ \[m\] at the last build.
     pub fn build_offset(&self) -> f64 {
         self.build_offset
     }
 
-    /// Lees–Edwards offset Δ [m] the shifts currently correspond to.
+    /// Lees–Edwards offset Δ \[m\] the shifts currently correspond to.
     pub fn offset(&self) -> f64 {
         self.offset
     }
 
-    /// Set the x shifts of the pairs across the sheared boundary for the offset `delta` [m]:
+    /// Set the x shifts of the pairs across the sheared boundary for the offset `delta` \[m\]:
     /// shift_x = lattice_x − nΔ. Cheap (the table of codes only); a no-op for unsheared builds.
     pub fn set_offset(&mut self, delta: f64) {
         self.offset = delta;
@@ -315,7 +315,7 @@ impl VerletList {
         }
     }
 
-    /// Squared displacement limit [m²] of the Verlet list when the offset will be `delta` [m]:
+    /// Squared displacement limit \[m²\] of the Verlet list when the offset will be `delta` \[m\]:
     /// ((skin − |Δ − Δ_build|)/2)², or −1 (always stale) when the image drift alone used the skin.
     #[inline]
     pub fn limit2_sheared(&self, delta: f64) -> f64 {
@@ -354,7 +354,7 @@ impl VerletList {
         self.first.is_empty()
     }
 
-    /// Build the list from `positions` (n, 3) [m], which must be wrapped into the domain.
+    /// Build the list from `positions` (n, 3) \[m\], which must be wrapped into the domain.
     ///
     /// # Errors
     /// When the interaction range reaches half of a period.
@@ -392,7 +392,7 @@ impl VerletList {
     }
 
     /// The particles in the order of the list's cells (see [`CellGrid::particles_by_cell`]),
-    /// binned from `positions` (n, 3) [m], wrapped into the domain: the order that
+    /// binned from `positions` (n, 3) \[m\], wrapped into the domain: the order that
     /// [`crate::system::System`] sorts the particles into. Leaves the list itself as it was
     /// until the next build.
     ///
@@ -466,19 +466,19 @@ impl VerletList {
         &self.near
     }
 
-    /// (R_i + R_j)² [m²] of each near pair, aligned with [`near`](Self::near): the radii at
+    /// (R_i + R_j)² \[m²\] of each near pair, aligned with [`near`](Self::near): the radii at
     /// the near selection (radii do not change between list builds).
     #[inline]
     pub fn near_reach2(&self) -> &[f64] {
         &self.near_reach2
     }
 
-    /// Positions at the last near-list selection (n, 3) [m].
+    /// Positions at the last near-list selection (n, 3) \[m\].
     pub fn near_reference(&self) -> &[[f64; 3]] {
         &self.near_reference
     }
 
-    /// Squared displacement [m²] since the near selection beyond which the near list must be
+    /// Squared displacement \[m²\] since the near selection beyond which the near list must be
     /// selected again: (s_near/2)².
     #[inline]
     pub fn near_limit2(&self) -> f64 {
@@ -486,13 +486,13 @@ impl VerletList {
         0.25 * s * s
     }
 
-    /// Squared displacement [m²] since the build beyond which the list must be rebuilt: (skin/2)².
+    /// Squared displacement \[m²\] since the build beyond which the list must be rebuilt: (skin/2)².
     #[inline]
     pub fn limit2(&self) -> f64 {
         0.25 * self.skin * self.skin
     }
 
-    /// Select the near pairs at `positions` (n, 3) [m]: those closer than R_i + R_j + s_near
+    /// Select the near pairs at `positions` (n, 3) \[m\]: those closer than R_i + R_j + s_near
     /// and those with contact state (`delta_max[k] != 0`, aligned with the pairs).
     ///
     /// # Panics

@@ -47,8 +47,8 @@
 //! A. Arnold, C. Holm, J. Chem. Phys. 123, 144103 (2005), doi:10.1063/1.2052647;
 //! M. A. Chaudhry, S. M. Zubair, J. Comput. Appl. Math. 55, 99 (1994).
 //!
-//! Parameters: `lx` L [m]; `alpha` α [1/m]; `r_cut` [m] (real-space images with r_n < r_cut);
-//! `m_max` the number of reciprocal terms. Positions [m], charges [C], E [J], F [N].
+//! Parameters: `lx` L \[m\]; `alpha` α [1/m]; `r_cut` \[m\] (real-space images with r_n < r_cut);
+//! `m_max` the number of reciprocal terms. Positions \[m\], charges \[C\], E \[J\], F \[N\].
 
 use super::special::{expint_e1, gauss_legendre, ln_plus_e1, EULER_GAMMA};
 use crate::electrostatics::special::{erfc, FRAC_1_SQRT_PI};
@@ -137,8 +137,8 @@ pub struct Ewald1d {
 }
 
 impl Ewald1d {
-    /// Builds the solver for period `lx` [m], splitting parameter `alpha` [1/m],
-    /// real-space cutoff `r_cut` [m] and `m_max` reciprocal terms.
+    /// Builds the solver for period `lx` \[m\], splitting parameter `alpha` [1/m],
+    /// real-space cutoff `r_cut` \[m\] and `m_max` reciprocal terms.
     ///
     /// # Errors
     /// If a length or parameter is not finite and positive.
@@ -193,7 +193,7 @@ impl Ewald1d {
         Ewald1d::new(lx, alpha, r_cut, m_max)
     }
 
-    /// Splitting parameter α [1/m], real-space cutoff [m] and number of reciprocal terms.
+    /// Splitting parameter α [1/m], real-space cutoff \[m\] and number of reciprocal terms.
     pub fn parameters(&self) -> (f64, f64, usize) {
         (self.alpha, self.r_cut, self.m_max)
     }
@@ -203,7 +203,7 @@ impl Ewald1d {
         self.phi_self
     }
 
-    /// The pair kernel for separation `d` = r_i − r_j [m]: returns (φ [1/m], −∇φ [1/m²]),
+    /// The pair kernel for separation `d` = r_i − r_j \[m\]: returns (φ [1/m], −∇φ [1/m²]),
     /// so that the pair energy is k_e q_i q_j φ and the force on i is k_e q_i q_j (−∇φ).
     pub fn pair(&self, d: [f64; 3]) -> (f64, [f64; 3]) {
         let (lx, alpha) = (self.lx, self.alpha);
@@ -254,16 +254,16 @@ impl Ewald1d {
         (phi, f)
     }
 
-    /// Energy E [J] only (forces computed and discarded).
+    /// Energy E \[J\] only (forces computed and discarded).
     pub fn energy(&self, pos: &[[f64; 3]], q: &[f64]) -> f64 {
         let mut f = vec![[0.0; 3]; pos.len()];
         self.compute(pos, q, &mut f)
     }
 
-    /// Computes the Coulomb forces [N] (overwriting `forces`) and returns the energy E [J]
+    /// Computes the Coulomb forces \[N\] (overwriting `forces`) and returns the energy E \[J\]
     /// (module doc: physical up to a configuration-independent constant).
     ///
-    /// `pos` (n, 3) [m]: any x (periodic with period L), any y, z; `q` (n) [C].
+    /// `pos` (n, 3) \[m\]: any x (periodic with period L), any y, z; `q` (n) \[C\].
     ///
     /// # Panics
     /// If the slice lengths differ.
@@ -294,7 +294,7 @@ impl Ewald1d {
 
 /// Independent reference: the explicit image sum over |n| ≤ M plus the analytic tail of
 /// the two semi-infinite lines of images beyond, for the pair separation `d` = r_i − r_j
-/// [m] in period `lx` [m]. Returns (φ [1/m], −∇φ [1/m²]) in the harmonic convention of
+/// \[m\] in period `lx` \[m\]. Returns (φ [1/m], −∇φ [1/m²]) in the harmonic convention of
 /// the module doc (exact as M → ∞).
 ///
 /// Tail correction and its proof. Write s for the distance along x from charge i to an

@@ -41,10 +41,10 @@
 //!   pair (far: p = P+1..P+4; near: the omitted terms within 10³ of τ) summed per charge
 //!   with signs, and reports their rms over charges relative to F_rms.
 //!
-//! Parameters ([`Mmm1dParams`]): `switch_radius` ρ_s [m]; `far_terms` P; `near_images` N;
-//! `pair_tolerance` τ (dimensionless, units of k_e q_i q_j / L²). Positions [m] (n, 3),
-//! charges [C], energy [J] (physical up to a configuration-independent constant when
-//! Σq ≠ 0; identical to [`super::ewald1d`]), forces [N]. Deterministic; the hot loop does
+//! Parameters ([`Mmm1dParams`]): `switch_radius` ρ_s \[m\]; `far_terms` P; `near_images` N;
+//! `pair_tolerance` τ (dimensionless, units of k_e q_i q_j / L²). Positions \[m\] (n, 3),
+//! charges \[C\], energy \[J\] (physical up to a configuration-independent constant when
+//! Σq ≠ 0; identical to [`super::ewald1d`]), forces \[N\]. Deterministic; the hot loop does
 //! not allocate.
 
 use super::special::{bessel_k01, bessel_k01_scaled, chebyshev_eval, chebyshev_fit, hurwitz_zeta_int, EULER_GAMMA};
@@ -56,7 +56,7 @@ const SCAN: usize = 120;
 /// MMM1D parameters (see the module doc).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Mmm1dParams {
-    /// Switching radius ρ_s [m] between the near (ρ < ρ_s) and far (ρ ≥ ρ_s) formulas,
+    /// Switching radius ρ_s \[m\] between the near (ρ < ρ_s) and far (ρ ≥ ρ_s) formulas,
     /// with 0.05 L ≤ ρ_s ≤ N L.
     pub switch_radius: f64,
     /// Number P ≥ 1 of Bessel terms in the far formula.
@@ -222,7 +222,7 @@ fn round_fast(x: f64) -> f64 {
 }
 
 impl Mmm1d {
-    /// Builds the solver for period `lx` [m].
+    /// Builds the solver for period `lx` \[m\].
     ///
     /// # Errors
     /// If `lx` or a parameter is out of range (see [`Mmm1dParams`]).
@@ -387,7 +387,7 @@ impl Mmm1d {
         (phi, 8.0 * PI * fx, (8.0 * PI * fr + 2.0 * irho) * irho)
     }
 
-    /// Dimensionless pair kernel for separation `d` = r_i − r_j [m]: (φ̂, F̂) with
+    /// Dimensionless pair kernel for separation `d` = r_i − r_j \[m\]: (φ̂, F̂) with
     /// φ = φ̂/L [1/m] and −∇φ = F̂/L² [1/m²].
     pub fn pair(&self, d: [f64; 3]) -> (f64, [f64; 3]) {
         let il = 1.0 / self.lx;
@@ -399,10 +399,10 @@ impl Mmm1d {
         (phi, [fx, c * yh, c * zh])
     }
 
-    /// Computes the Coulomb forces [N] (overwriting `forces`) and returns the energy [J]
+    /// Computes the Coulomb forces \[N\] (overwriting `forces`) and returns the energy \[J\]
     /// (same convention and value as [`super::ewald1d::Ewald1d::compute`]).
     ///
-    /// `pos` (n, 3) [m]: any x (periodic), any y, z; `q` (n) [C]. Two charges must not
+    /// `pos` (n, 3) \[m\]: any x (periodic), any y, z; `q` (n) \[C\]. Two charges must not
     /// coincide (modulo L).
     ///
     /// Row by row (charge i), the pairs j > i are split branch-free into compacted near
@@ -633,7 +633,7 @@ fn far_omitted(p_terms: usize, xh: f64, rho: f64) -> (f64, f64) {
 impl Mmm1d {
     /// Picks parameters for a requested relative rms force error `accuracy_relative`
     /// (‖F − F_exact‖_rms / ‖F_exact‖_rms, e.g. 1e-4) for this configuration (`pos` (n, 3)
-    /// [m], `q` [C]) and period `lx` [m]. Returns the solver and the predicted relative
+    /// \[m\], `q` \[C\]) and period `lx` \[m\]. Returns the solver and the predicted relative
     /// rms error.
     ///
     /// Method: (1) F_rms from an evaluation with τ = 1e-13 (bounds below 1e-13).
@@ -746,7 +746,7 @@ impl Mmm1d {
     }
 
     /// Predicted relative rms force error of `params` for this configuration (see
-    /// [`Mmm1d::tune`]); `f_rms` [N] the rms of the exact forces.
+    /// [`Mmm1d::tune`]); `f_rms` \[N\] the rms of the exact forces.
     pub fn predicted_error(params: Mmm1dParams, pos: &[[f64; 3]], q: &[f64], lx: f64, f_rms: f64) -> f64 {
         Self::predict(params, pos, q, lx, f_rms, &zeta_table(params.near_images))
     }

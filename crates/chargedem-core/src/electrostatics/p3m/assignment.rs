@@ -86,7 +86,7 @@ pub fn cubic_weights(u: f64) -> ([f64; 4], i64) {
 }
 
 /// Scratch of [`assign`]: per charge (in visiting order) the offset t along one axis, and
-/// the weights by level, [k][charge].
+/// the weights by level, \[k\]\[charge\].
 #[derive(Clone, Debug, Default)]
 pub struct WeightScratch {
     t: Vec<f64>,
@@ -97,13 +97,13 @@ pub struct WeightScratch {
 /// The order-`P` weights of many charges at once: [`bspline_weights_n`] with the loop over
 /// charges innermost, so that each level of the recursion vectorises across charges. Per
 /// charge the operations and their order are those of [`bspline_weights_n`] (same bits).
-/// `t` are the offsets t = j0 − u + P/2 ∈ [0, 1); `w` ([k][charge], length P·n) receives
+/// `t` are the offsets t = j0 − u + P/2 ∈ [0, 1); `w` (\[k\]\[charge\], length P·n) receives
 /// the weights.
 pub fn bspline_weights_many<const P: usize>(t: &[f64], w: &mut [f64]) {
     bspline_weights_and_derivatives::<P>(t, w, None);
 }
 
-/// [`bspline_weights_many`], and if `dw` is given (length P·n, [k][charge]) the derivatives
+/// [`bspline_weights_many`], and if `dw` is given (length P·n, \[k\]\[charge\]) the derivatives
 /// ∂W_p(j − u)/∂u of the weights with respect to the mesh coordinate u:
 /// dW_k = M_{p−1}(t + k − 1) − M_{p−1}(t + k) (from M_p′(x) = M_{p−1}(x) − M_{p−1}(x − 1)
 /// and ∂t/∂u = −1), taken from the order-(p − 1) level of the recursion. They sum to zero.
@@ -232,7 +232,7 @@ pub fn mesh_order(frac: &[[f64; 3]], m: [usize; 3], counts: &mut Vec<u32>, keys:
 
 /// The per-charge inputs of the mesh passes in visiting order: `u[k]` = s M, the mesh
 /// coordinates of charge `order[k]` (`frac` its fractional coordinates s, `m` the mesh size),
-/// and `qv[k]` its charge [C]. One pass of independent loads (the misses overlap), so that the
+/// and `qv[k]` its charge \[C\]. One pass of independent loads (the misses overlap), so that the
 /// stencil loops read their inputs in sequence; on the workers of `pool` if given.
 pub fn gather_visits(pool: Option<&rayon::ThreadPool>, order: &[u32], frac: &[[f64; 3]], q: &[f64], m: [usize; 3], u: &mut Vec<[f64; 3]>, qv: &mut Vec<f64>) {
     let mf = m.map(|x| x as f64);
@@ -279,10 +279,10 @@ pub fn row_bounds(counts: &[u32], r: usize) -> (usize, usize) {
 }
 
 /// Computes the stencil of every charge from its mesh coordinates `u` (fractional
-/// coordinate × mesh size) and assigns q W_p onto the real mesh `rho` ([z][y][x], added to;
+/// coordinate × mesh size) and assigns q W_p onto the real mesh `rho` (\[z\]\[y\]\[x\], added to;
 /// each term formed in f64 and added in the mesh's type `T`);
 /// marks the z-planes touched in `planes`. `wrap` are the tables of [`wrap_table`] for
-/// x, y, z with strides 1, M_x, M_x M_y. The charges `q` [C] and their `u` are in visiting
+/// x, y, z with strides 1, M_x, M_x M_y. The charges `q` \[C\] and their `u` are in visiting
 /// order ([`gather_visits`] after [`mesh_order`], whose `counts` these are); `st[k]`, if
 /// given, receives the stencil of the k-th visit (for [`interpolate`] and
 /// [`interpolate_gradient`]; without it each block's stencils live in scratch only, and the
@@ -509,7 +509,7 @@ const ASSIGN_BLOCK: usize = 256;
 /// components stored together per mesh point (one pass for all three; the sums along x in
 /// the mesh's type `T`, the rest in f64), on the workers of `pool` if given (charges in
 /// chunks; the same bits). `st[k]` is the stencil of the k-th
-/// visit, as [`assign`] left them, `q` [C] and `out` in the same visiting order
+/// visit, as [`assign`] left them, `q` \[C\] and `out` in the same visiting order
 /// ([`scatter_visits`] takes `out` back to the particles).
 pub fn interpolate<const P: usize, T: MeshReal>(pool: Option<&rayon::ThreadPool>, st: &[Stencil<P>], q: &[f64], scale: f64, field: &[[T; 3]], out: &mut [[f64; 3]]) {
     in_chunks(pool, st, q, out, |s, q, o| interpolate_with::<P, T>(s, q, scale, field, o));

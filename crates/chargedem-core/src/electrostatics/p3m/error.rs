@@ -11,7 +11,7 @@
 //! References: J. Kolafa, J. W. Perram, Mol. Simul. 9, 351 (1992); M. Deserno, C. Holm,
 //! J. Chem. Phys. 109, 7694 (1998), Table I (the a_m^{(p)}; the table below equals the `acons`
 //! table of LAMMPS `pppm.cpp`, checked entry by entry); physics.md §4.
-//! Units: Σq² [C²], lengths [m], α [1/m]; errors [N].
+//! Units: Σq² \[C²\], lengths \[m\], α [1/m]; errors \[N\].
 
 use crate::units::K_E;
 
@@ -51,12 +51,12 @@ pub fn dh_coefficients(p: usize) -> &'static [f64] {
     }
 }
 
-/// Kolafa–Perram real-space rms force error [N].
+/// Kolafa–Perram real-space rms force error \[N\].
 pub fn real_space_error(sum_q2: f64, n: usize, r_cut: f64, alpha: f64, v_occ: f64) -> f64 {
     2.0 * K_E * sum_q2 * (-alpha * alpha * r_cut * r_cut).exp() / (n as f64 * r_cut * v_occ).sqrt()
 }
 
-/// Deserno–Holm k-space rms force error [N] for box lengths `l` [m], mesh `m`, order `p`.
+/// Deserno–Holm k-space rms force error \[N\] for box lengths `l` \[m\], mesh `m`, order `p`.
 pub fn kspace_error(sum_q2: f64, n: usize, alpha: f64, p: usize, m: [usize; 3], l: [f64; 3]) -> f64 {
     let a = dh_coefficients(p);
     let mut s2 = 0.0;
@@ -69,9 +69,9 @@ pub fn kspace_error(sum_q2: f64, n: usize, alpha: f64, p: usize, m: [usize; 3], 
     (s2 / 3.0).sqrt()
 }
 
-/// Hockney–Eastwood rms k-space force error [N] of P3M with the optimal influence function,
+/// Hockney–Eastwood rms k-space force error \[N\] of P3M with the optimal influence function,
 /// from the aliasing sums on the mesh itself (no closed-form approximation), for an
-/// orthorhombic box `l` [m], mesh `m`, order `p`, splitting `alpha` [1/m], N = `n` charges
+/// orthorhombic box `l` \[m\], mesh `m`, order `p`, splitting `alpha` [1/m], N = `n` charges
 /// with Σq_i² = `sum_q2` and Σq_i⁴ = `sum_q4` [C², C⁴]; `ad` selects analytical
 /// differentiation, otherwise ik.
 ///

@@ -1,9 +1,9 @@
-//! 3D real-to-complex FFT on a [z][y][x] mesh (x fastest) as batched 1D transforms:
+//! 3D real-to-complex FFT on a \[z\]\[y\]\[x\] mesh (x fastest) as batched 1D transforms:
 //! real-to-complex along x (realfft), complex along y and z (RustFFT), in `f64` or `f32`
 //! ([`super::real::MeshReal`]; RustFFT's AVX kernels for `f32` run twice the lanes).
 //!
 //! The spectrum of a real M_x × M_y × M_z mesh is stored as its half along x: H = M_x/2 + 1
-//! (rounded down) values k_x = 0…H−1 per (k_y, k_z) line, [k_z][k_y][k_x] order (k_x
+//! (rounded down) values k_x = 0…H−1 per (k_y, k_z) line, \[k_z\]\[k_y\]\[k_x\] order (k_x
 //! fastest), length H M_y M_z; the other half follows from X(−k) = X(k)*. The inverse takes
 //! such a half spectrum of a real field; the imaginary parts of its k_x = 0 and (M_x even)
 //! k_x = M_x/2 values after the z and y passes are set to zero before the x pass (they vanish
@@ -22,7 +22,7 @@
 //! Odd M_x works (realfft then uses a length-M_x complex transform; even is faster).
 //!
 //! Threads ([`Fft3d::set_pool`]): the plane passes split the z-planes, the z pass the
-//! columns (in whole blocks of [`BLOCK`]), between the pool's workers, each with its own line
+//! columns (in whole blocks of `BLOCK`), between the pool's workers, each with its own line
 //! buffer and scratch. Every line is transformed by the same plan in the same block as on one
 //! thread, so the result is the same bit for bit whatever the thread count.
 
@@ -132,7 +132,7 @@ impl<T: MeshReal> Fft3d<T> {
     }
 
     /// The first half of [`Fft3d::forward`]: the x and y passes of every z-plane, leaving
-    /// `spec` in the mixed representation (k_x, k_y, z) ([z][k_y][k_x] order, as the spectrum)
+    /// `spec` in the mixed representation (k_x, k_y, z) (\[z\]\[k_y\]\[k_x\] order, as the spectrum)
     /// and `data` all zero. (Each row is cleared while it is in cache after its r2c, which
     /// uses it as scratch: cheaper than a separate pass over the mesh before the assignment.)
     pub fn forward_planes(&mut self, data: &mut [T], spec: &mut [Complex<T>], planes: &[bool]) {
@@ -263,7 +263,7 @@ impl<T: MeshReal> Fft3d<T> {
     }
 
     /// As [`Fft3d::inverse_planes_rows`], on the pool's workers: the rows of the real mesh
-    /// `out` (m_x values of `U` per row, [z][y] order) of the planes with `planes[z]` receive
+    /// `out` (m_x values of `U` per row, \[z\]\[y\] order) of the planes with `planes[z]` receive
     /// `write(out_row, row)`; the others are left as they were.
     pub fn inverse_planes_into<U: Send>(&mut self, spec: &mut [Complex<T>], planes: &[bool], out: &mut [U], write: impl Fn(&mut [U], &[T]) + Sync) {
         let [mx, my, mz] = self.m;

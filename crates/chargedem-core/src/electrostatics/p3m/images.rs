@@ -30,7 +30,7 @@
 //! This is the electrostatic layer correction of Arnold, de Joannis and Holm, J. Chem. Phys.
 //! 117, 2496 (2002), evaluated on the mesh: their image sums over the particles become two
 //! sums over the M_z planes of each mode, and the correction costs one pass over the mixed
-//! spectrum per transform instead of O(N) per mode. Units: lengths [m], k [1/m], c_k in the
+//! spectrum per transform instead of O(N) per mode. Units: lengths \[m\], k [1/m], c_k in the
 //! units of the influence function (`influence`), [m³/(F/m)] per mesh normalisation.
 
 use super::real::MeshReal;
@@ -42,8 +42,8 @@ use std::f64::consts::PI;
 /// the Gaussian part of the kernel left out of the image sums is then below e^{−25}.
 pub const IMAGE_CLEARANCE_ALPHA: f64 = 5.0;
 
-/// Empty height [m] that the slab box needs beyond the z extent of the charges for the
-/// image correction to hold: the two half-stencils of order `order` at spacing `hz` [m]
+/// Empty height \[m\] that the slab box needs beyond the z extent of the charges for the
+/// image correction to hold: the two half-stencils of order `order` at spacing `hz` \[m\]
 /// plus one spacing, and [`IMAGE_CLEARANCE_ALPHA`]/α (`alpha` [1/m]).
 pub fn slab_gap(alpha: f64, order: usize, hz: f64) -> f64 {
     IMAGE_CLEARANCE_ALPHA / alpha + (order + 1) as f64 * hz
@@ -102,10 +102,10 @@ fn sinc(x: f64) -> f64 {
 }
 
 impl ImageCorrection {
-    /// The modes of a slab box `l` = (L_x, L_y, L_z) [m] on mesh `m` (half spectrum along
-    /// x, H = M_x/2 + 1), order `order`, whose images are at least `clearance` [m] from
+    /// The modes of a slab box `l` = (L_x, L_y, L_z) \[m\] on mesh `m` (half spectrum along
+    /// x, H = M_x/2 + 1), order `order`, whose images are at least `clearance` \[m\] from
     /// any mesh plane of charge (L_z less the occupied height): those with e^{−k g'} above
-    /// [`NEGLIGIBLE`].
+    /// `NEGLIGIBLE`.
     pub fn new(l: [f64; 3], m: [usize; 3], order: usize, clearance: f64) -> ImageCorrection {
         let hx = m[0] / 2 + 1;
         let hz = l[2] / m[2] as f64;
@@ -171,7 +171,7 @@ impl ImageCorrection {
     }
 
     /// The image sums A, B of every mode from the mixed representation `mixed` of the mesh
-    /// charge ([z][k_y][k_x], after the x and y passes; sums in f64 whatever `T`); planes with
+    /// charge (\[z\]\[k_y\]\[k_x\], after the x and y passes; sums in f64 whatever `T`); planes with
     /// `!planes[a]` are zero. With `pool`, the modes are split between its workers (each
     /// mode's sums are formed as on one thread: the same bits).
     pub fn gather<T: MeshReal>(&mut self, mixed: &[Complex<T>], planes: &[bool], pool: Option<&rayon::ThreadPool>) {
@@ -201,7 +201,7 @@ impl ImageCorrection {
         }
     }
 
-    /// Σ over the half spectrum of w Σ_a ρ_a* φ_c(z_a), i.e. 2V times the image energy [J]
+    /// Σ over the half spectrum of w Σ_a ρ_a* φ_c(z_a), i.e. 2V times the image energy \[J\]
     /// (module docs), from the sums of the last [`ImageCorrection::gather`].
     pub fn energy_sum(&self) -> f64 {
         self.modes.iter().zip(self.a.iter().zip(&self.b)).map(|(m, (a, b))| -2.0 * m.w * m.c * (a.conj() * b).re).sum()

@@ -34,7 +34,7 @@ pub fn signed(j: usize, m: usize) -> i64 {
 }
 
 /// Precomputed spectral coefficients on the half spectrum of [`super::fft3d::Fft3d`]:
-/// k_x = 0…H−1 with H = M_x/2 + 1, [z][y][k_x] order, length H M_y M_z. The other half
+/// k_x = 0…H−1 with H = M_x/2 + 1, \[z\]\[y\]\[k_x\] order, length H M_y M_z. The other half
 /// follows from G(−k) = G(k), D(−k) = −D(k).
 #[derive(Clone, Debug)]
 pub struct Influence {

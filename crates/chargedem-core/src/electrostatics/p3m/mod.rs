@@ -27,7 +27,7 @@
 //! M. Deserno, C. Holm, J. Chem. Phys. 109, 7678 (1998); V. Ballenegger, A. Arnold,
 //! J. J. Cerdà, J. Chem. Phys. 131, 094107 (2009); physics.md §4.
 //!
-//! Parameters ([`P3mParams`]): α [1/m], r_c [m], mesh M_x × M_y × M_z, order p ∈ 1…7
+//! Parameters ([`P3mParams`]): α [1/m], r_c \[m\], mesh M_x × M_y × M_z, order p ∈ 1…7
 //! (3–7 recommended). A setting for the 1000-grain bed (R̄ = 0.5 mm) at about 1e-4 relative
 //! rms force error: r_c = 4.7R̄, α = 1150 m⁻¹, p = 5, mesh 24×24×48, ad, L_z = 20 mm
 //! (`examples/p3m_scan -- 1e-4 ab 5,2.335,24,24,48,20`: 4.24e-5 against the 2D Ewald sum).
@@ -84,7 +84,7 @@ pub const REFIT_TOLERANCE: f64 = 0.05;
 pub struct P3mParams {
     /// Ewald splitting parameter α [1/m].
     pub alpha: f64,
-    /// Real-space cutoff r_c [m].
+    /// Real-space cutoff r_c \[m\].
     pub r_cut: f64,
     /// Mesh points along the three cell vectors (x, y, z for a slab).
     pub mesh: [usize; 3],
@@ -173,37 +173,37 @@ impl Differentiation {
 /// Boundary conditions of the Coulomb problem.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Geometry {
-    /// Periodic in x and y (lengths `lx`, `ly` [m]), open in z; net charge allowed.
+    /// Periodic in x and y (lengths `lx`, `ly` \[m\]), open in z; net charge allowed.
     Slab {
-        /// Period along x [m].
+        /// Period along x \[m\].
         lx: f64,
-        /// Period along y [m].
+        /// Period along y \[m\].
         ly: f64,
-        /// Fixed mesh box height L_z [m]; `None` derives it from the data at setup
+        /// Fixed mesh box height L_z \[m\]; `None` derives it from the data at setup
         /// ([`slab_box_height`]).
         lz: Option<f64>,
     },
-    /// Fully periodic cell given by three cell vectors (rows) [m]; tinfoil boundary and a
+    /// Fully periodic cell given by three cell vectors (rows) \[m\]; tinfoil boundary and a
     /// neutralising background for Q ≠ 0; no slab term.
     Periodic {
-        /// Cell vectors a_1, a_2, a_3 (rows) [m].
+        /// Cell vectors a_1, a_2, a_3 (rows) \[m\].
         cell: [[f64; 3]; 3],
     },
 }
 
 impl Geometry {
-    /// Slab with periods `lx`, `ly` [m] and L_z from the data.
+    /// Slab with periods `lx`, `ly` \[m\] and L_z from the data.
     pub fn slab(lx: f64, ly: f64) -> Geometry {
         Geometry::Slab { lx, ly, lz: None }
     }
 
-    /// Cubic periodic cell of side `l` [m].
+    /// Cubic periodic cell of side `l` \[m\].
     pub fn cubic(l: f64) -> Geometry {
         Geometry::Periodic { cell: [[l, 0.0, 0.0], [0.0, l, 0.0], [0.0, 0.0, l]] }
     }
 }
 
-/// Slab mesh-box height L_z [m] for charges spanning `h_w` [m] in z, splitting parameter
+/// Slab mesh-box height L_z \[m\] for charges spanning `h_w` \[m\] in z, splitting parameter
 /// `alpha` [1/m], order `order` and `mz` mesh points along z: the smallest L_z with
 /// L_z ≥ h_w + [`slab_gap`](α, p, L_z/M_z), so that the image correction holds ([`images`]).
 /// Needs `mz` > order + 1 (otherwise the gap rule cannot be met; returns +∞).
@@ -215,7 +215,7 @@ pub fn slab_box_height(h_w: f64, alpha: f64, order: usize, mz: usize) -> f64 {
     (h_w + images::IMAGE_CLEARANCE_ALPHA / alpha) / (1.0 - fill)
 }
 
-/// Largest slab height [m] that a box of height `lz` [m] on `mz` mesh points along z covers
+/// Largest slab height \[m\] that a box of height `lz` \[m\] on `mz` mesh points along z covers
 /// under the rule of [`slab_box_height`].
 pub fn slab_covered_height(lz: f64, alpha: f64, order: usize, mz: usize) -> f64 {
     (lz - slab_gap(alpha, order, lz / mz as f64)).max(0.0)
@@ -243,7 +243,7 @@ pub fn fft_friendly(n: usize, even: bool) -> usize {
     }
 }
 
-/// The energy of the last call split into its terms [J].
+/// The energy of the last call split into its terms \[J\].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct EnergyParts {
     /// Real-space pair sum.
@@ -358,7 +358,7 @@ pub struct P3m {
     timings: Timings,
 }
 
-/// Wall-clock time of the phases of the last call [s].
+/// Wall-clock time of the phases of the last call \[s\].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Timings {
     /// Position preparation and the real-space pair sum.
@@ -372,7 +372,7 @@ pub struct Timings {
 }
 
 impl Timings {
-    /// The mesh part: assignment, FFTs, interpolation and the slab correction [s].
+    /// The mesh part: assignment, FFTs, interpolation and the slab correction \[s\].
     pub fn mesh(&self) -> f64 {
         self.assignment + self.fft + self.interpolation
     }
@@ -494,7 +494,7 @@ impl P3m {
         });
     }
 
-    /// Sets up (again) the slab mesh box from the z extent of `pos` [m]: at the first setup
+    /// Sets up (again) the slab mesh box from the z extent of `pos` \[m\]: at the first setup
     /// L_z from the gap rule [`slab_box_height`] (a fixed `lz` is set up at construction);
     /// later, a box grown to cover the slab with the z mesh spacing of the first setup.
     /// Computes the influence functions and plans the FFTs. A no-op for periodic geometry.
@@ -520,7 +520,7 @@ impl P3m {
         }
     }
 
-    /// Periodic geometry: replaces the cell vectors (rows) [m] and, if they changed, recomputes
+    /// Periodic geometry: replaces the cell vectors (rows) \[m\] and, if they changed, recomputes
     /// the influence functions in the new reciprocal lattice, keeping the mesh, the FFT plans
     /// and all scratch (no allocation). This is how the Lees–Edwards tilt follows the image
     /// offset: the result depends on the new cell only, not on the history of calls.
@@ -572,7 +572,7 @@ impl P3m {
         self.geometry
     }
 
-    /// Current mesh box height L_z [m] for a slab (`None` before setup or if periodic).
+    /// Current mesh box height L_z \[m\] for a slab (`None` before setup or if periodic).
     pub fn lz(&self) -> Option<f64> {
         match (self.geometry, &self.setup) {
             (Geometry::Slab { .. }, Some(s)) => Some(s.lz),
@@ -596,12 +596,12 @@ impl P3m {
         self.real.list_builds()
     }
 
-    /// The terms of the energy returned by the last call [J].
+    /// The terms of the energy returned by the last call \[J\].
     pub fn energy_parts(&self) -> EnergyParts {
         self.parts
     }
 
-    /// Overwrites `forces` with the Coulomb forces [N] and returns the energy [J] (E_2D for
+    /// Overwrites `forces` with the Coulomb forces \[N\] and returns the energy \[J\] (E_2D for
     /// a slab). Lateral positions may lie outside [0, L) (they are wrapped); z is arbitrary.
     /// Sets the mesh box up again if the slab outgrew it (see the module docs).
     ///
@@ -634,8 +634,8 @@ impl P3m {
     }
 
     /// As [`P3m::try_compute_forces`], with the two parts of the Ewald split apart: `real`
-    /// is overwritten with the real-space forces [N] (the erfc pair sum within r_c), `mesh`
-    /// with the rest [N] (the mesh forces and, for a slab, the slab term); either may be
+    /// is overwritten with the real-space forces \[N\] (the erfc pair sum within r_c), `mesh`
+    /// with the rest \[N\] (the mesh forces and, for a slab, the slab term); either may be
     /// left out, and its part is then not computed. `real + mesh` is the force of
     /// [`P3m::try_compute_forces`] to rounding (the sum there adds the parts in another
     /// order). For callers that follow the parts apart (`examples/split_predictor.rs` measures how

@@ -277,7 +277,7 @@ fn moved_beyond(cart: &[[f64; 3]], reference: &[[f64; 3]], l: [f64; 2], inv: [f6
 pub struct PairGeometry {
     /// Whether axis d is periodic.
     pub periodic: [bool; 3],
-    /// Lattice vectors for periodic axes (rows; unused rows for open axes) [m].
+    /// Lattice vectors for periodic axes (rows; unused rows for open axes) \[m\].
     pub a: [[f64; 3]; 3],
     /// Number of cells per axis.
     pub ncell: [usize; 3],
@@ -344,7 +344,7 @@ struct BuildScratch {
 }
 
 impl RealSpace {
-    /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` [m].
+    /// Tabulates the kernel for splitting `alpha` [1/m] and cutoff `r_cut` \[m\].
     pub fn new(alpha: f64, r_cut: f64) -> RealSpace {
         let table = ScreenTable::new(alpha * alpha * r_cut * r_cut);
         RealSpace { alpha, r_cut, table, cell_of: Vec::new(), start: Vec::new(), order: Vec::new(), xs: Vec::new(), fs: Vec::new(), fill: Vec::new(), cand_j: Vec::new(), cand_d: Vec::new(), segs: Vec::new(), list: PairList::default(), kernel: KernelScratch::default(), batch: PairBatch::default(), batch_upper: PairBatch::default(), pool: None }
@@ -357,7 +357,7 @@ impl RealSpace {
     }
 
     /// Cells per axis and stencil reach for extent `w` (perpendicular width for periodic
-    /// axes, occupied extent for open ones) [m].
+    /// axes, occupied extent for open ones) \[m\].
     pub fn layout(&self, w: [f64; 3], periodic: [bool; 3]) -> ([usize; 3], [i64; 3]) {
         let mut n = [1usize; 3];
         let mut reach = [0i64; 3];
