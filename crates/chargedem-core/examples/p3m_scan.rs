@@ -11,7 +11,7 @@
 //! (a profiler target), with the time of each stage; with `P3M_FLUSH_KB=K` in the environment,
 //! K KiB of other memory are streamed through before each evaluation (cold caches, as after the
 //! mechanics steps of a run); with `P3M_REBUILD=1` each evaluation rebuilds the real-space pair
-//! list (a rigid x shift beyond half its skin). In every mode `P3M_SHUFFLE=1` puts the charges
+//! list. In every mode `P3M_SHUFFLE=1` puts the charges
 //! in a random order (as the ids of a long-sheared bed are, not sorted by space), and
 //! `P3M_BED=FILE` reads the charges of another bed ("lx ly [span]", then "x y z q" per line,
 //! SI; span: the wall distance, tuned as a run's Coulomb term is).
@@ -240,23 +240,19 @@ fn main() {
         // the mechanics steps between evaluations of a run do (cold caches).
         let flush_kb: usize = std::env::var("P3M_FLUSH_KB").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
         let mut junk = vec![0.0f64; flush_kb * 128];
-        // P3M_REBUILD=1: shift the slab rigidly in x by ±0.06 r_c before each evaluation,
-        // beyond half the pair list's skin, so that every evaluation rebuilds the list.
+        // P3M_REBUILD=1: every evaluation rebuilds the pair list (it is forgotten before each;
+        // a rigid shift no longer forces a rebuild, since the list's test discounts a
+        // displacement that all charges share).
         let rebuild = std::env::var("P3M_REBUILD").is_ok_and(|v| v == "1");
-        let mut pos = pos.clone();
-        let shift = 0.06 * params.r_cut;
         let mut flush_time = 0.0;
         let mut stages = [0.0; 4];
         // P3M_EVALS=E: E evaluations instead of 3000 (large tiled beds).
         let evals: usize = std::env::var("P3M_EVALS").ok().and_then(|v| v.parse().ok()).unwrap_or(3000);
         let per_ms = evals as f64 / 1e3;
         let (t, c) = (std::time::Instant::now(), cpu_seconds());
-        for k in 0..evals {
+        for _ in 0..evals {
             if rebuild {
-                let dz = if k % 2 == 0 { shift } else { -shift };
-                for p in pos.iter_mut() {
-                    p[0] = (p[0] + dz).rem_euclid(lx);
-                }
+                p.forget_pairs();
             }
             if flush_kb > 0 {
                 let t0 = std::time::Instant::now();
