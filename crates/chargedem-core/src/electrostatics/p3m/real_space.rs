@@ -18,7 +18,7 @@
 //! Slab with r_c (1 + [`SKIN`]) < min(L_x, L_y)/2 (the usual case): a pair list with a skin,
 //! kept while no charge has moved more than half the skin since it was built, less the
 //! displacement c that all share (granular charges move little between evaluations), so that
-//! a call visits ~1.3 candidates per pair instead of ~4.6. Any common c keeps the list exact:
+//! a call visits ~1.7 candidates per pair instead of ~4.6. Any common c keeps the list exact:
 //! an unlisted pair was farther than r_c + s apart, and since then its separation changed by
 //! |d_i − d_j| ≤ |d_i − c| + |d_j − c| ≤ s. c is the centre of the displacements' bounding
 //! box. On the reference bed the fastest grains' own motion outweighs the flow's, so this
@@ -37,8 +37,12 @@ const DT: f64 = 1.0 / 16.0;
 /// Cells per cutoff length along each axis of the cell list.
 const SUBDIVISION: f64 = 2.0;
 
-/// Skin of the slab pair list as a fraction of r_c.
-pub const SKIN: f64 = 0.1;
+/// Skin of the slab pair list as a fraction of r_c. A list build costs ~3.4 pair sums; 0.2
+/// against 0.1 halves the builds (84 → 42 in 643 evaluations of the reference bed, 14 → 7 in
+/// 98 at N = 10⁵) for 1.3× the listed pairs: the real space per evaluation 0.288–0.300 →
+/// 0.253–0.274 ms at N = 1000, 36.5 → 34.1 ms at 10⁵; 0.25 and 0.3 were no better
+/// (docs/performance.md). The forces do not depend on it.
+pub const SKIN: f64 = 0.2;
 
 /// Tabulated E1(t) = erf(√t)/√t and E2(t) = 2 E1'(t) on [0, t_max].
 #[derive(Clone, Debug)]
