@@ -114,7 +114,10 @@ const C_STENCIL: f64 = 0.98e-9;
 const C_POINT: f64 = 0.5e-9;
 const C_FFT: f64 = 0.3e-9;
 /// Slab: evaluations per pair-list build in a sheared run (`chargedem bench --model full`
-/// reports the builds: 8.6 at N = 1000, ~6 at N = 10⁵), over which a build is spread.
+/// reports the builds: 8.6 at N = 1000, ~6 at N = 10⁵), over which a build is spread. Fitted
+/// with the pair list's skin at 0.1 r_c; at 0.2 (session 24) a list lasts ~15 evaluations at
+/// both sizes, but this and `C_PAIR` are kept as fitted, since refitting them would move
+/// the tuned settings, and with them every charged trajectory.
 const LIST_REUSE: f64 = 7.0;
 
 /// FFT work of analytical differentiation relative to ik: one inverse transform instead of
