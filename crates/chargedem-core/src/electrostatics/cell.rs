@@ -61,7 +61,7 @@ impl Cell {
     }
 
     /// The Lees–Edwards cell of a sheared periodic box L_x × L_y × L_z \[m\] with image offset
-    /// `offset` Δ \[m\] (any real value): a_3 = (δ, 0, L_z) with δ = [`lees_edwards_tilt`](Δ, L_x).
+    /// `offset` Δ \[m\] (any real value): a_3 = (δ, 0, L_z) with δ = [`lees_edwards_tilt`]`(Δ, L_x)`.
     ///
     /// # Errors
     /// If a length is not finite and positive or the offset is not finite.

@@ -19,7 +19,7 @@
 //! A relative target ΔF = ε F_rms needs the rms force: it is measured with one P3M
 //! evaluation at a coarse setting (1 % of a force scale estimated from the data), and
 //! reported. For a slab each candidate gets its own box height, L_z = H_w + room +
-//! [`slab_gap`](α, p, h) from the z extent H_w of the charges, the room left for them to
+//! `slab_gap(α, p, h)` ([`slab_gap`]) from the z extent H_w of the charges, the room left for them to
 //! spread, and the mesh spacing h: the z-images are removed on the mesh
 //! ([`super::p3m::images`]), so the gap holds two half-stencils and 5/α and does not grow with
 //! the lateral period. The returned geometry fixes L_z, so that a solver built from the
@@ -232,7 +232,7 @@ pub fn gap_error(f_near: f64, alpha: f64, clearance: f64) -> f64 {
 }
 
 /// Slab: the box height [m] for splitting parameter `alpha`, order `p` and M_x = `m0` (the
-/// near-uniform spacing h = L_x/M_x): H_w + room + [`slab_gap`](α, p, h); the given L_z if
+/// near-uniform spacing h = L_x/M_x): H_w + room + `slab_gap(α, p, h)` ([`slab_gap`]); the given L_z if
 /// it was fixed, or `None` where that box is too low for the gap. Periodic: the cell height.
 fn box_height(pr: &Problem, alpha: f64, p: usize, m0: usize) -> Option<f64> {
     if !pr.slab {

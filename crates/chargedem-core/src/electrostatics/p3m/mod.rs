@@ -205,7 +205,7 @@ impl Geometry {
 
 /// Slab mesh-box height L_z \[m\] for charges spanning `h_w` \[m\] in z, splitting parameter
 /// `alpha` [1/m], order `order` and `mz` mesh points along z: the smallest L_z with
-/// L_z ≥ h_w + [`slab_gap`](α, p, L_z/M_z), so that the image correction holds ([`images`]).
+/// L_z ≥ h_w + `slab_gap(α, p, L_z/M_z)` ([`slab_gap`]), so that the image correction holds ([`images`]).
 /// Needs `mz` > order + 1 (otherwise the gap rule cannot be met; returns +∞).
 pub fn slab_box_height(h_w: f64, alpha: f64, order: usize, mz: usize) -> f64 {
     let fill = (order + 1) as f64 / mz as f64;
