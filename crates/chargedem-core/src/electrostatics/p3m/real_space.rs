@@ -22,7 +22,7 @@
 //! an unlisted pair was farther than r_c + s apart, and since then its separation changed by
 //! |d_i − d_j| ≤ |d_i − c| + |d_j − c| ≤ s. c is the centre of the displacements' bounding
 //! box. On the reference bed the fastest grains' own motion outweighs the flow's, so this
-//! saves little there (88 → 84 builds in 643 evaluations, `chargedem bench --model full`); a
+//! saves little there (88 → 84 builds in 643 evaluations at a skin of 0.1 r_c, `chargedem bench`); a
 //! bed that drifts as a whole keeps its list. Each pair's separation is the minimum image of
 //! the current positions and the list is in a canonical order (i ascending, then j
 //! ascending), so the forces do not depend on when the list was built: a run continued from
