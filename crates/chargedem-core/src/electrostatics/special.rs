@@ -14,6 +14,10 @@
 //! Permission to use, copy, modify, and distribute this software is freely granted,
 //! provided that this notice is preserved.
 
+// The coefficients keep fdlibm's printed digits, so that they can be checked against the
+// source; each parses to the f64 that fdlibm's own parse gives.
+#![allow(clippy::excessive_precision)]
+
 const ERX: f64 = 8.45062911510467529297e-01;
 const EFX8: f64 = 1.02703333676410069053e+00;
 const PP0: f64 = 1.28379167095512558561e-01;
