@@ -1,4 +1,5 @@
-/* Three probes of what the host's two vCPUs share (docs/performance.md, "Two threads").
+/* Four probes of the host: what its two vCPUs share (docs/performance.md, "Two threads") and
+ * what a pass over memory costs by the size it streams (docs/performance.md, "Growth with N").
  *
  *   cc -O2 -pthread benchmarks/host_probes.c -o /tmp/host_probes
  *   /tmp/host_probes pingpong      one cache line bounced between threads pinned to vCPUs 0
@@ -9,6 +10,10 @@
  *                                  without barriers (1.0: barriers and jitter cost nothing)
  *   /tmp/host_probes throughput    16 independent multiply-add chains on one vCPU, then on both
  *                                  at once: ~2x for two cores, ~1x for two hyperthreads of one
+ *   /tmp/host_probes stream        one vCPU updating every double of an array in place, over
+ *                                  and over, for arrays of 0.25 to 256 MiB: the cost of a
+ *                                  kick-drift-like pass by its footprint (ns per 64-byte line
+ *                                  read and written back), where the caches end
  */
 #define _GNU_SOURCE
 #include <pthread.h>
@@ -131,15 +136,51 @@ static void throughput(void) {
   printf("independent arithmetic on both vCPUs: %.2fx the throughput of one\n", 2.0 * one / two);
 }
 
+/* ns per 64-byte line of an in-place update x = x a + b over `bytes` bytes, the best of
+ * five timings of passes totalling ~1 GiB (at least 4 passes): each line is read and
+ * written back once per pass. */
+static double stream_ns_per_line(size_t bytes) {
+  size_t n = bytes / sizeof(double);
+  double *x = aligned_alloc(64, n * sizeof(double));
+  for (size_t i = 0; i < n; i++) x[i] = 1.0 + 1e-9 * (double)i;
+  long passes = (long)((1UL << 30) / bytes);
+  if (passes < 4) passes = 4;
+  double best = 1e30;
+  for (int rep = 0; rep < 5; rep++) {
+    double t0 = now();
+    for (long p = 0; p < passes; p++)
+      for (size_t i = 0; i < n; i++) x[i] = x[i] * 0.9999999 + 1e-12;
+    double t = (now() - t0) / ((double)passes * (double)bytes / 64.0);
+    if (t < best) best = t;
+  }
+  double s = 0;
+  for (size_t i = 0; i < n; i += 4096) s += x[i];
+  sink = s;
+  free(x);
+  return best * 1e9;
+}
+
+static void stream(void) {
+  static const double mib[] = {0.25, 0.5, 1, 2, 4, 8, 12, 16, 20, 24, 28, 32, 40, 48, 64, 128, 256};
+  pin(0);
+  printf("footprint [MiB]  ns per line  GB/s (read + written)\n");
+  for (size_t k = 0; k < sizeof mib / sizeof mib[0]; k++) {
+    double ns = stream_ns_per_line((size_t)(mib[k] * 1048576.0));
+    printf("%15.2f  %11.2f  %6.1f\n", mib[k], ns, 128.0 / ns);
+  }
+}
+
 int main(int argc, char **argv) {
   if (argc == 2 && strcmp(argv[1], "pingpong") == 0) {
     pingpong();
+  } else if (argc == 2 && strcmp(argv[1], "stream") == 0) {
+    stream();
   } else if (argc == 2 && strcmp(argv[1], "throughput") == 0) {
     throughput();
   } else if (argc == 4 && strcmp(argv[1], "barrier") == 0 && (work_per_phase = atol(argv[2])) > 0 && (phases = atoi(argv[3])) > 0) {
     barriers();
   } else {
-    fprintf(stderr, "usage: %s pingpong | throughput | barrier WORK_PER_PHASE PHASES (both > 0)\n", argv[0]);
+    fprintf(stderr, "usage: %s pingpong | throughput | stream | barrier WORK_PER_PHASE PHASES (both > 0)\n", argv[0]);
     return 2;
   }
   return 0;
