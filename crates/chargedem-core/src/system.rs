@@ -540,7 +540,7 @@ impl System {
                 let (first, second) = (list.first(), list.second());
                 for (c, ks) in touching.chunks(LANES).enumerate() {
                     if prefetch {
-                        prefetch_grains(lanes_after(touching, c), list, state);
+                        prefetch_grains(lanes_after(touching, c), list, state, hist);
                     }
                     let out = &mut out[..ks.len()];
                     // SAFETY: `touching` is strictly increasing, below list.len() = the views'
@@ -574,7 +574,7 @@ impl System {
                     buffer.par_chunks_mut(PAIR_RUN).zip(touching.par_chunks(PAIR_RUN)).for_each(|(out, run)| {
                         for (c, (out, ks)) in out.chunks_mut(LANES).zip(run.chunks(LANES)).enumerate() {
                             if prefetch {
-                                prefetch_grains(lanes_after(run, c), list, shared);
+                                prefetch_grains(lanes_after(run, c), list, shared, hist);
                             }
                             // SAFETY: `touching` is strictly increasing (a subsequence of the
                             // near list) and below list.len(), so no two tasks get the same pair.

@@ -74,7 +74,7 @@ pub(crate) unsafe fn evaluate_lanes<T: TangentialLaw, const SHEARED: bool>(
         }
         ri[l] = state.radius[i];
         rj[l] = state.radius[j];
-        wall[l] = state.inv_mass[i] == 0.0 || state.inv_mass[j] == 0.0;
+        wall[l] = state.kind[i].is_wall() || state.kind[j].is_wall();
         if SHEARED {
             z_shift[l] = list.z_image(k) as f64 * image_velocity;
         }
@@ -168,10 +168,15 @@ pub(crate) fn lanes_after(pairs: &[u32], c: usize) -> &[u32] {
 }
 
 /// Asks the cache for the grain data that [`evaluate_lanes`] and the scatter will read for the
-/// pairs `ks`: at N = 10⁵ the grains outgrow L2, and without it the lanes wait on those loads
-/// in turn. A hint only (no effect on any value); a no-op off x86-64.
+/// pairs `ks` (positions, velocities, spins, forces, torques, radii) and for their δ_max: at
+/// N = 10⁵ the grains outgrow L2, and without it the lanes wait on those loads in turn. The
+/// radii and δ_max were added in session 25, with the wall test on the one-byte `kind` in
+/// place of the inverse masses: in `perf annotate` at 10⁵ the loads of R_j, δ_max and 1/m_j
+/// had held 8.1, 5.2 and 3.6 % of the pair loop's samples, and the contact stage took a
+/// median 0.88 of its time in 12 alternating pairs of runs (0.57–0.93 in 11 of them, 1.26 in
+/// one; docs/performance.md). A hint only (no effect on any value); a no-op off x86-64.
 #[inline(always)]
-pub(crate) fn prefetch_grains(ks: &[u32], list: &VerletList, state: &ParticleState) {
+pub(crate) fn prefetch_grains(ks: &[u32], list: &VerletList, state: &ParticleState, history: SharedHistory) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
@@ -181,6 +186,7 @@ pub(crate) fn prefetch_grains(ks: &[u32], list: &VerletList, state: &ParticleSta
             if k >= list.len() {
                 continue;
             }
+            history.prefetch(k);
             for g in [list.first()[k] as usize, list.second()[k] as usize] {
                 if g < n {
                     // SAFETY: prefetching reads nothing; the addresses are in bounds anyway.
@@ -190,13 +196,14 @@ pub(crate) fn prefetch_grains(ks: &[u32], list: &VerletList, state: &ParticleSta
                         _mm_prefetch::<_MM_HINT_T0>(state.omega.as_ptr().add(g) as *const i8);
                         _mm_prefetch::<_MM_HINT_T0>(state.force.as_ptr().add(g) as *const i8);
                         _mm_prefetch::<_MM_HINT_T0>(state.torque.as_ptr().add(g) as *const i8);
+                        _mm_prefetch::<_MM_HINT_T0>(state.radius.as_ptr().add(g) as *const i8);
                     }
                 }
             }
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (ks, list, state);
+    let _ = (ks, list, state, history);
 }
 
 #[cfg(test)]

@@ -350,6 +350,18 @@ impl SharedHistory {
         assert!(k < self.len, "pair {k} outside the contact history ({})", self.len);
         (&mut *self.delta_max.add(k), &mut *self.xi.add(k))
     }
+
+    /// Asks the cache for δ_max of pair `k` (a hint: reads nothing; ignored past the end).
+    #[inline(always)]
+    pub(crate) fn prefetch(&self, k: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if k < self.len {
+            // SAFETY: in bounds (checked), and a prefetch reads nothing.
+            unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(self.delta_max.add(k) as *const i8) };
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = k;
+    }
 }
 // SAFETY: the tasks write disjoint elements (see the users of SharedHistory::pair).
 unsafe impl Send for SharedHistory {}
@@ -551,7 +563,7 @@ fn pair_kernel<T: TangentialLaw, const SHEARED: bool>(
     }
     let vn = vc[0] * n[0] + vc[1] * n[1] + vc[2] * n[2];
     let vt = [vc[0] - vn * n[0], vc[1] - vn * n[1], vc[2] - vn * n[2]];
-    let wall_pair = state.inv_mass[i] == 0.0 || state.inv_mass[j] == 0.0;
+    let wall_pair = state.kind[i].is_wall() || state.kind[j].is_wall();
     let ft = law.force(vt, f_n, n, xi, wall_pair, dt);
     let nxf = cross(n, ft);
     Some(PairForce {
