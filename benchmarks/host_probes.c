@@ -10,10 +10,13 @@
  *                                  without barriers (1.0: barriers and jitter cost nothing)
  *   /tmp/host_probes throughput    16 independent multiply-add chains on one vCPU, then on both
  *                                  at once: ~2x for two cores, ~1x for two hyperthreads of one
- *   /tmp/host_probes stream        one vCPU updating every double of an array in place, over
- *                                  and over, for arrays of 0.25 to 256 MiB: the cost of a
- *                                  kick-drift-like pass by its footprint (ns per 64-byte line
- *                                  read and written back), where the caches end
+ *   /tmp/host_probes stream [MiB ...]
+ *                                  one vCPU updating every double of an array in place, over
+ *                                  and over, for arrays of 0.25 to 256 MiB (or the sizes given,
+ *                                  at most 16): the cost of a kick-drift-like pass by its
+ *                                  footprint (ns per 64-byte line read and written back), where
+ *                                  the caches end. Build it with -O3 -march=native for this one,
+ *                                  or the loop, not the memory, sets the in-cache figures.
  */
 #define _GNU_SOURCE
 #include <pthread.h>
@@ -160,27 +163,41 @@ static double stream_ns_per_line(size_t bytes) {
   return best * 1e9;
 }
 
-static void stream(void) {
-  static const double mib[] = {0.25, 0.5, 1, 2, 4, 8, 12, 16, 20, 24, 28, 32, 40, 48, 64, 128, 256};
+/* The footprints `sizes` [MiB] (n of them), or the default ladder when n = 0. */
+static void stream(const double *sizes, int n) {
+  static const double ladder[] = {0.25, 0.5, 1, 2, 4, 8, 12, 16, 20, 24, 28, 32, 40, 48, 64, 128, 256};
+  if (n == 0) {
+    sizes = ladder;
+    n = (int)(sizeof ladder / sizeof ladder[0]);
+  }
   pin(0);
   printf("footprint [MiB]  ns per line  GB/s (read + written)\n");
-  for (size_t k = 0; k < sizeof mib / sizeof mib[0]; k++) {
-    double ns = stream_ns_per_line((size_t)(mib[k] * 1048576.0));
-    printf("%15.2f  %11.2f  %6.1f\n", mib[k], ns, 128.0 / ns);
+  for (int k = 0; k < n; k++) {
+    double ns = stream_ns_per_line((size_t)(sizes[k] * 1048576.0));
+    printf("%15.2f  %11.2f  %6.1f\n", sizes[k], ns, 128.0 / ns);
   }
 }
 
 int main(int argc, char **argv) {
   if (argc == 2 && strcmp(argv[1], "pingpong") == 0) {
     pingpong();
-  } else if (argc == 2 && strcmp(argv[1], "stream") == 0) {
-    stream();
+  } else if (argc >= 2 && argc <= 18 && strcmp(argv[1], "stream") == 0) {
+    double sizes[16];
+    for (int k = 2; k < argc; k++) {
+      char *end;
+      sizes[k - 2] = strtod(argv[k], &end);
+      if (*end != '\0' || !(sizes[k - 2] >= 0.01 && sizes[k - 2] <= 65536)) {
+        fprintf(stderr, "stream: footprint '%s' is not a size in MiB between 0.01 and 65536\n", argv[k]);
+        return 2;
+      }
+    }
+    stream(sizes, argc - 2);
   } else if (argc == 2 && strcmp(argv[1], "throughput") == 0) {
     throughput();
   } else if (argc == 4 && strcmp(argv[1], "barrier") == 0 && (work_per_phase = atol(argv[2])) > 0 && (phases = atoi(argv[3])) > 0) {
     barriers();
   } else {
-    fprintf(stderr, "usage: %s pingpong | throughput | stream | barrier WORK_PER_PHASE PHASES (both > 0)\n", argv[0]);
+    fprintf(stderr, "usage: %s pingpong | throughput | stream [MiB ...] | barrier WORK_PER_PHASE PHASES (both > 0)\n", argv[0]);
     return 2;
   }
   return 0;

@@ -2,7 +2,8 @@
 # One round of issue #6's targets in one window (docs/performance.md, "Where it stands"):
 # `chargedem bench --json` for both models at N = 10^3, 10^4 and 10^5 (20 000, 2000 and 300
 # steps, 3 repeats each), the full model with the forces evaluated every step (4000 steps), and
-# benchmarks/threads.sh 3 300; then each target's figure. Takes 3-5 minutes.
+# benchmarks/threads.sh 3 300, with the memory's speed before and after; then each target's
+# figure. Takes 3-5 minutes.
 #
 #   benchmarks/targets.sh [OUT]      (OUT: a folder for the JSON files; default a temporary one)
 #
@@ -13,6 +14,17 @@ here=$(cd "$(dirname "$0")" && pwd)
 chargedem=${CHARGEDEM:-$here/../.venv/bin/chargedem}
 out=${1:-$(mktemp -d)}
 mkdir -p "$out"
+# The memory's speed before and after (host_probes.c's stream probe, if a C compiler is here):
+# ns per 64-byte line of an in-place pass over 0.5 MiB (L2), 32 MiB (the L3's size) and 128 MiB
+# (memory). Other guests on the host share the L3 and the memory: in a slow spell the N = 10^5
+# runs slow down with the last two while the N = 1000 runs, in L2, do not.
+probes=$(mktemp)
+trap 'rm -f "$probes"' EXIT
+if command -v cc >/dev/null 2>&1; then
+  cc -O3 -march=native -pthread "$here/host_probes.c" -o "$probes" 2>/dev/null || cc -O2 -pthread "$here/host_probes.c" -o "$probes" 2>/dev/null || true
+fi
+memory() { if [ -x "$probes" ] && [ -s "$probes" ]; then "$probes" stream 0.5 32 128 | awk 'NR > 1 { printf "%s%s", sep, $2; sep = " / " } END { print " ns per line at 0.5 / 32 / 128 MiB" }'; fi; }
+memory >"$out/memory.txt" || true
 for model in full mechanics; do
   "$chargedem" bench --json --model "$model" --n 1000 --steps 20000 --repeats 3 >"$out/$model-1000.json"
   "$chargedem" bench --json --model "$model" --n 10000 --steps 2000 --repeats 3 >"$out/$model-10000.json"
@@ -20,6 +32,7 @@ for model in full mechanics; do
 done
 "$chargedem" bench --json --model full --update every-step --steps 4000 --repeats 3 >"$out/every-step.json"
 CHARGEDEM=$chargedem "$here/threads.sh" 3 300 >"$out/threads.txt" 2>&1
+memory >>"$out/memory.txt" || true
 python3 - "$out" <<'PY'
 import json, re, sys
 d = sys.argv[1]
@@ -39,4 +52,6 @@ for line in open(f"{d}/threads.txt"):
         print(line, "(target >= 1.6x)")
     elif "round trip" in line:
         print(line)
+for when, line in zip(("before", "after"), open(f"{d}/memory.txt")):
+    print(f"memory {when}: {line.strip()}")
 PY
