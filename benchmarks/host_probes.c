@@ -143,8 +143,14 @@ static void throughput(void) {
  * five timings of passes totalling ~1 GiB (at least 4 passes): each line is read and
  * written back once per pass. */
 static double stream_ns_per_line(size_t bytes) {
-  size_t n = bytes / sizeof(double);
+  /* Whole lines: aligned_alloc wants a multiple of the alignment. */
+  size_t n = (bytes / 64 > 0 ? bytes / 64 : 1) * 8;
   double *x = aligned_alloc(64, n * sizeof(double));
+  if (x == NULL) {
+    fprintf(stderr, "stream: cannot allocate %zu bytes\n", n * sizeof(double));
+    exit(1);
+  }
+  bytes = n * sizeof(double);
   for (size_t i = 0; i < n; i++) x[i] = 1.0 + 1e-9 * (double)i;
   long passes = (long)((1UL << 30) / bytes);
   if (passes < 4) passes = 4;
