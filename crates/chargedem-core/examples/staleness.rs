@@ -51,7 +51,7 @@ fn main() {
         let mut sys = common::bed::charged(if bed == "small" { common::bed::small_bed() } else { common::bed::reference_bed() }, UpdatePolicy::AutoExtrapolated);
         if std::env::var("STALENESS_HALF_BUDGET").is_ok_and(|v| v == "1") {
             // The budget before session 21: half the target, whatever the solver's error.
-            let r = sys.coulomb().unwrap().report().unwrap().clone();
+            let r = *sys.coulomb().unwrap().report().unwrap();
             let s = r.predicted_rms_error_newton / r.target_newton;
             let mut snap = sys.snapshot();
             let cs = snap.coulomb.as_mut().unwrap();

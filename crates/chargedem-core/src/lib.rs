@@ -5,6 +5,9 @@
 //! [`neighbor`] (cell and Verlet lists), [`contact`] (one law per file), [`electrostatics`],
 //! [`integrate`], [`observe`]; [`system`] owns everything and advances it with `step(n)`.
 #![warn(missing_docs)]
+// `!(x > a)` is how this crate rejects a NaN together with the out-of-range values (a NaN
+// compares false either way); the `partial_cmp` form the lint asks for would hide that.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod builder;
 pub mod contact;

@@ -37,8 +37,8 @@ const PACK64: [[i32; 8]; 16] = {
         let (mut lane, mut to) = (0, 0);
         while lane < 4 {
             if (mask >> lane) & 1 == 1 {
-                t[mask][2 * to] = 2 * lane as i32;
-                t[mask][2 * to + 1] = 2 * lane as i32 + 1;
+                t[mask][2 * to] = 2 * lane;
+                t[mask][2 * to + 1] = 2 * lane + 1;
                 to += 1;
             }
             lane += 1;

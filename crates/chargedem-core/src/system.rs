@@ -350,7 +350,7 @@ impl System {
     /// Whether the step about to be taken sorts the particles (see [`SystemParams::sort_interval`]).
     fn sort_due(&self) -> bool {
         let every = self.params.sort_interval;
-        every > 0 && self.state.len() >= SORT_MIN_PARTICLES && (self.step_count + 1) % every == 0
+        every > 0 && self.state.len() >= SORT_MIN_PARTICLES && (self.step_count + 1).is_multiple_of(every)
     }
 
     /// Wrap positions, check that every grain is inside, sort the particles if `sort`,

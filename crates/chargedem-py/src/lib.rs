@@ -1,6 +1,11 @@
 //! `chargedem._core`: the PyO3 binding of chargedem-core. It converts types only; the physics
 //! lives in the core crate and the user-facing API in the Python package.
 
+// PyO3 0.22's `#[pyfunction]`/`#[pymethods]` expansion converts each `PyResult`'s error to
+// `PyErr` again, which clippy (1.85 on) reports at every signature; fixed in PyO3 0.23.5
+// (PyO3/pyo3#4828, rust-lang/rust-clippy#14272). Nothing in this crate's own code is meant.
+#![allow(clippy::useless_conversion)]
+
 mod conv;
 mod electrostatics;
 mod system;

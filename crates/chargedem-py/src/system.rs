@@ -129,7 +129,7 @@ impl PySystem {
         let reference = get_rows(snapshot, "reference", n)?;
         let a: PyReadonlyArray1<i64> = snapshot.get_item("contact_ids")?.ok_or_else(|| PyValueError::new_err("snapshot lacks 'contact_ids'"))?.extract()?;
         let ids = a.as_array().to_vec();
-        if ids.len() % 2 != 0 {
+        if !ids.len().is_multiple_of(2) {
             return Err(PyValueError::new_err("snapshot 'contact_ids' must hold pairs"));
         }
         let nc = ids.len() / 2;

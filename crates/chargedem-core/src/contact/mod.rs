@@ -274,7 +274,7 @@ pub fn find_touching(list: &VerletList, state: &ParticleState, history: &mut Con
     let pos = &state.position[..];
     let (first, second, image) = (&list.first()[..n], &list.second()[..n], &list.image()[..n]);
     assert!(list.max_index() <= pos.len(), "neighbor list does not match the particle arrays");
-    assert!(near.last().map_or(true, |&k| (k as usize) < n) && reach2.len() == near.len(), "near list does not match the pairs");
+    assert!(near.last().is_none_or(|&k| (k as usize) < n) && reach2.len() == near.len(), "near list does not match the pairs");
     let pairs = PairArrays { first, second, image, images: list.images(), pos, prefetch: pos.len() >= lanes::PREFETCH_MIN_PARTICLES };
     let history = SharedHistory::new(history, n);
     out.clear();

@@ -90,7 +90,7 @@ impl Ewald2d {
         let mut shell_of = Vec::with_capacity(list.len());
         let mut shell_k: Vec<f64> = Vec::new();
         for &(ix, iy, k) in &list {
-            if shell_k.last().map_or(true, |&s| (k - s).abs() > 1e-12 * k) {
+            if shell_k.last().is_none_or(|&s| (k - s).abs() > 1e-12 * k) {
                 shell_k.push(k);
             }
             kn.push((ix, iy));

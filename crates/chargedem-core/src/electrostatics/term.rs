@@ -320,7 +320,7 @@ impl Solver {
             Solver::Ewald3d(tol, cached) => {
                 let cell = periodic.ok_or_else(|| Error::Setup("Ewald3d needs a periodic domain".into()))?.cell(offset)?;
                 let tilt = cell.a[2][0];
-                if cached.as_ref().map_or(true, |c| c.0 != tilt) {
+                if cached.as_ref().is_none_or(|c| c.0 != tilt) {
                     *cached = Some((tilt, Box::new(Ewald3d::with_tolerance(cell.a, *tol).map_err(Error::Setup)?)));
                 }
                 Ok(cached.as_ref().expect("just built").1.compute(pos, q, forces))
@@ -906,7 +906,7 @@ impl CoulombTerm {
         match self.pool.as_deref() {
             Some(pool) if charged.len() > ADD_CHUNK => {
                 use rayon::prelude::*;
-                assert!(charged.last().map_or(true, |&i| (i as usize) < force.len()), "forces for every charged particle");
+                assert!(charged.last().is_none_or(|&i| (i as usize) < force.len()), "forces for every charged particle");
                 let out = crate::parallel::SharedMut::new(force);
                 pool.install(|| {
                     (0..charged.len().div_ceil(ADD_CHUNK)).into_par_iter().for_each(|c| {

@@ -319,7 +319,7 @@ fn search(pr: &Problem, target: f64, with_ad: bool) -> Option<(P3mParams, f64, f
     let mut ik = Vec::new();
     let consider = |diff: Differentiation, (p, r_c, alpha, dfr, _): (usize, f64, f64, f64, f64), m: [usize; 3], lz: f64, dfk: f64, best: &mut Option<(P3mParams, f64, f64, f64, f64)>| {
         let c = cost(pr, r_c, p, m, diff);
-        if best.as_ref().map_or(true, |b| c < b.4) {
+        if best.as_ref().is_none_or(|b| c < b.4) {
             *best = Some((P3mParams { alpha, r_cut: r_c, mesh: m, order: p, differentiation: diff, precision: Precision::Double }, lz, dfr, dfk, c));
         }
     };

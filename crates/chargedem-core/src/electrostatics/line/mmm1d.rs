@@ -706,7 +706,7 @@ impl Mmm1d {
                     let n_near = w_all.partition_point(|&w| w < rs * rs) as f64;
                     let cost = n_near * cost_near(n_img, ns.coef.len(), ns.koff.len() - 1)
                         + (n_pairs - n_near) * cost_far(pt);
-                    if best.map_or(true, |b| cost < b.1) {
+                    if best.is_none_or(|b| cost < b.1) {
                         let params =
                             Mmm1dParams { switch_radius: rs * lx, far_terms: pt, near_images: n_img, pair_tolerance: eps };
                         best = Some((params, cost));
@@ -731,7 +731,7 @@ impl Mmm1d {
         for _ in 0..10 {
             let (params, cost) = select(eps);
             let pred = Self::predict(params, pos, q, lx, f_rms, &zetas[params.near_images - 1]);
-            if pred <= accuracy_relative && feasible.map_or(true, |f| cost < f.2) {
+            if pred <= accuracy_relative && feasible.is_none_or(|f| cost < f.2) {
                 feasible = Some((params, pred, cost));
             }
             let ratio = accuracy_relative / pred.max(1e-300);

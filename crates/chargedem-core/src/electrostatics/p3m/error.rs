@@ -126,7 +126,7 @@ pub fn kspace_error_numeric(sum_q2: f64, sum_q4: f64, n: usize, alpha: f64, p: u
             t
         })
         .collect();
-    let dk = |d: usize, j: usize| if m[d] % 2 == 0 && 2 * j == m[d] { 0.0 } else { 2.0 * PI * signed(j, m[d]) as f64 / l[d] };
+    let dk = |d: usize, j: usize| if m[d].is_multiple_of(2) && 2 * j == m[d] { 0.0 } else { 2.0 * PI * signed(j, m[d]) as f64 / l[d] };
     // Q(n) = Q(−n) axis by axis (symmetric alias range, orthorhombic box), so y and z run
     // over n ≥ 0 only, each n ≠ −n counted twice; x over the half spectrum (its weights).
     let half = |mm: usize| mm / 2 + 1;

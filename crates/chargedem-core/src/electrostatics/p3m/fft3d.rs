@@ -305,7 +305,7 @@ impl<T: MeshReal> Fft3d<T> {
 /// of each row, row y to `sink(y, row)`.
 fn inverse_plane<T: MeshReal>(sp: &mut [Complex<T>], my: usize, mx: usize, c2r: &dyn ComplexToReal<T>, inv: &dyn Fft<T>, w: &mut Work<T>, mut sink: impl FnMut(usize, &[T])) {
     let h = sp.len() / my;
-    let nyquist = mx % 2 == 0;
+    let nyquist = mx.is_multiple_of(2);
     columns(sp, my, h, inv, &mut w.line, &mut w.scratch);
     for (y, s) in sp.chunks_exact_mut(h).enumerate() {
         // Real for a Hermitian spectrum; c2r would ignore them anyway (module docs).

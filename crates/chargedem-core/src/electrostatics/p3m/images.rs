@@ -130,7 +130,7 @@ impl ImageCorrection {
                 let beta = (s.sinh() / s).powi(p);
                 let deconv = (ux * uy * beta).powi(2);
                 let c = l[2] / (2.0 * EPSILON_0 * k * (-(-k * l[2]).exp_m1()) * deconv);
-                let nyq = |j: usize, md: usize| md % 2 == 0 && 2 * j == md;
+                let nyq = |j: usize, md: usize| md.is_multiple_of(2) && 2 * j == md;
                 let d = [if nyq(jx, m[0]) { 0.0 } else { kx }, if nyq(jy, m[1]) { 0.0 } else { ky }];
                 let w = super::influence::hermitian_weight(jx, m[0]);
                 modes.push(Mode { k, c, d, w });

@@ -136,7 +136,7 @@ fn sheared_xz(
                 if n == [0, 0, 0] {
                     continue;
                 }
-                let nd = [0, 1, 2].map(|d| if m[d] % 2 == 0 && 2 * j[d] == m[d] { 0.0 } else { n[d] as f64 });
+                let nd = [0, 1, 2].map(|d| if m[d].is_multiple_of(2) && 2 * j[d] == m[d] { 0.0 } else { n[d] as f64 });
                 let dk = [tp * nd[0] * bx, tp * nd[1] * by, tp * (nd[0] * bxz + nd[2] * bz)];
                 let d2 = dk[0] * dk[0] + dk[1] * dk[1] + dk[2] * dk[2];
                 let (mut num_f, mut num_e) = (0.0, 0.0);
@@ -245,7 +245,7 @@ fn compute_impl(infl: &mut Influence, cell: &Cell, m: [usize; 3], p: usize, alph
                 if n == [0, 0, 0] {
                     continue;
                 }
-                let nd = [0, 1, 2].map(|d| if m[d] % 2 == 0 && 2 * j[d] == m[d] { 0.0 } else { n[d] as f64 });
+                let nd = [0, 1, 2].map(|d| if m[d].is_multiple_of(2) && 2 * j[d] == m[d] { 0.0 } else { n[d] as f64 });
                 let dk = cell.kvec(nd);
                 let d2 = dk[0] * dk[0] + dk[1] * dk[1] + dk[2] * dk[2];
                 let (mut num_f, mut num_e, mut den) = (0.0, 0.0, 0.0);

@@ -232,11 +232,11 @@ pub fn fft_friendly(n: usize, even: bool) -> usize {
     loop {
         let mut r = m;
         for f in [2, 3] {
-            while r % f == 0 {
+            while r.is_multiple_of(f) {
                 r /= f;
             }
         }
-        if r == 1 && (!even || m % 2 == 0) {
+        if r == 1 && (!even || m.is_multiple_of(2)) {
             return m;
         }
         m += 1;
