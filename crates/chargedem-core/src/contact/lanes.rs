@@ -169,12 +169,10 @@ pub(crate) fn lanes_after(pairs: &[u32], c: usize) -> &[u32] {
 
 /// Asks the cache for the grain data that [`evaluate_lanes`] and the scatter will read for the
 /// pairs `ks` (positions, velocities, spins, forces, torques, radii) and for their δ_max: at
-/// N = 10⁵ the grains outgrow L2, and without it the lanes wait on those loads in turn. The
-/// radii and δ_max were added in session 25, with the wall test on the one-byte `kind` in
-/// place of the inverse masses: in `perf annotate` at 10⁵ the loads of R_j, δ_max and 1/m_j
-/// had held 8.1, 5.2 and 3.6 % of the pair loop's samples, and the contact stage took a
-/// median 0.88 of its time in 12 alternating pairs of runs (0.57–0.93 in 11 of them, 1.26 in
-/// one; docs/performance.md). A hint only (no effect on any value); a no-op off x86-64.
+/// N = 10⁵ the grains outgrow L2, and without it the lanes wait on those loads in turn (the
+/// radii and δ_max unprefetched held 8.1 and 5.2 % of the pair loop's samples there; the
+/// wall test reads the one-byte `kind` rather than 1/m for the same reason; figures in
+/// docs/performance.md). A hint only (no effect on any value); a no-op off x86-64.
 #[inline(always)]
 pub(crate) fn prefetch_grains(ks: &[u32], list: &VerletList, state: &ParticleState, history: SharedHistory) {
     #[cfg(target_arch = "x86_64")]

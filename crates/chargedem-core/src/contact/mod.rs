@@ -449,7 +449,7 @@ mod avx2 {
                     // a prefetch reads nothing.
                     _mm_prefetch::<_MM_HINT_T0>(p.pos.as_ptr().add(*p.first.get_unchecked(k) as usize) as *const i8);
                     _mm_prefetch::<_MM_HINT_T0>(p.pos.as_ptr().add(*p.second.get_unchecked(k) as usize) as *const i8);
-                    _mm_prefetch::<_MM_HINT_T0>(h.delta_max.add(k) as *const i8);
+                    h.prefetch(k);
                 }
             }
             let kv = _mm_loadu_si128(ks.as_ptr().add(c) as *const __m128i);
