@@ -24,8 +24,9 @@ demo: build
 
 test: build test-rust test-python
 
+# The Rust tests build in the test-opt profile (Cargo.toml: release without LTO, same bits).
 test-rust:
-	cargo test --release --workspace --exclude chargedem-py
+	cargo test --profile test-opt --workspace --exclude chargedem-py
 
 test-python: build
 	$(PY) -m pytest
